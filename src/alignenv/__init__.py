@@ -1,0 +1,43 @@
+"""alignenv: learning and judging inertial transfer-alignment maneuvers.
+
+A JSBSim aircraft carries a pre-aligned *master* inertial system and a *slave*
+IMU whose mounting is misaligned.  Comparing what both measure lets an
+estimator find the slave's misalignment along the directions the maneuver
+makes observable (Lipton 1967, "Alignment of Inertial Systems on a Moving
+Base", §2.3.2 and §3.6).
+
+Conventions (stated once, here)
+-------------------------------
+* **Units**: SI inside the library (m, s, rad, kg).  Conversions happen at the
+  JSBSim boundary (ft, slug, lbf; see :mod:`alignenv.units`) and at the user
+  boundary (deg/h, deg/sqrt(h), micro-g, ppm) with the named helpers of
+  :mod:`alignenv.units`.
+* **Frames**: ``i`` inertial (ECI), ``e`` Earth (ECEF), ``n`` local NED
+  (geodetic latitude, as JSBSim defines its local frame), ``b``/``m`` master
+  body (x forward, y right wing, z down; origin at the centre of gravity, the
+  master reference point), ``s`` slave body.
+* **Direction cosine matrices**: ``C_ab`` maps a vector from frame b to frame a,
+  ``v_a = C_ab @ v_b``.  Variables are named ``f_b``, ``omega_ib_b``, ``C_nb``,
+  ``C_ms`` so the frames can be read.
+* **Quaternions** are scalar-first ``[q0, q1, q2, q3]`` and represent the same
+  rotation as the DCM of the same name (``q_nb`` <-> ``C_nb``).
+* **Angles** are in radians.  The headline error metric everywhere is the
+  *whole angle* of a rotation (Lipton §2.4.1, eq. 2.4-15:
+  ``tr R = 1 + 2 cos Phi``).
+* **Randomness**: one :class:`numpy.random.Generator` is handed down from the
+  caller (or the env's ``np_random``) into sim, sensors and filter.  No global
+  ``np.random``, no Python ``random``: same seed, same bits.
+* **Rates**: simulation, IMU, filter and agent rates must be integer multiples
+  of each other; anything else is a ``ValueError`` at construction naming the
+  field.
+
+Layers (imports point downward only): ``envs`` > ``baselines`` > ``evaluation``
+> ``estimation`` > ``sensors`` > ``nav`` > ``sim`` > ``theory``.  Everything
+below ``envs`` is free of gymnasium.
+"""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"
+
+__all__ = ["__version__"]

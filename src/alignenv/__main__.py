@@ -1,0 +1,3 @@
+from alignenv.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,1 @@
+"""alignenv.estimation (no gymnasium)."""

@@ -1,0 +1,1 @@
+"""alignenv.sensors (no gymnasium)."""

@@ -1,0 +1,1 @@
+"""alignenv.sim (no gymnasium)."""

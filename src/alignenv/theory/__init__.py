@@ -1,0 +1,1 @@
+"""alignenv.theory (no gymnasium)."""
