@@ -1,0 +1,436 @@
+"""JSBSim aircraft wrapper: initial conditions, cached trim, fast reset, batched truth reads.
+
+The simulation owns one :class:`jsbsim.FGFDMExec` for its whole life.  A reset
+goes through JSBSim's reset-to-initial-conditions; the trim solution of an
+initial condition is computed once and cached, so a reset is cheap.
+
+Per simulation step only a fixed set of JSBSim properties is read, through
+cached ``FGPropertyNode`` objects, into one row of a preallocated array
+(:data:`RAW_FIELDS`).  Everything else (unit conversion, DCMs, lever-arm
+kinematics, divergence checks) is done on whole batches of rows in numpy.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import jsbsim
+import numpy as np
+from numpy.typing import NDArray
+
+from alignenv.errors import SimulationDiverged, require
+from alignenv.units import FT, LBF, SLUG
+
+Array = NDArray[np.float64]
+
+# Silence JSBSim's banner and console output once, before any FGFDMExec exists.
+jsbsim.FGJSBBase().debug_lvl = 0
+
+#: Properties read at every simulation step, in column order of the raw buffer.
+RAW_FIELDS: tuple[str, ...] = (
+    "simulation/sim-time-sec",
+    "velocities/pi-rad_sec",  # omega_ib, body axes
+    "velocities/qi-rad_sec",
+    "velocities/ri-rad_sec",
+    "accelerations/pidot-rad_sec2",  # d/dt omega_ib, body axes
+    "accelerations/qidot-rad_sec2",
+    "accelerations/ridot-rad_sec2",
+    "forces/fbx-total-lbs",  # all non-gravitational forces, body axes
+    "forces/fby-total-lbs",
+    "forces/fbz-total-lbs",
+    "attitude/phi-rad",
+    "attitude/theta-rad",
+    "attitude/psi-rad",
+    "velocities/v-north-fps",
+    "velocities/v-east-fps",
+    "velocities/v-down-fps",
+    "position/lat-geod-rad",
+    "position/long-gc-rad",
+    "position/geod-alt-ft",
+    "velocities/vtrue-fps",
+    "aero/beta-rad",
+    "aero/alpha-rad",
+    "inertia/mass-slugs",  # changes as fuel burns: specific force = force / current mass
+)
+COL = {name.split("/")[-1]: i for i, name in enumerate(RAW_FIELDS)}
+N_RAW = len(RAW_FIELDS)
+
+#: Default initial conditions per aircraft (SI): a cruise point inside the envelope.
+#: f16: 5000 m, 220 m/s TAS (Mach ~0.69); c172p: 1500 m, 55 m/s TAS (~107 kt).
+DEFAULT_FLIGHT: dict[str, tuple[float, float]] = {
+    "f16": (5000.0, 220.0),
+    "c172p": (1500.0, 55.0),
+}
+
+
+def available_aircraft() -> list[str]:
+    """Aircraft shipped with the installed jsbsim package."""
+    root = os.path.join(jsbsim.get_default_root_dir(), "aircraft")
+    return sorted(
+        d for d in os.listdir(root) if os.path.isfile(os.path.join(root, d, f"{d}.xml"))
+    )
+
+
+@dataclass(frozen=True)
+class InitialConditions:
+    """Initial condition of a flight (SI).
+
+    Attributes
+    ----------
+    latitude, longitude:
+        Geodetic latitude and longitude [rad].
+    altitude:
+        Geodetic altitude above the WGS-84 ellipsoid [m] (JSBSim's terrain is at 0).
+    airspeed:
+        True airspeed [m/s].
+    heading:
+        True heading [rad].
+    """
+
+    latitude: float = math.radians(45.0)
+    longitude: float = math.radians(10.0)
+    altitude: float = 5000.0
+    airspeed: float = 220.0
+    heading: float = 0.0
+
+    def __post_init__(self) -> None:
+        require(abs(self.latitude) <= math.radians(85.0), "latitude", self.latitude,
+                "|latitude| <= 85 deg (in rad)")
+        require(abs(self.longitude) <= math.pi, "longitude", self.longitude, "[-pi, pi] rad")
+        require(100.0 <= self.altitude <= 20000.0, "altitude", self.altitude, "[100, 20000] m")
+        require(10.0 <= self.airspeed <= 600.0, "airspeed", self.airspeed, "[10, 600] m/s")
+        require(math.isfinite(self.heading), "heading", self.heading, "a finite angle in rad")
+
+    @classmethod
+    def for_aircraft(cls, name: str, **overrides: float) -> InitialConditions:
+        """The documented default cruise point of *name*, with *overrides*."""
+        alt, tas = DEFAULT_FLIGHT.get(name, (3000.0, 100.0))
+        kw: dict[str, float] = {"altitude": alt, "airspeed": tas}
+        kw.update(overrides)
+        return cls(**kw)
+
+    def trim_key(self) -> tuple[float, float, float]:
+        """What the trim depends on: altitude, airspeed and latitude (not heading or longitude)."""
+        return (round(self.altitude, 3), round(self.airspeed, 4), round(self.latitude, 6))
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """Limits whose violation ends a flight with :class:`SimulationDiverged`.
+
+    Attributes
+    ----------
+    min_altitude:
+        Minimum geodetic altitude [m]; below it the flight is a ground contact.
+    max_altitude:
+        Maximum geodetic altitude [m].
+    min_airspeed, max_airspeed:
+        True airspeed band [m/s].
+    max_load_factor:
+        Maximum |normal load factor| [g].
+    """
+
+    min_altitude: float = 50.0
+    max_altitude: float = 16000.0
+    min_airspeed: float = 20.0
+    max_airspeed: float = 450.0
+    max_load_factor: float = 12.0
+
+    def __post_init__(self) -> None:
+        require(self.min_altitude >= 0.0, "min_altitude", self.min_altitude, ">= 0 m")
+        require(self.max_altitude > self.min_altitude, "max_altitude", self.max_altitude,
+                f"> min_altitude ({self.min_altitude} m)")
+        require(self.min_airspeed >= 0.0, "min_airspeed", self.min_airspeed, ">= 0 m/s")
+        require(self.max_airspeed > self.min_airspeed, "max_airspeed", self.max_airspeed,
+                f"> min_airspeed ({self.min_airspeed} m/s)")
+        require(self.max_load_factor > 1.0, "max_load_factor", self.max_load_factor, "> 1 g")
+
+
+@dataclass(frozen=True)
+class AircraftConfig:
+    """Which aircraft, where it starts and how fast it is simulated.
+
+    Attributes
+    ----------
+    name:
+        JSBSim aircraft name (``f16`` default, ``c172p`` supported and tested;
+        any aircraft of the installed jsbsim package may work).
+    initial_conditions:
+        Start of every flight; ``None`` gives :meth:`InitialConditions.for_aircraft`.
+    sim_rate_hz:
+        JSBSim integration rate [Hz] (default 120).
+    envelope:
+        Limits that end a flight; ``None`` gives an envelope scaled to the aircraft.
+    """
+
+    name: str = "f16"
+    initial_conditions: InitialConditions | None = None
+    sim_rate_hz: float = 120.0
+    envelope: Envelope | None = None
+
+    def __post_init__(self) -> None:
+        names = available_aircraft()
+        require(self.name in names, "name", self.name, f"one of the installed jsbsim aircraft "
+                f"(e.g. 'f16', 'c172p'; {len(names)} available)")
+        require(20.0 <= self.sim_rate_hz <= 1000.0 and float(self.sim_rate_hz).is_integer(),
+                "sim_rate_hz", self.sim_rate_hz, "an integer rate in [20, 1000] Hz")
+        if self.initial_conditions is None:
+            object.__setattr__(self, "initial_conditions",
+                               InitialConditions.for_aircraft(self.name))
+        if self.envelope is None:
+            object.__setattr__(self, "envelope", default_envelope(self.name))
+
+    @property
+    def ic(self) -> InitialConditions:
+        assert self.initial_conditions is not None
+        return self.initial_conditions
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / self.sim_rate_hz
+
+
+def default_envelope(name: str) -> Envelope:
+    """Envelope inside which the aircraft's JSBSim model is trustworthy."""
+    if name == "c172p":
+        return Envelope(min_altitude=50.0, max_altitude=4500.0, min_airspeed=28.0,
+                        max_airspeed=85.0, max_load_factor=3.8)
+    return Envelope()
+
+
+@dataclass
+class _Trim:
+    """Cached trim solution of one initial condition."""
+
+    alpha: float
+    theta: float
+    controls: dict[str, float] = field(default_factory=dict)
+
+
+#: Control inputs the wrapper sets (normalized, JSBSim convention).
+CONTROL_FIELDS = (
+    "fcs/aileron-cmd-norm",
+    "fcs/elevator-cmd-norm",
+    "fcs/rudder-cmd-norm",
+    "fcs/throttle-cmd-norm",
+)
+#: Trim settings the trim routine may move besides the primary controls.
+TRIM_FIELDS = (
+    "fcs/pitch-trim-cmd-norm",
+    "fcs/roll-trim-cmd-norm",
+    "fcs/yaw-trim-cmd-norm",
+)
+
+
+class Aircraft:
+    """A JSBSim aircraft flown at a fixed rate.
+
+    Typical use::
+
+        ac = Aircraft(AircraftConfig("f16"))
+        ac.reset(np.random.default_rng(0))
+        ac.set_controls(aileron, elevator, rudder, throttle)
+        rows = ac.run(24)          # (24, N_RAW) raw JSBSim samples, one per step
+
+    ``rows`` is a view into a preallocated buffer, valid until the next call.
+    Use :mod:`alignenv.sim.truth` to turn rows into SI truth kinematics.
+    """
+
+    def __init__(self, config: AircraftConfig | None = None, max_batch: int = 1024) -> None:
+        self.config = config or AircraftConfig()
+        root = jsbsim.get_default_root_dir()
+        self._fdm = jsbsim.FGFDMExec(root)
+        self._fdm.set_debug_level(0)
+        if not self._fdm.load_model(self.config.name):  # pragma: no cover - guarded by config
+            raise ValueError(f"name={self.config.name!r}: JSBSim could not load this aircraft")
+        self._fdm.set_dt(self.config.dt)
+        pm = self._fdm.get_property_manager()
+        self._raw_nodes = [pm.get_node(p, False) for p in RAW_FIELDS]
+        missing = [p for p, n in zip(RAW_FIELDS, self._raw_nodes, strict=True) if n is None]
+        if missing:  # pragma: no cover - depends on the JSBSim version
+            raise RuntimeError(f"JSBSim lacks properties {missing}")
+        self._ctrl_nodes = [pm.get_node(p, False) for p in CONTROL_FIELDS]
+        self._mass_node = pm.get_node("inertia/mass-slugs", False)
+        self._get = [n.get_double_value for n in self._raw_nodes]
+        self._buf = np.zeros((max_batch, N_RAW))
+        self._last = np.zeros(N_RAW)
+        self._trims: dict[tuple[float, ...], _Trim] = {}
+        self._mass = 0.0
+        self._n_engines = int(self._fdm.get_propulsion().get_num_engines())
+        self.ic = self.config.ic
+        self.steps = 0
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, rng: np.random.Generator, ic: InitialConditions | None = None) -> Array:
+        """Start a new flight at *ic* (default: the configured one), trimmed straight and level.
+
+        JSBSim's random seed is drawn from *rng*.  Returns the first raw row.
+        """
+        ic = ic or self.config.ic
+        self.ic = ic
+        fdm = self._fdm
+        fdm["simulation/randomseed"] = float(rng.integers(0, 2**31 - 1))
+        key = ic.trim_key()
+        trim = self._trims.get(key)
+        self._set_ic(ic, trim)
+        if trim is None:
+            trim = self._trim(ic)
+            self._trims[key] = trim
+        else:
+            self._restore(trim)
+        self._mass = self._mass_node.get_double_value() * SLUG
+        self.steps = 0
+        self._read(self._last)
+        self._check(self._last[None, :])
+        return self._last
+
+    def _set_ic(self, ic: InitialConditions, trim: _Trim | None) -> None:
+        fdm = self._fdm
+        fdm["ic/lat-geod-rad"] = ic.latitude
+        fdm["ic/long-gc-rad"] = ic.longitude
+        fdm["ic/h-sl-ft"] = ic.altitude / FT
+        fdm["ic/vt-fps"] = ic.airspeed / FT
+        fdm["ic/psi-true-rad"] = ic.heading
+        fdm["ic/gamma-rad"] = 0.0
+        fdm["ic/phi-rad"] = 0.0
+        fdm["ic/beta-rad"] = 0.0
+        fdm["ic/p-rad_sec"] = 0.0
+        fdm["ic/q-rad_sec"] = 0.0
+        fdm["ic/r-rad_sec"] = 0.0
+        if trim is not None:
+            fdm["ic/alpha-rad"] = trim.alpha
+            fdm["ic/theta-rad"] = trim.theta
+
+    def _start_engines(self) -> None:
+        self._fdm.get_propulsion().init_running(-1)
+
+    def _restore(self, trim: _Trim) -> None:
+        """Reset JSBSim to the initial condition and put back the cached trim."""
+        fdm = self._fdm
+        fdm.reset_to_initial_conditions(0)
+        for name, value in trim.controls.items():
+            fdm[name] = value
+        self._start_engines()
+        fdm.get_propulsion().get_steady_state()
+
+    def _trim(self, ic: InitialConditions) -> _Trim:
+        fdm = self._fdm
+        if not fdm.run_ic():  # pragma: no cover
+            raise SimulationDiverged("initial_conditions", "JSBSim rejected the initial condition")
+        self._start_engines()
+        try:
+            fdm["simulation/do_simple_trim"] = 1  # full longitudinal + lateral trim
+        except Exception as exc:  # jsbsim.TrimFailureError
+            raise SimulationDiverged(
+                "trim_failed",
+                f"{self.config.name} cannot be trimmed at altitude={ic.altitude} m, "
+                f"airspeed={ic.airspeed} m/s: {exc}",
+            ) from exc
+        trim = _Trim(
+            alpha=fdm["aero/alpha-rad"],
+            theta=fdm["attitude/theta-rad"],
+            controls={name: fdm[name] for name in CONTROL_FIELDS + TRIM_FIELDS},
+        )
+        # Re-enter through the cached path so the first flight starts exactly
+        # like every later one (bit-identical resets).
+        self._set_ic(ic, trim)
+        self._restore(trim)
+        return trim
+
+    def trim_controls(self) -> dict[str, float]:
+        """Trimmed control positions of the current initial condition."""
+        return dict(self._trims[self.ic.trim_key()].controls)
+
+    # ------------------------------------------------------------------- step
+    def set_controls(self, aileron: float, elevator: float, rudder: float, throttle: float) -> None:
+        """Set normalized controls (JSBSim conventions; aileron/elevator/rudder in [-1, 1],
+        throttle in [0, 1]).  Values are clipped to those ranges."""
+        n = self._ctrl_nodes
+        n[0].set_double_value(min(1.0, max(-1.0, aileron)))
+        n[1].set_double_value(min(1.0, max(-1.0, elevator)))
+        n[2].set_double_value(min(1.0, max(-1.0, rudder)))
+        n[3].set_double_value(min(1.0, max(0.0, throttle)))
+
+    def run(self, n_steps: int) -> Array:
+        """Advance *n_steps* simulation steps and return their raw rows ``(n_steps, N_RAW)``.
+
+        Row k holds the properties read after step k.  Raises
+        :class:`SimulationDiverged` if any row is non-finite or outside the envelope.
+        """
+        buf = self._buf
+        if n_steps > buf.shape[0]:
+            self._buf = buf = np.zeros((n_steps, N_RAW))
+        run = self._fdm.run
+        get = self._get
+        for k in range(n_steps):
+            run()
+            row = buf[k]
+            for j, g in enumerate(get):
+                row[j] = g()
+        out = buf[:n_steps]
+        self.steps += n_steps
+        self._last[:] = out[-1]
+        self._check(out)
+        return out
+
+    def _read(self, row: Array) -> None:
+        for j, g in enumerate(self._get):
+            row[j] = g()
+
+    def _check(self, rows: Array) -> None:
+        env = self.config.envelope
+        assert env is not None
+        if not np.isfinite(rows).all():
+            raise SimulationDiverged("non_finite_state", "JSBSim returned a non-finite state")
+        alt = rows[:, COL["geod-alt-ft"]] * FT
+        if alt.min() < env.min_altitude:
+            raise SimulationDiverged(
+                "ground_contact", f"altitude {alt.min():.1f} m below {env.min_altitude} m")
+        if alt.max() > env.max_altitude:
+            raise SimulationDiverged(
+                "altitude_envelope", f"altitude {alt.max():.1f} m above {env.max_altitude} m")
+        vt = rows[:, COL["vtrue-fps"]] * FT
+        if vt.min() < env.min_airspeed:
+            raise SimulationDiverged(
+                "airspeed_envelope", f"airspeed {vt.min():.1f} m/s below {env.min_airspeed} m/s")
+        if vt.max() > env.max_airspeed:
+            raise SimulationDiverged(
+                "airspeed_envelope", f"airspeed {vt.max():.1f} m/s above {env.max_airspeed} m/s")
+        fz = rows[:, COL["fbz-total-lbs"]] / rows[:, COL["mass-slugs"]] * (LBF / (SLUG * 9.80665))
+        if np.abs(fz).max() > env.max_load_factor:
+            raise SimulationDiverged(
+                "load_factor_envelope",
+                f"|load factor| {np.abs(fz).max():.2f} g above {env.max_load_factor} g")
+
+    # -------------------------------------------------------------- accessors
+    @property
+    def last(self) -> Array:
+        """The most recent raw row (read-only view semantics: copy before keeping)."""
+        return self._last
+
+    @property
+    def mass(self) -> float:
+        """Aircraft mass [kg] at the start of the flight."""
+        return self._mass
+
+    @property
+    def dt(self) -> float:
+        return self.config.dt
+
+    @property
+    def time(self) -> float:
+        return float(self._last[COL["sim-time-sec"]])
+
+    def property(self, name: str) -> float:
+        """Read any JSBSim property by name (slow path, for diagnostics)."""
+        return float(self._fdm[name])
+
+    def set_property(self, name: str, value: float) -> None:
+        """Write any JSBSim property by name (slow path)."""
+        self._fdm[name] = value
+
+    def with_config(self, **changes: Any) -> AircraftConfig:
+        return replace(self.config, **changes)

@@ -1,0 +1,238 @@
+"""Truth kinematics from raw JSBSim rows, in SI, batched over simulation steps.
+
+:class:`TruthBatch` turns the raw rows of :meth:`Aircraft.run` into the
+quantities an ideal inertial sensor at the reference point (the centre of
+gravity) experiences, and :func:`at_point` carries them to any body-fixed
+point r (a lever arm):
+
+* specific force ``f_r = f + omega_dot x r + omega x (omega x r)``
+  (rigid body, inertial angular rate ``omega = omega_ib``);
+* velocity ``v_r = v + C_nb (omega_eb x r)``;
+* position offset ``C_nb r`` in NED.
+
+JSBSim's own attitude, velocity and geodetic position are the truth for
+attitude and navigation states; the angular rate ``omega_ib`` (JSBSim
+``velocities/[pqr]i-rad_sec``), its derivative and the non-gravitational
+force divided by the mass are the truth for the inertial sensors.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from alignenv.nav import earth
+from alignenv.sim.aircraft import COL
+from alignenv.units import FT, LBF, SLUG
+
+Array = NDArray[np.float64]
+
+_W = slice(COL["pi-rad_sec"], COL["ri-rad_sec"] + 1)
+_WD = slice(COL["pidot-rad_sec2"], COL["ridot-rad_sec2"] + 1)
+_F = slice(COL["fbx-total-lbs"], COL["fbz-total-lbs"] + 1)
+_EUL = slice(COL["phi-rad"], COL["psi-rad"] + 1)
+_V = slice(COL["v-north-fps"], COL["v-down-fps"] + 1)
+
+
+def dcm_from_euler_batch(eul: Array) -> Array:
+    """``C_nb`` for rows of (roll, pitch, yaw), shape (N, 3) -> (N, 3, 3)."""
+    cf, sf = np.cos(eul[:, 0]), np.sin(eul[:, 0])
+    ct, st = np.cos(eul[:, 1]), np.sin(eul[:, 1])
+    cp, sp = np.cos(eul[:, 2]), np.sin(eul[:, 2])
+    C = np.empty((eul.shape[0], 3, 3))
+    C[:, 0, 0] = ct * cp
+    C[:, 0, 1] = sf * st * cp - cf * sp
+    C[:, 0, 2] = cf * st * cp + sf * sp
+    C[:, 1, 0] = ct * sp
+    C[:, 1, 1] = sf * st * sp + cf * cp
+    C[:, 1, 2] = cf * st * sp - sf * cp
+    C[:, 2, 0] = -st
+    C[:, 2, 1] = sf * ct
+    C[:, 2, 2] = cf * ct
+    return C
+
+
+def lever_arm_specific_force(f: Array, omega: Array, omegadot: Array, r: Array) -> Array:
+    """Specific force at body point *r*: ``f + omegadot x r + omega x (omega x r)``.
+
+    All arguments in body axes; *f*, *omega*, *omegadot* may be (3,) or (N, 3).
+    *omega* must be the inertial rate omega_ib (thesis §3.6.3: the slave
+    accelerometers sense the master's motion plus the lever-arm terms).
+    """
+    r = np.asarray(r, dtype=float)
+    return f + np.cross(omegadot, r) + np.cross(omega, np.cross(omega, r))
+
+
+@dataclass
+class TruthBatch:
+    """SI truth for N consecutive simulation steps at the reference point (CG).
+
+    Attributes (N rows each)
+    ------------------------
+    t: time [s]; omega_ib_b [rad/s]; omegadot_ib_b [rad/s^2]; f_b specific
+    force [m/s^2]; euler (roll, pitch, yaw) [rad]; C_nb (N, 3, 3); v_n NED
+    velocity [m/s]; lat, lon geodetic [rad]; alt geodetic altitude [m];
+    airspeed true airspeed [m/s]; alpha, beta aerodynamic angles [rad];
+    load_factor normal load factor ``-f_z / g0`` [g].
+    """
+
+    t: Array
+    omega_ib_b: Array
+    omegadot_ib_b: Array
+    f_b: Array
+    euler: Array
+    C_nb: Array
+    v_n: Array
+    lat: Array
+    lon: Array
+    alt: Array
+    airspeed: Array
+    alpha: Array
+    beta: Array
+
+    @classmethod
+    def from_rows(cls, rows: Array) -> TruthBatch:
+        """Convert raw rows of :meth:`Aircraft.run` (copies; safe to keep)."""
+        rows = np.atleast_2d(rows)
+        eul = rows[:, _EUL].copy()
+        return cls(
+            t=rows[:, COL["sim-time-sec"]].copy(),
+            omega_ib_b=rows[:, _W].copy(),
+            omegadot_ib_b=rows[:, _WD].copy(),
+            f_b=rows[:, _F] * (LBF / SLUG) / rows[:, COL["mass-slugs"], None],
+            euler=eul,
+            C_nb=dcm_from_euler_batch(eul),
+            v_n=rows[:, _V] * FT,
+            lat=rows[:, COL["lat-geod-rad"]].copy(),
+            lon=rows[:, COL["long-gc-rad"]].copy(),
+            alt=rows[:, COL["geod-alt-ft"]] * FT,
+            airspeed=rows[:, COL["vtrue-fps"]] * FT,
+            alpha=rows[:, COL["alpha-rad"]].copy(),
+            beta=rows[:, COL["beta-rad"]].copy(),
+        )
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    @property
+    def load_factor(self) -> Array:
+        return -self.f_b[:, 2] / 9.80665
+
+    def earth_rate_b(self) -> Array:
+        """Earth rate omega_ie in body axes (N, 3)."""
+        w_n = np.stack(
+            [earth.OMEGA_IE * np.cos(self.lat), np.zeros_like(self.lat),
+             -earth.OMEGA_IE * np.sin(self.lat)], axis=1)
+        return np.einsum("nji,nj->ni", self.C_nb, w_n)
+
+    def transport_rate_n(self) -> Array:
+        """Transport rate omega_en in NED (N, 3)."""
+        s2 = np.sin(self.lat) ** 2
+        d = 1.0 - earth.E2 * s2
+        rn = earth.A / np.sqrt(d)
+        rm = earth.A * (1.0 - earth.E2) / (d * np.sqrt(d))
+        vn, ve = self.v_n[:, 0], self.v_n[:, 1]
+        return np.stack(
+            [ve / (rn + self.alt), -vn / (rm + self.alt),
+             -ve * np.tan(self.lat) / (rn + self.alt)], axis=1)
+
+    def omega_eb_b(self) -> Array:
+        """Body rate relative to the Earth, body axes (N, 3)."""
+        return self.omega_ib_b - self.earth_rate_b()
+
+    def at_point(self, r_b: Array) -> PointTruth:
+        """Truth at body-fixed point *r_b* [m] from the reference point."""
+        r_b = np.asarray(r_b, dtype=float)
+        f_r = lever_arm_specific_force(self.f_b, self.omega_ib_b, self.omegadot_ib_b, r_b)
+        v_rel_b = np.cross(self.omega_eb_b(), r_b)
+        v_r = self.v_n + np.einsum("nij,nj->ni", self.C_nb, v_rel_b)
+        dpos_n = np.einsum("nij,j->ni", self.C_nb, r_b)
+        return PointTruth(f_b=f_r, omega_ib_b=self.omega_ib_b, v_n=v_r, offset_n=dpos_n)
+
+
+@dataclass
+class PointTruth:
+    """Truth at a body-fixed point: specific force and rate (body axes), NED velocity and
+    NED position offset from the reference point."""
+
+    f_b: Array
+    omega_ib_b: Array
+    v_n: Array
+    offset_n: Array
+
+
+class IncrementIntegrator:
+    """Ideal IMU increments (delta-theta, delta-v) consistent with JSBSim's discrete flight.
+
+    JSBSim advances attitude by rectangular Euler with the rate at the start
+    of each step and inertial velocity by 2nd-order Adams-Bashforth
+    (``simulation/integrator/*`` defaults).  The body therefore turns at the
+    constant rate ``omega_k`` over step k, and the inertial acceleration is
+    the constant ``1.5 a_k - 0.5 a_{k-1}``.  The exact outputs of an ideal
+    rate-integrating gyro and velocity-integrating accelerometer over that
+    step are
+
+    * ``dtheta_k = omega_k dt``
+    * ``dv_k = (F_k - dtheta_k x F_k / 2) dt`` with
+      ``F_k = 1.5 f_k - 0.5 C_{b_k b_{k-1}} f_{k-1}`` (first order in the
+      step's rotation, which is below 1e-2 rad at 120 Hz),
+
+    and the increments of an IMU interval of *substeps* steps are their sums
+    (what the instruments integrate; coning and sculling are the strapdown's
+    job).  The integrator carries the previous step across calls.
+    """
+
+    def __init__(self, dt: float, substeps: int = 1) -> None:
+        if substeps < 1:
+            raise ValueError(f"substeps={substeps} must be >= 1")
+        self.dt = float(dt)
+        self.substeps = int(substeps)
+        self._omega_prev = np.zeros(3)
+        self._f_prev = np.zeros(3)
+        self._f_prev2 = np.zeros(3)
+        self._dth_prev = np.zeros(3)
+
+    def reset(self, omega0: Array, f0: Array) -> None:
+        """Start after a reset: *omega0*, *f0* are the truth of the first state."""
+        self._omega_prev = np.array(omega0, dtype=float)
+        self._f_prev = np.array(f0, dtype=float)
+        self._f_prev2 = np.array(f0, dtype=float)
+        self._dth_prev = self._omega_prev * self.dt
+
+    def step_increments(self, omega: Array, f: Array) -> tuple[Array, Array]:
+        """Per-step increments for the steps that end at the N states *omega*, *f* (N, 3)."""
+        n = omega.shape[0]
+        dt = self.dt
+        w = np.empty((n + 1, 3))
+        w[0] = self._omega_prev
+        w[1:] = omega
+        fa = np.empty((n + 2, 3))
+        fa[0] = self._f_prev2
+        fa[1] = self._f_prev
+        fa[2:] = f
+        dth = w[:-1] * dt  # step j uses the rate at its start
+        dth_before = np.empty_like(dth)
+        dth_before[0] = self._dth_prev
+        dth_before[1:] = dth[:-1]
+        f_start = fa[1:-1]
+        f_before = fa[:-2]
+        F = 1.5 * f_start - 0.5 * (f_before - np.cross(dth_before, f_before))
+        dv = (F - 0.5 * np.cross(dth, F)) * dt
+        self._omega_prev = w[-1].copy()
+        self._f_prev2 = fa[-2].copy()
+        self._f_prev = fa[-1].copy()
+        self._dth_prev = dth[-1].copy()
+        return dth, dv
+
+    def __call__(self, omega: Array, f: Array) -> tuple[Array, Array]:
+        """IMU-interval increments (N / substeps, 3) for N new states."""
+        dth, dv = self.step_increments(omega, f)
+        m = self.substeps
+        if dth.shape[0] % m:
+            raise ValueError(
+                f"the number of steps ({dth.shape[0]}) must be a multiple of substeps={m}")
+        if m == 1:
+            return dth, dv
+        return dth.reshape(-1, m, 3).sum(axis=1), dv.reshape(-1, m, 3).sum(axis=1)
