@@ -1,0 +1,209 @@
+"""Slave mounting: nominal orientation, true misalignment, lever arm, and slave truth.
+
+Frames: ``m`` master body (x forward, y right wing, z down, origin at the CG,
+the master reference point), ``s`` slave case.  The slave is mounted with a
+nominal orientation ``C_ms_nominal`` and an unknown true misalignment ``mu``
+(a rotation vector in slave axes):
+
+    C_ms_true = C_ms_nominal @ exp([mu x])
+
+(for ``C_ms_nominal = I`` the misalignment is the same vector in master axes).
+``mu`` is what a transfer-alignment estimator must find.  With wing flexure
+(:mod:`alignenv.sensors.flexure`) the slave is further rotated by the flexure
+angle ``theta_m`` (master axes) at each instant:
+
+    C_ms(t) = exp([theta_m(t) x]) @ C_ms_true.
+
+**Default lever arm** ``r_m = (-1.1, 2.9, 0.4)`` m (slave minus CG, master
+axes): a store on the F-16's right mid-wing pylon (weapon station 7).
+Derivation from JSBSim's ``aircraft/f16/f16.xml`` (structural frame: x aft,
+y right, z up, inches): CG at (-193, 0, -5.1); right wing-tip launcher contact
+at (-121.3, 189, 0), i.e. 4.80 m out, 1.82 m aft and 0.13 m above the CG
+(half-span of the reference wing 15 ft = 4.57 m).  A mid-wing pylon at 60 % of
+the 4.8 m tip distance is y = 2.9 m; the 40 deg swept wing puts it
+2.9 / 4.8 * 1.82 = 1.1 m aft of the CG; the store hangs about 0.4 m below the
+CG (wing near CG height, pylon plus store radius).  These are
+geometric estimates, not F-16 station data.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from alignenv.errors import require
+from alignenv.nav.rotations import dcm_from_rotvec
+
+from .increments import integrate_increments
+
+Array = NDArray[np.float64]
+
+__all__ = [
+    "DEFAULT_LEVER_ARM_M",
+    "Mounting",
+    "MountingConfig",
+    "dcm_from_rotvec_batch",
+    "lever_arm_specific_force",
+    "slave_true_increments",
+    "slave_truth_samples",
+]
+
+#: F-16 right mid-wing pylon relative to the CG, master axes [m] (see module docstring).
+DEFAULT_LEVER_ARM_M = (-1.1, 2.9, 0.4)
+
+
+@dataclass(frozen=True)
+class MountingConfig:
+    """How the slave is mounted (validated at construction).
+
+    Attributes
+    ----------
+    C_ms_nominal: (3, 3) nominal slave-to-master DCM (must be a rotation).
+    misalignment_sigma: (3,) 1-sigma of the true misalignment per slave axis
+        [rad] (default 1 deg each), drawn per episode.
+    misalignment: fixed true misalignment rotation vector [rad]; if given, no
+        draw is made (``misalignment_sigma`` is ignored).
+    lever_arm_m: (3,) slave position relative to the CG, master axes [m].
+    """
+
+    C_ms_nominal: tuple[tuple[float, ...], ...] = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0),
+                                                   (0.0, 0.0, 1.0))
+    misalignment_sigma: tuple[float, float, float] = (math.radians(1.0),) * 3
+    misalignment: tuple[float, float, float] | None = None
+    lever_arm_m: tuple[float, float, float] = DEFAULT_LEVER_ARM_M
+
+    def __post_init__(self) -> None:
+        C = np.asarray(self.C_ms_nominal, dtype=float)
+        require(C.shape == (3, 3) and np.all(np.isfinite(C)), "C_ms_nominal", self.C_ms_nominal,
+                "a finite 3x3 matrix")
+        require(np.allclose(C.T @ C, np.eye(3), atol=1e-9) and np.linalg.det(C) > 0.0,
+                "C_ms_nominal", self.C_ms_nominal, "a proper rotation (C^T C = I, det = +1)")
+        s = np.asarray(self.misalignment_sigma, dtype=float)
+        require(s.shape == (3,) and np.all(np.isfinite(s)) and np.all(s >= 0) and np.all(s < 0.5),
+                "misalignment_sigma", self.misalignment_sigma, "3 values in [0, 0.5) rad")
+        if self.misalignment is not None:
+            mu = np.asarray(self.misalignment, dtype=float)
+            require(mu.shape == (3,) and np.all(np.isfinite(mu)) and np.linalg.norm(mu) < math.pi,
+                    "misalignment", self.misalignment, "rotation vector (3,) with |mu| < pi rad")
+        r = np.asarray(self.lever_arm_m, dtype=float)
+        require(r.shape == (3,) and np.all(np.isfinite(r)) and np.linalg.norm(r) < 100.0,
+                "lever_arm_m", self.lever_arm_m, "3 finite values, |r| < 100 m")
+
+
+@dataclass
+class Mounting:
+    """An episode's slave mounting: ``Mounting(config, rng)``; :meth:`reset` redraws.
+
+    Attributes
+    ----------
+    C_ms_nominal, C_ms_true: (3, 3) nominal and true slave-to-master DCMs.
+    misalignment: (3,) the true misalignment rotation vector, slave axes [rad].
+    lever_arm_m: (3,) slave position relative to the CG, master axes [m].
+    """
+
+    config: MountingConfig
+    rng: np.random.Generator
+    C_ms_nominal: Array = field(init=False)
+    C_ms_true: Array = field(init=False)
+    misalignment: Array = field(init=False)
+    lever_arm_m: Array = field(init=False)
+
+    def __post_init__(self) -> None:
+        require(isinstance(self.config, MountingConfig), "config", self.config, "MountingConfig")
+        self.reset(self.rng)
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Draw the episode's true misalignment (3 normals, always consumed)."""
+        require(isinstance(rng, np.random.Generator), "rng", rng, "a numpy.random.Generator")
+        cfg = self.config
+        z = rng.standard_normal(3)
+        if cfg.misalignment is None:
+            mu = np.asarray(cfg.misalignment_sigma, dtype=float) * z
+        else:
+            mu = np.asarray(cfg.misalignment, dtype=float).copy()
+        self.misalignment = mu
+        self.C_ms_nominal = np.asarray(cfg.C_ms_nominal, dtype=float).copy()
+        self.C_ms_true = self.C_ms_nominal @ dcm_from_rotvec(mu)
+        self.lever_arm_m = np.asarray(cfg.lever_arm_m, dtype=float).copy()
+
+
+def lever_arm_specific_force(f_m: Array, omega_ib_m: Array, omegadot_ib_m: Array,
+                             r_m: Array) -> Array:
+    """Specific force at the point ``r_m`` of a rigid body (batched over leading axes).
+
+    ``f_r = f + omegadot x r + omega x (omega x r)`` (all master axes; thesis
+    §3.6.3 compensation of platform separation).
+    """
+    r = np.broadcast_to(np.asarray(r_m, dtype=float), np.shape(f_m))
+    w = np.asarray(omega_ib_m, dtype=float)
+    return (np.asarray(f_m, dtype=float) + np.cross(omegadot_ib_m, r)
+            + np.cross(w, np.cross(w, r)))
+
+
+def dcm_from_rotvec_batch(phi: Array) -> Array:
+    """Rodrigues' formula for a batch ``(K, 3)`` of rotation vectors -> ``(K, 3, 3)``."""
+    phi = np.asarray(phi, dtype=float)
+    th2 = np.einsum("ki,ki->k", phi, phi)
+    th = np.sqrt(th2)
+    small = th2 < 1e-12
+    safe = np.where(small, 1.0, th)
+    a = np.where(small, 1.0 - th2 / 6.0 + th2 * th2 / 120.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5 - th2 / 24.0 + th2 * th2 / 720.0,
+                 (1.0 - np.cos(safe)) / np.where(small, 1.0, th2))
+    K = np.zeros(phi.shape[:-1] + (3, 3))
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -phi[..., 2], phi[..., 1], -phi[..., 0]
+    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = phi[..., 2], -phi[..., 1], phi[..., 0]
+    return np.eye(3) + a[..., None, None] * K + b[..., None, None] * (K @ K)
+
+
+def slave_truth_samples(omega_ib_m: Array, omegadot_ib_m: Array, f_m: Array, C_ms: Array,
+                        lever_arm_m: Array, flex_angle_m: Array | None = None,
+                        flex_rate_m: Array | None = None) -> tuple[Array, Array]:
+    """True angular rate and specific force of the slave, in slave axes, per sample.
+
+    Parameters
+    ----------
+    omega_ib_m, omegadot_ib_m, f_m: ``(K, 3)`` master-body truth at the CG.
+    C_ms: (3, 3) true rigid mounting ``C_ms_true``.
+    lever_arm_m: (3,) slave position relative to the CG, master axes [m].
+    flex_angle_m, flex_rate_m: optional ``(K, 3)`` flexure angle and rate at
+        the slave, master axes (from :class:`alignenv.sensors.flexure.Flexure`).
+
+    Returns
+    -------
+    (omega_is_s, f_s):
+        ``omega_is_s = C_sm(t) (omega_ib_m + theta_dot_m)`` -- the flexure
+        rotation rate is taken as ``theta_dot`` (exact to first order in the
+        mrad-sized flexure angle); ``f_s = C_sm(t) f_r`` with ``f_r`` the
+        rigid-body specific force at the slave (:func:`lever_arm_specific_force`).
+        The translational acceleration of the pylon from wing bending is not
+        modelled: the slave sits on the flexure rotation axis.
+    """
+    w = np.asarray(omega_ib_m, dtype=float)
+    f_r = lever_arm_specific_force(f_m, w, omegadot_ib_m, lever_arm_m)
+    C = np.asarray(C_ms, dtype=float)
+    if flex_angle_m is None:
+        require(flex_rate_m is None, "flex_rate_m", "given", "None when flex_angle_m is None")
+        return w @ C, f_r @ C  # rows: C_sm @ v == v @ C_ms
+    th = np.asarray(flex_angle_m, dtype=float)
+    require(th.shape == w.shape, "flex_angle_m.shape", th.shape, f"{w.shape}")
+    Ck = dcm_from_rotvec_batch(th) @ C  # (K, 3, 3) C_ms(t)
+    w_s = w if flex_rate_m is None else w + np.asarray(flex_rate_m, dtype=float)
+    return np.einsum("kji,kj->ki", Ck, w_s), np.einsum("kji,kj->ki", Ck, f_r)
+
+
+def slave_true_increments(omega_ib_m: Array, omegadot_ib_m: Array, f_m: Array, dt_sim: float,
+                          substeps: int, mounting: Mounting,
+                          flex_angle_m: Array | None = None,
+                          flex_rate_m: Array | None = None) -> tuple[Array, Array]:
+    """Slave-frame true increments ``(N, 3)`` from ``(N*substeps+1, 3)`` master truth samples.
+
+    :func:`slave_truth_samples` followed by
+    :func:`~alignenv.sensors.increments.integrate_increments`.
+    """
+    w_s, f_s = slave_truth_samples(omega_ib_m, omegadot_ib_m, f_m, mounting.C_ms_true,
+                                   mounting.lever_arm_m, flex_angle_m, flex_rate_m)
+    return integrate_increments(w_s, f_s, dt_sim, substeps)
