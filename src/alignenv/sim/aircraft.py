@@ -217,6 +217,13 @@ CONTROL_FIELDS = (
     "fcs/rudder-cmd-norm",
     "fcs/throttle-cmd-norm",
 )
+#: Rudder command range per aircraft where the command is not a surface position.
+#: JSBSim's F-16 feeds ``fcs/rudder-cmd-norm`` into a fly-by-wire yaw loop whose
+#: yaw-rate damper has no washout (gain 100 per rad/s above 150 ft/s); a steady
+#: coordinated turn needs a command beyond 1 to cancel it.  The FCS itself clips
+#: the rudder surface to [-1, 1].
+RUDDER_COMMAND_LIMIT: dict[str, float] = {"f16": 12.0}
+
 #: Trim settings the trim routine may move besides the primary controls.
 TRIM_FIELDS = (
     "fcs/pitch-trim-cmd-norm",
@@ -262,6 +269,7 @@ class Aircraft:
         self._n_engines = int(self._fdm.get_propulsion().get_num_engines())
         self.ic = self.config.ic
         self.steps = 0
+        self._rudder_limit = RUDDER_COMMAND_LIMIT.get(self.config.name, 1.0)
 
     # ------------------------------------------------------------------ reset
     def reset(self, rng: np.random.Generator, ic: InitialConditions | None = None) -> Array:
@@ -346,12 +354,14 @@ class Aircraft:
 
     # ------------------------------------------------------------------- step
     def set_controls(self, aileron: float, elevator: float, rudder: float, throttle: float) -> None:
-        """Set normalized controls (JSBSim conventions; aileron/elevator/rudder in [-1, 1],
-        throttle in [0, 1]).  Values are clipped to those ranges."""
+        """Set normalized controls (JSBSim conventions; aileron/elevator in [-1, 1], throttle
+        in [0, 1], rudder in [-r, r] with r from :data:`RUDDER_COMMAND_LIMIT`).  Values are
+        clipped to those ranges."""
         n = self._ctrl_nodes
+        r = self._rudder_limit
         n[0].set_double_value(min(1.0, max(-1.0, aileron)))
         n[1].set_double_value(min(1.0, max(-1.0, elevator)))
-        n[2].set_double_value(min(1.0, max(-1.0, rudder)))
+        n[2].set_double_value(min(r, max(-r, rudder)))
         n[3].set_double_value(min(1.0, max(0.0, throttle)))
 
     def run(self, n_steps: int) -> Array:

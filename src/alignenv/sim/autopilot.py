@@ -1,0 +1,219 @@
+"""Maneuver-level autopilot: bank angle, normal load factor and airspeed commands.
+
+The autopilot turns a :class:`Command` into the aircraft's normalized stick,
+rudder and throttle inputs.  Loops (all on JSBSim truth, run at
+``AutopilotConfig.rate_hz``):
+
+* **roll**: ``p_cmd = k_phi (phi_c - phi)`` limited to ``max_roll_rate``;
+  ``aileron = k_p_ff p_cmd + k_p (p_cmd - p)``;
+* **pitch**: proportional-integral on the normal load factor
+  ``n = -f_z / g0`` with pitch-rate damping; in *level* mode
+  (``Command.load_factor is None``) the load-factor command is
+  ``n_c = cos(theta)/cos(phi) + sat(k_h (h_ref - h) - k_hdot hdot) / g0``, an
+  altitude hold that makes a coordinated level turn;
+* **yaw**: sideslip and yaw-rate feedback for a coordinated turn;
+* **speed**: proportional-integral on true airspeed, or a direct throttle.
+
+Gains are per aircraft (:data:`GAINS`, tuned by step responses, see
+``tests/sim/test_autopilot.py`` for the acceptance criteria).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from alignenv.errors import require
+from alignenv.sim.aircraft import COL
+from alignenv.units import FT, G0
+
+
+@dataclass(frozen=True)
+class Command:
+    """An autopilot command.
+
+    Attributes
+    ----------
+    bank:
+        Bank (roll) angle [rad].
+    load_factor:
+        Normal load factor [g]; ``None`` holds the altitude (level flight or
+        a coordinated level turn at the commanded bank).
+    airspeed:
+        True airspeed [m/s]; ``None`` holds the airspeed of the flight's start.
+    throttle:
+        Direct throttle in [0, 1]; if given it overrides *airspeed*.
+    """
+
+    bank: float = 0.0
+    load_factor: float | None = None
+    airspeed: float | None = None
+    throttle: float | None = None
+
+
+@dataclass(frozen=True)
+class AutopilotGains:
+    """Loop gains (see the module docstring for the control laws)."""
+
+    k_phi: float  # [1/s] bank error -> roll-rate command
+    k_p_ff: float  # [s/rad] roll-rate command feed-forward to aileron
+    k_p: float  # [s/rad] roll-rate error -> aileron
+    k_n: float  # [1/g] load-factor error -> elevator
+    ki_n: float  # [1/(g s)] integral of load-factor error -> elevator
+    k_q: float  # [s/rad] pitch-rate damping -> elevator
+    k_beta: float  # [1/rad] sideslip -> rudder
+    k_r: float  # [s/rad] yaw-rate error -> rudder
+    k_v: float  # [s/m] airspeed error -> throttle
+    ki_v: float  # [1/m] integral of airspeed error -> throttle
+    k_r_ff: float = 0.0  # [s/rad] steady turn rate feed-forward -> rudder
+    k_h: float = 0.05  # [1/s^2] altitude error -> vertical acceleration command
+    k_hdot: float = 0.6  # [1/s] climb rate -> vertical acceleration command
+    max_level_accel: float = 0.4 * G0  # [m/s^2] limit of the altitude hold's correction
+
+
+#: Tuned gains per aircraft.  f16: JSBSim's F-16 has a fly-by-wire roll-rate
+#: and g command system, so the outer loops are light; c172p: direct surfaces.
+GAINS: dict[str, AutopilotGains] = {
+    "f16": AutopilotGains(k_phi=2.0, k_p_ff=0.32, k_p=0.3, k_n=0.2, ki_n=0.6, k_q=0.0,
+                          k_beta=-3.0, k_r=0.0, k_v=0.05, ki_v=0.01, k_r_ff=-100.0),
+    "c172p": AutopilotGains(k_phi=2.0, k_p_ff=0.0, k_p=0.8, k_n=0.25, ki_n=0.4, k_q=0.6,
+                            k_beta=-3.0, k_r=0.0, k_v=0.05, ki_v=0.01),
+}
+
+
+@dataclass(frozen=True)
+class AutopilotConfig:
+    """Limits and rate of the autopilot.
+
+    Attributes
+    ----------
+    max_bank:
+        Bank-angle command limit [rad].
+    min_load_factor, max_load_factor:
+        Load-factor command limits [g].
+    max_roll_rate:
+        Roll-rate command limit [rad/s].
+    rate_hz:
+        Autopilot update rate [Hz]; must divide the simulation rate.
+    gains:
+        Loop gains; ``None`` takes :data:`GAINS` of the aircraft.
+    """
+
+    max_bank: float = math.radians(75.0)
+    min_load_factor: float = -1.0
+    max_load_factor: float = 6.0
+    max_roll_rate: float = math.radians(90.0)
+    rate_hz: float = 40.0
+    gains: AutopilotGains | None = None
+
+    def __post_init__(self) -> None:
+        require(0.0 < self.max_bank <= math.radians(85.0), "max_bank", self.max_bank,
+                "(0, 85 deg] in rad")
+        require(-3.0 <= self.min_load_factor < 1.0, "min_load_factor", self.min_load_factor,
+                "[-3, 1) g")
+        require(1.0 < self.max_load_factor <= 9.0, "max_load_factor", self.max_load_factor,
+                "(1, 9] g")
+        require(0.0 < self.max_roll_rate <= math.radians(360.0), "max_roll_rate",
+                self.max_roll_rate, "(0, 360 deg/s] in rad/s")
+        require(self.rate_hz > 0, "rate_hz", self.rate_hz, "> 0 Hz, dividing the sim rate")
+
+    @classmethod
+    def for_aircraft(cls, name: str, **overrides: object) -> AutopilotConfig:
+        """Default limits inside *name*'s envelope."""
+        base: dict[str, object] = {}
+        if name == "c172p":
+            base = {"max_bank": math.radians(60.0), "min_load_factor": 0.0,
+                    "max_load_factor": 3.0, "max_roll_rate": math.radians(30.0)}
+        base.update(overrides)
+        return cls(**base)  # type: ignore[arg-type]
+
+
+@dataclass
+class _LoopState:
+    int_n: float = 0.0
+    int_v: float = 0.0
+    h_ref: float = 0.0
+    v_ref: float = 0.0
+
+
+@dataclass
+class Autopilot:
+    """Computes control inputs from a :class:`Command` and the latest raw JSBSim row."""
+
+    aircraft_name: str
+    trim: dict[str, float]
+    sim_rate_hz: float
+    config: AutopilotConfig = field(default_factory=AutopilotConfig)
+
+    def __post_init__(self) -> None:
+        ratio = self.sim_rate_hz / self.config.rate_hz
+        require(abs(ratio - round(ratio)) < 1e-9 and ratio >= 1, "rate_hz", self.config.rate_hz,
+                f"a divisor of the simulation rate {self.sim_rate_hz} Hz")
+        self.substeps = int(round(ratio))
+        self.dt = 1.0 / self.config.rate_hz
+        self.gains = self.config.gains or GAINS.get(self.aircraft_name, GAINS["c172p"])
+        self._s = _LoopState()
+
+    def reset(self, row: np.ndarray, trim: dict[str, float] | None = None) -> None:
+        """Start a flight from raw row *row* (holds its altitude and airspeed by default)."""
+        if trim is not None:
+            self.trim = trim
+        self._s = _LoopState(h_ref=float(row[COL["geod-alt-ft"]]) * FT,
+                             v_ref=float(row[COL["vtrue-fps"]]) * FT)
+
+    @property
+    def reference_altitude(self) -> float:
+        return self._s.h_ref
+
+    def controls(self, cmd: Command, row: np.ndarray) -> tuple[float, float, float, float]:
+        """Aileron, elevator, rudder, throttle for command *cmd* at state *row*."""
+        g, c, s, dt = self.gains, self.config, self._s, self.dt
+        phi = row[COL["phi-rad"]]
+        theta = row[COL["theta-rad"]]
+        p, q, r = row[COL["pi-rad_sec"]], row[COL["qi-rad_sec"]], row[COL["ri-rad_sec"]]
+        vt = row[COL["vtrue-fps"]] * FT
+        beta = row[COL["beta-rad"]]
+        h = row[COL["geod-alt-ft"]] * FT
+        hdot = -row[COL["v-down-fps"]] * FT
+        n = -row[COL["fbz-total-lbs"]] / row[COL["mass-slugs"]] * (4.4482216152605
+                                                                    / 14.593902937206364) / G0
+
+        # Roll.
+        bank = min(c.max_bank, max(-c.max_bank, cmd.bank))
+        p_cmd = min(c.max_roll_rate, max(-c.max_roll_rate, g.k_phi * _wrap(bank - phi)))
+        aileron = self.trim["fcs/aileron-cmd-norm"] + g.k_p_ff * p_cmd + g.k_p * (p_cmd - p)
+
+        # Pitch.
+        if cmd.load_factor is None:
+            cphi = max(math.cos(phi), 0.2)
+            a_v = g.k_h * (s.h_ref - h) - g.k_hdot * hdot
+            a_v = min(g.max_level_accel, max(-g.max_level_accel, a_v))
+            n_c = math.cos(theta) / cphi + a_v / G0
+        else:
+            n_c = cmd.load_factor
+        n_c = min(c.max_load_factor, max(c.min_load_factor, n_c))
+        e_n = n_c - n
+        s.int_n = min(5.0, max(-5.0, s.int_n + e_n * dt))
+        elevator = self.trim["fcs/elevator-cmd-norm"] - (g.k_n * e_n + g.ki_n * s.int_n) \
+            + g.k_q * q
+
+        # Yaw: coordinated turn (zero sideslip, yaw rate of a level turn).
+        r_turn = G0 * math.sin(phi) * math.cos(theta) / max(vt, 1.0)
+        rudder = self.trim["fcs/rudder-cmd-norm"] + g.k_beta * beta + g.k_r * (r - r_turn) \
+            + g.k_r_ff * r_turn
+
+        # Speed.
+        if cmd.throttle is not None:
+            throttle = cmd.throttle
+        else:
+            v_c = s.v_ref if cmd.airspeed is None else cmd.airspeed
+            e_v = v_c - vt
+            s.int_v = min(50.0, max(-50.0, s.int_v + e_v * dt))
+            throttle = self.trim["fcs/throttle-cmd-norm"] + g.k_v * e_v + g.ki_v * s.int_v
+        return aileron, elevator, rudder, throttle
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
