@@ -1,1 +1,89 @@
-"""alignenv.sensors (no gymnasium)."""
+"""alignenv.sensors: the truth error models of the instruments (no gymnasium).
+
+* :mod:`~alignenv.sensors.increments` -- truth sub-step samples to IMU increments;
+* :mod:`~alignenv.sensors.model` / :mod:`~alignenv.sensors.presets` -- the IMU
+  error model (Lipton eq. 2.4-55, sensitive-axis cone §2.4.2.1, plus noise,
+  Gauss-Markov bias instability, quantization, saturation) and its presets;
+* :mod:`~alignenv.sensors.imu` -- :class:`Imu`, draws an episode's errors and
+  corrupts batches of increments;
+* :mod:`~alignenv.sensors.mounting` -- slave mounting, true misalignment,
+  lever arm, slave truth;
+* :mod:`~alignenv.sensors.flexure` -- quasi-static and dynamic wing flexure;
+* :mod:`~alignenv.sensors.master` -- master INS and alignment-error metrics;
+* :mod:`~alignenv.sensors.allan` -- overlapping Allan deviation.
+
+All quantities SI; randomness only from the ``numpy.random.Generator`` passed in.
+See ``docs/sensors.md``.
+"""
+
+from __future__ import annotations
+
+from .allan import allan_deviation, gauss_markov_avar, white_noise_avar
+from .flexure import Flexure, FlexureConfig, gm2_discrete
+from .imu import Imu, ImuErrors, TriadDraw, cone_axes, draw_cone_half_angles
+from .increments import integrate_increments, substeps_per_interval
+from .master import (
+    MasterIns,
+    MasterInsConfig,
+    mounting_error,
+    total_alignment_error,
+    transfer_alignment_error,
+)
+from .model import AXIS_DISTRIBUTIONS, TERMS, ImuErrorModel, TriadErrors
+from .mounting import (
+    DEFAULT_LEVER_ARM_M,
+    Mounting,
+    MountingConfig,
+    lever_arm_specific_force,
+    slave_true_increments,
+    slave_truth_samples,
+)
+from .presets import (
+    PRESETS,
+    consumer,
+    lipton1967,
+    navigation,
+    perfect,
+    preset,
+    psins_tactical,
+    tactical,
+)
+
+__all__ = [
+    "AXIS_DISTRIBUTIONS",
+    "DEFAULT_LEVER_ARM_M",
+    "PRESETS",
+    "TERMS",
+    "Flexure",
+    "FlexureConfig",
+    "Imu",
+    "ImuErrorModel",
+    "ImuErrors",
+    "MasterIns",
+    "MasterInsConfig",
+    "Mounting",
+    "MountingConfig",
+    "TriadDraw",
+    "TriadErrors",
+    "allan_deviation",
+    "cone_axes",
+    "consumer",
+    "draw_cone_half_angles",
+    "gauss_markov_avar",
+    "gm2_discrete",
+    "integrate_increments",
+    "lever_arm_specific_force",
+    "lipton1967",
+    "mounting_error",
+    "navigation",
+    "perfect",
+    "preset",
+    "psins_tactical",
+    "slave_true_increments",
+    "slave_truth_samples",
+    "substeps_per_interval",
+    "tactical",
+    "total_alignment_error",
+    "transfer_alignment_error",
+    "white_noise_avar",
+]

@@ -199,7 +199,8 @@ class Flexure:
             F = np.ascontiguousarray(pw[1:].transpose(1, 0, 2, 3).reshape(3, 2 * n, 2))
             self._cache[n] = (F, T)
         F, T = self._cache[n]
-        w = self._rng.standard_normal((3, 2 * n, 1))
+        # Time-major draws, so splitting a run into batches consumes the same normals.
+        w = self._rng.standard_normal((n, 3, 2)).transpose(1, 0, 2).reshape(3, 2 * n, 1)
         x = F @ x0[:, :, None] + T @ w  # (3, 2n, 1)
         return x.reshape(3, n, 2).transpose(1, 0, 2)
 

@@ -123,7 +123,8 @@ class MasterIns:
         """Indicated geodetic position [rad, rad, m]: truth + the constant NED offset."""
         rm, rn = radii(lat)
         dn, de, dd = self.position_error_n
-        return (lat + dn / (rm + alt), lon + de / ((rn + alt) * math.cos(lat)), alt - dd)
+        return (float(lat + dn / (rm + alt)), float(lon + de / ((rn + alt) * math.cos(lat))),
+                float(alt - dd))
 
     def measure(self, dtheta_true_m: Array, dv_true_m: Array) -> tuple[Array, Array]:
         """The master IMU's increments (N, 3) from the true CG increments in master axes."""
