@@ -208,6 +208,16 @@ class _Trim:
     alpha: float
     theta: float
     controls: dict[str, float] = field(default_factory=dict)
+    snapshot: dict[str, float] = field(default_factory=dict)
+
+
+#: Upper bound of zero-time-step passes that settle the FCS loops after a reset.
+_MAX_SETTLE_PASSES = 40
+#: Read-write property prefixes that hold the trimmed state of the FCS and engines.
+_SNAPSHOT_PREFIXES = ("fcs/", "propulsion/")
+#: Read-write properties that are commands with side effects, not state.
+_SNAPSHOT_SKIP = ("propulsion/refuel", "propulsion/fuel_dump", "propulsion/starter_cmd",
+                  "propulsion/cutoff_cmd", "propulsion/active_engine")
 
 
 #: Control inputs the wrapper sets (normalized, JSBSim convention).
@@ -270,29 +280,44 @@ class Aircraft:
         self.ic = self.config.ic
         self.steps = 0
         self._rudder_limit = RUDDER_COMMAND_LIMIT.get(self.config.name, 1.0)
+        self._loaded_ic: InitialConditions | None = None
+        self._settle_a = np.zeros(N_RAW)
+        self._settle_b = np.zeros(N_RAW)
+        catalog = self._fdm.query_property_catalog("")
+        self._snapshot_names = [
+            line.split(" (")[0] for line in catalog.splitlines()
+            if line.endswith("(RW)") and line.startswith(_SNAPSHOT_PREFIXES)
+            and not line.startswith(_SNAPSHOT_SKIP)
+        ]
 
     # ------------------------------------------------------------------ reset
     def reset(self, rng: np.random.Generator, ic: InitialConditions | None = None) -> Array:
         """Start a new flight at *ic* (default: the configured one), trimmed straight and level.
 
-        JSBSim's random seed is drawn from *rng*.  Returns the first raw row.
+        The first flight at an initial condition trims (a few ms); later ones
+        reuse the cached trim through JSBSim's reset-to-initial-conditions
+        (about 0.2 ms).  JSBSim's random seed is drawn from *rng*.  Returns the
+        first raw row.  Same initial condition and seed give bit-identical
+        flights whatever was flown before.
         """
         ic = ic or self.config.ic
-        self.ic = ic
         fdm = self._fdm
         fdm["simulation/randomseed"] = float(rng.integers(0, 2**31 - 1))
         key = ic.trim_key()
         trim = self._trims.get(key)
-        self._set_ic(ic, trim)
         if trim is None:
             trim = self._trim(ic)
             self._trims[key] = trim
-        else:
-            self._restore(trim)
+            self._loaded_ic = None
+        if self._loaded_ic != ic:
+            self._set_ic(ic, trim)
+            self._loaded_ic = ic
+        self._restore(trim)
+        self.ic = ic
         self._mass = self._mass_node.get_double_value() * SLUG
         self.steps = 0
         self._read(self._last)
-        self._check(self._last[None, :])
+        self.check(self._last[None, :])
         return self._last
 
     def _set_ic(self, ic: InitialConditions, trim: _Trim | None) -> None:
@@ -311,24 +336,14 @@ class Aircraft:
         if trim is not None:
             fdm["ic/alpha-rad"] = trim.alpha
             fdm["ic/theta-rad"] = trim.theta
-
-    def _start_engines(self) -> None:
-        self._fdm.get_propulsion().init_running(-1)
-
-    def _restore(self, trim: _Trim) -> None:
-        """Reset JSBSim to the initial condition and put back the cached trim."""
-        fdm = self._fdm
-        fdm.reset_to_initial_conditions(0)
-        for name, value in trim.controls.items():
-            fdm[name] = value
-        self._start_engines()
-        fdm.get_propulsion().get_steady_state()
+            fdm["ic/vt-fps"] = ic.airspeed / FT
 
     def _trim(self, ic: InitialConditions) -> _Trim:
         fdm = self._fdm
+        self._set_ic(ic, None)
         if not fdm.run_ic():  # pragma: no cover
             raise SimulationDiverged("initial_conditions", "JSBSim rejected the initial condition")
-        self._start_engines()
+        fdm.get_propulsion().init_running(-1)
         try:
             fdm["simulation/do_simple_trim"] = 1  # full longitudinal + lateral trim
         except Exception as exc:  # jsbsim.TrimFailureError
@@ -337,17 +352,39 @@ class Aircraft:
                 f"{self.config.name} cannot be trimmed at altitude={ic.altitude} m, "
                 f"airspeed={ic.airspeed} m/s: {exc}",
             ) from exc
-        trim = _Trim(
+        return _Trim(
             alpha=fdm["aero/alpha-rad"],
             theta=fdm["attitude/theta-rad"],
             controls={name: fdm[name] for name in CONTROL_FIELDS + TRIM_FIELDS},
+            snapshot={name: fdm[name] for name in self._snapshot_names},
         )
-        # Re-enter through the cached path so the first flight starts exactly
-        # like every later one (bit-identical resets).
-        self._set_ic(ic, trim)
-        self._restore(trim)
-        return trim
 
+    def _restore(self, trim: _Trim) -> None:
+        """Reset JSBSim to the initial condition and put back the cached trim.
+
+        The flight-control and propulsion properties of the trimmed state are
+        written back (control positions, actuator outputs, engine spools,
+        fuel), then JSBSim's models are run at zero time step until the
+        algebraic loops between the flight-control system and the pilot-station
+        accelerations settle bit for bit, so nothing of the previous flight
+        leaks into the next one.
+        """
+        fdm = self._fdm
+        fdm.reset_to_initial_conditions(0)
+        for name, value in trim.snapshot.items():
+            fdm[name] = value
+        propulsion = fdm.get_propulsion()
+        propulsion.init_running(-1)
+        propulsion.get_steady_state()
+        prev = self._settle_a
+        cur = self._settle_b
+        self._read(prev)
+        for _ in range(_MAX_SETTLE_PASSES):
+            fdm.run_ic()
+            self._read(cur)
+            if np.array_equal(cur, prev):
+                break
+            prev, cur = cur, prev
     def trim_controls(self) -> dict[str, float]:
         """Trimmed control positions of the current initial condition."""
         return dict(self._trims[self.ic.trim_key()].controls)
@@ -383,14 +420,15 @@ class Aircraft:
         out = buf[:n_steps]
         self.steps += n_steps
         self._last[:] = out[-1]
-        self._check(out)
+        self.check(out)
         return out
 
     def _read(self, row: Array) -> None:
         for j, g in enumerate(self._get):
             row[j] = g()
 
-    def _check(self, rows: Array) -> None:
+    def check(self, rows: Array) -> None:
+        """Raise :class:`SimulationDiverged` if a raw row is non-finite or outside the envelope."""
         env = self.config.envelope
         assert env is not None
         if not np.isfinite(rows).all():

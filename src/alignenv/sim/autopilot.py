@@ -4,7 +4,7 @@ The autopilot turns a :class:`Command` into the aircraft's normalized stick,
 rudder and throttle inputs.  Loops (all on JSBSim truth, run at
 ``AutopilotConfig.rate_hz``):
 
-* **roll**: ``p_cmd = k_phi (phi_c - phi)`` limited to ``max_roll_rate``;
+* **roll**: ``p_cmd = k_phi (phi_c - phi) + phi_c_dot`` limited to ``max_roll_rate``;
   ``aileron = k_p_ff p_cmd + k_p (p_cmd - p)``;
 * **pitch**: proportional-integral on the normal load factor
   ``n = -f_z / g0`` with pitch-rate damping; in *level* mode
@@ -45,12 +45,15 @@ class Command:
         True airspeed [m/s]; ``None`` holds the airspeed of the flight's start.
     throttle:
         Direct throttle in [0, 1]; if given it overrides *airspeed*.
+    bank_rate:
+        Feed-forward of the bank command's rate [rad/s] (for periodic maneuvers).
     """
 
     bank: float = 0.0
     load_factor: float | None = None
     airspeed: float | None = None
     throttle: float | None = None
+    bank_rate: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -182,7 +185,8 @@ class Autopilot:
 
         # Roll.
         bank = min(c.max_bank, max(-c.max_bank, cmd.bank))
-        p_cmd = min(c.max_roll_rate, max(-c.max_roll_rate, g.k_phi * _wrap(bank - phi)))
+        p_cmd = g.k_phi * _wrap(bank - phi) + cmd.bank_rate
+        p_cmd = min(c.max_roll_rate, max(-c.max_roll_rate, p_cmd))
         aileron = self.trim["fcs/aileron-cmd-norm"] + g.k_p_ff * p_cmd + g.k_p * (p_cmd - p)
 
         # Pitch.

@@ -28,7 +28,7 @@ class StraightAndLevel:
 
 @dataclass(frozen=True)
 class CoordinatedTurn:
-    """A coordinated level turn at constant *bank* [rad] (positive: right), entered at *start* [s]."""
+    """A coordinated level turn at constant *bank* [rad] (positive right), entered at *start* s."""
 
     bank: float = math.radians(60.0)
     start: float = 0.0
@@ -69,7 +69,9 @@ class WingRock:
         require(0 < self.frequency <= 2.0, "frequency", self.frequency, "(0, 2] Hz")
 
     def __call__(self, t: float) -> Command:
-        return Command(bank=self.amplitude * math.sin(2.0 * math.pi * self.frequency * t))
+        w = 2.0 * math.pi * self.frequency
+        return Command(bank=self.amplitude * math.sin(w * t),
+                       bank_rate=self.amplitude * w * math.cos(w * t))
 
 
 @dataclass(frozen=True)
