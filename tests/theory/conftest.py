@@ -31,7 +31,9 @@ def assert_agrees(x: np.ndarray, expected: float, what: str = "") -> float:
     """
     m, se = sample_stats(x)
     z = (m - expected) / se
-    assert abs(z) <= K_SE, f"{what}: MC mean {m:.6g} +- {se:.2g} vs formula {expected:.6g} (z={z:.1f})"
+    assert abs(z) <= K_SE, (
+        f"{what}: MC mean {m:.6g} +- {se:.2g} vs formula {expected:.6g} (z={z:.1f})"
+    )
     return z
 
 

@@ -155,7 +155,7 @@ def test_random_half_angle_enters_through_its_mean_square(rng):
 
 
 def test_eq_2_4_84_printed_form_versus_exact_geometry(rng):
-    """The printed 2.4-84 averages to 2 alpha_sa^2 (2.4-85); the exact 2.4-82 geometry to alpha_sa^2."""
+    """Printed 2.4-84 averages to 2 alpha_sa^2 (2.4-85); the exact 2.4-82 geometry to alpha_sa^2."""
     e1, e2 = rng.uniform(0, 2 * np.pi, (2, N))
     exact = null_pair_sa_angle(A, A, e1, e2) ** 2
     printed = null_pair_sa_sq_thesis(A, A, e1, e2)

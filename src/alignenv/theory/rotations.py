@@ -118,7 +118,7 @@ def whole_angle_from_axis_angles(phi: Any) -> Any:
 def whole_angle_from_axis_angles_small(phi: Any) -> Any:
     """Small-angle whole angle, eq. 2.4-10: ``Phi = sqrt(phi_1^2 + phi_2^2 + phi_3^2) / sqrt 2``.
 
-    Agrees with the exact eq. 2.4-32 to 1 % for Phi up to about 0.49 rad (28 deg);
+    Agrees with the exact eq. 2.4-32 to 1 % for Phi up to 0.83 rad (47 deg), any axis;
     see ``tests/theory/test_rotations.py``.  *phi* (..., 3) rad, >= 0.
     """
     p = ck.nonneg(phi, "phi")
