@@ -121,7 +121,7 @@ def test_null_pair_exact_against_geometry(rng):
 
 
 def test_null_pair_eq_2_4_77_one_percent_range():
-    """Documented: at theta = 90 deg, 2.4-77 within 1 % of the exact result for tilts <= 0.34 rad."""
+    """Documented: at theta = 90 deg, 2.4-77 is within 1 % of exact for tilts <= 0.34 rad."""
     t = np.linspace(0.01, 2 * np.pi, 400)
     for x, ok in ((0.32, True), (0.36, False)):
         a, b = x * np.cos(t), x * np.sin(t)

@@ -83,7 +83,8 @@ def seeker_angle(alpha_t: Any, alpha_sa: Any, eta1: Any, eta2: Any) -> Any:
     ``eta = pi - (eta_1 - eta_2)``, eta_1 and eta_2 the azimuths of the cones of
     half-angle alpha_T and alpha_SA.  Evaluated in the equivalent haversine form
     ``sin^2(alpha/2) = sin^2((aT - aSA)/2) + sin aT sin aSA cos^2(eta'/2)`` with
-    ``eta' = eta_1 - eta_2`` (so ``1 - cos eta = 2 cos^2(eta'/2)``) for precision.  Angles in rad, alpha_T, alpha_SA in [0, pi].
+    ``eta' = eta_1 - eta_2`` (so ``1 - cos eta = 2 cos^2(eta'/2)``) for precision.
+    Angles in rad, alpha_T, alpha_SA in [0, pi].
     """
     aT = ck.interval(alpha_t, "alpha_t", 0.0, np.pi)
     aS = ck.interval(alpha_sa, "alpha_sa", 0.0, np.pi)
