@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from alignenv.errors import require
+from alignenv.errors import ConfigError, require
 from alignenv.nav.earth import radii
 from alignenv.nav.rotations import dcm_from_rotvec, whole_angle
 
@@ -88,7 +88,8 @@ class MasterIns:
         self.config = MasterInsConfig() if config is None else config
         require(isinstance(self.config, MasterInsConfig), "config", self.config,
                 "MasterInsConfig")
-        require(isinstance(rng, np.random.Generator), "rng", rng, "a numpy.random.Generator")
+        if not isinstance(rng, np.random.Generator):
+            raise ConfigError(f"rng={rng!r} is invalid; allowed: a numpy.random.Generator")
         self.imu = Imu(self.config.imu, rng, self.config.imu_rate_hz)
         self.reset(rng, _imu=False)
 

@@ -42,7 +42,7 @@ from __future__ import annotations
 import math
 import numbers
 from dataclasses import dataclass, field, fields, replace
-from typing import Literal
+from typing import Any, Literal
 
 from alignenv.errors import ConfigError, require
 
@@ -142,7 +142,7 @@ class TriadErrors:
 
     def without(self, *terms: str) -> TriadErrors:
         """Copy with the named terms (see :data:`TERMS`) switched off."""
-        changes: dict[str, float] = {}
+        changes: dict[str, Any] = {}
         for t in terms:
             require(t in _OFF, "term", t, f"one of {TERMS}")
             name, off = _OFF[t]

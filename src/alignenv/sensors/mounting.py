@@ -77,19 +77,21 @@ class MountingConfig:
 
     def __post_init__(self) -> None:
         C = np.asarray(self.C_ms_nominal, dtype=float)
-        require(C.shape == (3, 3) and np.all(np.isfinite(C)), "C_ms_nominal", self.C_ms_nominal,
-                "a finite 3x3 matrix")
-        require(np.allclose(C.T @ C, np.eye(3), atol=1e-9) and np.linalg.det(C) > 0.0,
+        require(C.shape == (3, 3) and bool(np.all(np.isfinite(C))), "C_ms_nominal",
+                self.C_ms_nominal, "a finite 3x3 matrix")
+        require(bool(np.allclose(C.T @ C, np.eye(3), atol=1e-9) and np.linalg.det(C) > 0.0),
                 "C_ms_nominal", self.C_ms_nominal, "a proper rotation (C^T C = I, det = +1)")
         s = np.asarray(self.misalignment_sigma, dtype=float)
-        require(s.shape == (3,) and np.all(np.isfinite(s)) and np.all(s >= 0) and np.all(s < 0.5),
+        require(bool(s.shape == (3,) and np.all(np.isfinite(s)) and np.all(s >= 0)
+                     and np.all(s < 0.5)),
                 "misalignment_sigma", self.misalignment_sigma, "3 values in [0, 0.5) rad")
         if self.misalignment is not None:
             mu = np.asarray(self.misalignment, dtype=float)
-            require(mu.shape == (3,) and np.all(np.isfinite(mu)) and np.linalg.norm(mu) < math.pi,
+            require(bool(mu.shape == (3,) and np.all(np.isfinite(mu))
+                         and np.linalg.norm(mu) < math.pi),
                     "misalignment", self.misalignment, "rotation vector (3,) with |mu| < pi rad")
         r = np.asarray(self.lever_arm_m, dtype=float)
-        require(r.shape == (3,) and np.all(np.isfinite(r)) and np.linalg.norm(r) < 100.0,
+        require(bool(r.shape == (3,) and np.all(np.isfinite(r)) and np.linalg.norm(r) < 100.0),
                 "lever_arm_m", self.lever_arm_m, "3 finite values, |r| < 100 m")
 
 
