@@ -57,7 +57,7 @@ def test_speed_change_is_tracked(f16_flight):
     fl = f16_flight
     fl.reset(np.random.default_rng(0))
     v0 = fl.aircraft.config.ic.airspeed
-    tb = fl.fly(SpeedChange.for_flight(v0, delta=20.0, start=1.0), 40.0)
+    tb = fl.fly(SpeedChange(delta=20.0, start=1.0), 40.0)
     assert abs(tb.airspeed[-1] - (v0 + 20.0)) < 3.0
 
 

@@ -17,7 +17,7 @@ from alignenv.sim.maneuvers import (
 
 def test_schedules_are_deterministic_functions_of_time():
     for s in (StraightAndLevel(), CoordinatedTurn(), STurn(), WingRock(), PullUpPushOver(),
-              SpeedChange.for_flight(200.0), wing_rock_then_turn()):
+              SpeedChange(), wing_rock_then_turn()):
         assert [s(t) for t in (0.0, 1.3, 7.7, 33.0)] == [s(t) for t in (0.0, 1.3, 7.7, 33.0)]
 
 
@@ -47,8 +47,8 @@ def test_sequence_hands_over_with_local_time():
 
 
 def test_speed_change():
-    s = SpeedChange.for_flight(200.0, delta=20.0, start=1.0, hold=5.0)
-    assert s(0.0).airspeed == 200.0 and s(2.0).airspeed == 220.0 and s(7.0).airspeed == 200.0
+    s = SpeedChange(delta=20.0, start=1.0, hold=5.0)
+    assert [s(t).airspeed_offset for t in (0.0, 2.0, 7.0)] == [0.0, 20.0, 0.0]
 
 
 @pytest.mark.parametrize("make", [lambda: WingRock(frequency=0.0), lambda: STurn(period=-1),

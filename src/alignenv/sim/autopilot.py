@@ -47,6 +47,8 @@ class Command:
         Direct throttle in [0, 1]; if given it overrides *airspeed*.
     bank_rate:
         Feed-forward of the bank command's rate [rad/s] (for periodic maneuvers).
+    airspeed_offset:
+        Added to the airspeed command [m/s] (a speed change relative to the held airspeed).
     """
 
     bank: float = 0.0
@@ -54,6 +56,7 @@ class Command:
     airspeed: float | None = None
     throttle: float | None = None
     bank_rate: float = 0.0
+    airspeed_offset: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -212,7 +215,7 @@ class Autopilot:
         if cmd.throttle is not None:
             throttle = cmd.throttle
         else:
-            v_c = s.v_ref if cmd.airspeed is None else cmd.airspeed
+            v_c = (s.v_ref if cmd.airspeed is None else cmd.airspeed) + cmd.airspeed_offset
             e_v = v_c - vt
             s.int_v = min(50.0, max(-50.0, s.int_v + e_v * dt))
             throttle = self.trim["fcs/throttle-cmd-norm"] + g.k_v * e_v + g.ki_v * s.int_v

@@ -107,24 +107,22 @@ class PullUpPushOver:
 
 @dataclass(frozen=True)
 class SpeedChange:
-    """Step the airspeed command by *delta* [m/s] at *start* [s] (and back after *hold* s if given)."""
+    """Step the airspeed by *delta* [m/s] at *start* [s]; back after *hold* [s] if given.
+
+    The step is relative to the airspeed the autopilot holds (the flight's start).
+    """
 
     delta: float = 30.0
     start: float = 1.0
     hold: float | None = None
-    base_airspeed: float | None = None
+
+    def __post_init__(self) -> None:
+        require(abs(self.delta) <= 150.0, "delta", self.delta, "[-150, 150] m/s")
+        require(self.hold is None or self.hold > 0, "hold", self.hold, "None or > 0 s")
 
     def __call__(self, t: float) -> Command:
-        if self.base_airspeed is None:
-            # Relative change needs the start airspeed: the autopilot holds it when None.
-            raise RuntimeError("SpeedChange needs base_airspeed; use SpeedChange.for_flight")
         on = t >= self.start and (self.hold is None or t < self.start + self.hold)
-        return Command(airspeed=self.base_airspeed + (self.delta if on else 0.0))
-
-    @classmethod
-    def for_flight(cls, airspeed: float, **kw: float) -> SpeedChange:
-        """A speed change relative to the flight's initial *airspeed* [m/s]."""
-        return cls(base_airspeed=airspeed, **kw)  # type: ignore[arg-type]
+        return Command(airspeed_offset=self.delta if on else 0.0)
 
 
 @dataclass(frozen=True)
