@@ -15,8 +15,8 @@ from alignenv.sim.maneuvers import (
     PullUpPushOver,
     Schedule,
     SpeedChange,
-    STurn,
     StraightAndLevel,
+    STurn,
     WingRock,
     wing_rock_then_turn,
 )
