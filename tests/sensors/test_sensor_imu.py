@@ -205,6 +205,35 @@ def test_quantization_carries_the_residual() -> None:
     assert np.max(np.abs(total_naive - total_in)) > 2 * q
 
 
+def test_empty_batch_is_a_no_op() -> None:
+    imu = Imu(tactical(), np.random.default_rng(0))
+    ref = Imu(tactical(), np.random.default_rng(0))
+    g, a = imu.measure(np.zeros((0, 3)), np.zeros((0, 3)))
+    assert g.shape == (0, 3) and a.shape == (0, 3)
+    x = np.ones((3, 3)) * 1e-3
+    assert np.array_equal(imu.measure(x, x)[0], ref.measure(x, x)[0])
+
+
+@pytest.mark.parametrize("name", ["navigation", "tactical", "psins_tactical", "consumer"])
+def test_preset_noise_density_on_the_allan_curve(name: str) -> None:
+    """ADEV at tau = 1 s equals ARW / VRW for every preset (white noise dominates there).
+
+    600 s at 120 Hz: the overlapping AVAR at m = 120 has relative standard error about
+    sqrt(2 * 1 / 600) = 5.8 % per axis, 3.3 % over 3 axes -> 1.7 % on the deviation;
+    the bias-instability contribution at 1 s is below 0.5 % of the variance for all
+    presets (K tau / 3 with K^2 = 2 sigma^2 / T).  10 % is > 5 standard errors.
+    """
+    from alignenv.sensors import allan_deviation
+
+    m = preset(name).only("noise", "bias", "bias_instability")
+    imu = Imu(m, np.random.default_rng(17))
+    n = 120 * 600
+    g, a = imu.measure(np.zeros((n, 3)), np.zeros((n, 3)))
+    for y, cfg in ((g, m.gyro), (a, m.accel)):
+        _, ad = allan_deviation(y, 1 / 120, m=np.array([120]))
+        assert float(np.sqrt(np.mean(ad[0] ** 2))) == pytest.approx(cfg.noise_density, rel=0.10)
+
+
 def test_saturation_clips_to_range() -> None:
     sat = math.radians(100.0)
     imu = Imu(ImuErrorModel(gyro=TriadErrors("gyro", saturation=sat)), np.random.default_rng(0))

@@ -142,6 +142,8 @@ class _TriadChannel:
         cfg = self.cfg
         y = x @ self.proj + self.const
         n = x.shape[0]
+        if n == 0:
+            return y
         if cfg.bias_instability_sigma > 0.0:
             w = self.gm_rng.standard_normal((n, 3))
             # b_k = phi b_{k-1} + g w_k (exact discretization of the first-order GM).
