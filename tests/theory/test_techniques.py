@@ -172,7 +172,7 @@ def test_fma_sequence_reaches_bias_floor():
     seq = tq.fma_sequence(10 * DEG, legs, bias=30.0, scale_error=0.1)
     # the transient left after n legs is 0.1^n * 10 deg = 1.7e-13 rad
     assert seq[-1] == pytest.approx(fma_bias_floor(30.0, 100e3) / (1 - 0.1), rel=1e-6)
-    assert seq[1] > 10 * seq[-1]
+    assert seq[0] > 10 * seq[-1]  # first estimate: 0.1 * 10 deg = 17 mrad
 
 
 def test_runway_statement():
