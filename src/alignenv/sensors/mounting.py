@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from alignenv.errors import require
+from alignenv.nav.kinematics import lever_arm_specific_force
 from alignenv.nav.rotations import dcm_from_rotvec
 
 from .increments import integrate_increments
@@ -130,19 +131,6 @@ class Mounting:
         self.C_ms_nominal = np.asarray(cfg.C_ms_nominal, dtype=float).copy()
         self.C_ms_true = self.C_ms_nominal @ dcm_from_rotvec(mu)
         self.lever_arm_m = np.asarray(cfg.lever_arm_m, dtype=float).copy()
-
-
-def lever_arm_specific_force(f_m: Array, omega_ib_m: Array, omegadot_ib_m: Array,
-                             r_m: Array) -> Array:
-    """Specific force at the point ``r_m`` of a rigid body (batched over leading axes).
-
-    ``f_r = f + omegadot x r + omega x (omega x r)`` (all master axes; thesis
-    §3.6.3 compensation of platform separation).
-    """
-    r = np.broadcast_to(np.asarray(r_m, dtype=float), np.shape(f_m))
-    w = np.asarray(omega_ib_m, dtype=float)
-    return (np.asarray(f_m, dtype=float) + np.cross(omegadot_ib_m, r)
-            + np.cross(w, np.cross(w, r)))
 
 
 def dcm_from_rotvec_batch(phi: Array) -> Array:

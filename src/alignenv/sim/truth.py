@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from alignenv.nav import earth
+from alignenv.nav.kinematics import IncrementIntegrator, lever_arm_specific_force
 from alignenv.sim.aircraft import COL
 from alignenv.units import FT, LBF, SLUG
 
@@ -52,17 +53,6 @@ def dcm_from_euler_batch(eul: Array) -> Array:
     C[:, 2, 1] = sf * ct
     C[:, 2, 2] = cf * ct
     return C
-
-
-def lever_arm_specific_force(f: Array, omega: Array, omegadot: Array, r: Array) -> Array:
-    """Specific force at body point *r*: ``f + omegadot x r + omega x (omega x r)``.
-
-    All arguments in body axes; *f*, *omega*, *omegadot* may be (3,) or (N, 3).
-    *omega* must be the inertial rate omega_ib (thesis §3.6.3: the slave
-    accelerometers sense the master's motion plus the lever-arm terms).
-    """
-    r = np.asarray(r, dtype=float)
-    return f + np.cross(omegadot, r) + np.cross(omega, np.cross(omega, r))
 
 
 @dataclass
@@ -163,76 +153,5 @@ class PointTruth:
     offset_n: Array
 
 
-class IncrementIntegrator:
-    """Ideal IMU increments (delta-theta, delta-v) consistent with JSBSim's discrete flight.
-
-    JSBSim advances attitude by rectangular Euler with the rate at the start
-    of each step and inertial velocity by 2nd-order Adams-Bashforth
-    (``simulation/integrator/*`` defaults).  The body therefore turns at the
-    constant rate ``omega_k`` over step k, and the inertial acceleration is
-    the constant ``1.5 a_k - 0.5 a_{k-1}``.  The exact outputs of an ideal
-    rate-integrating gyro and velocity-integrating accelerometer over that
-    step are
-
-    * ``dtheta_k = omega_k dt``
-    * ``dv_k = (F_k - dtheta_k x F_k / 2) dt`` with
-      ``F_k = 1.5 f_k - 0.5 C_{b_k b_{k-1}} f_{k-1}`` (first order in the
-      step's rotation, which is below 1e-2 rad at 120 Hz),
-
-    and the increments of an IMU interval of *substeps* steps are their sums
-    (what the instruments integrate; coning and sculling are the strapdown's
-    job).  The integrator carries the previous step across calls.
-    """
-
-    def __init__(self, dt: float, substeps: int = 1) -> None:
-        if substeps < 1:
-            raise ValueError(f"substeps={substeps} must be >= 1")
-        self.dt = float(dt)
-        self.substeps = int(substeps)
-        self._omega_prev = np.zeros(3)
-        self._f_prev = np.zeros(3)
-        self._f_prev2 = np.zeros(3)
-        self._dth_prev = np.zeros(3)
-
-    def reset(self, omega0: Array, f0: Array) -> None:
-        """Start after a reset: *omega0*, *f0* are the truth of the first state."""
-        self._omega_prev = np.array(omega0, dtype=float)
-        self._f_prev = np.array(f0, dtype=float)
-        self._f_prev2 = np.array(f0, dtype=float)
-        self._dth_prev = self._omega_prev * self.dt
-
-    def step_increments(self, omega: Array, f: Array) -> tuple[Array, Array]:
-        """Per-step increments for the steps that end at the N states *omega*, *f* (N, 3)."""
-        n = omega.shape[0]
-        dt = self.dt
-        w = np.empty((n + 1, 3))
-        w[0] = self._omega_prev
-        w[1:] = omega
-        fa = np.empty((n + 2, 3))
-        fa[0] = self._f_prev2
-        fa[1] = self._f_prev
-        fa[2:] = f
-        dth = w[:-1] * dt  # step j uses the rate at its start
-        dth_before = np.empty_like(dth)
-        dth_before[0] = self._dth_prev
-        dth_before[1:] = dth[:-1]
-        f_start = fa[1:-1]
-        f_before = fa[:-2]
-        F = 1.5 * f_start - 0.5 * (f_before - np.cross(dth_before, f_before))
-        dv = (F - 0.5 * np.cross(dth, F)) * dt
-        self._omega_prev = w[-1].copy()
-        self._f_prev2 = fa[-2].copy()
-        self._f_prev = fa[-1].copy()
-        self._dth_prev = dth[-1].copy()
-        return dth, dv
-
-    def __call__(self, omega: Array, f: Array) -> tuple[Array, Array]:
-        """IMU-interval increments (N / substeps, 3) for N new states."""
-        dth, dv = self.step_increments(omega, f)
-        m = self.substeps
-        if dth.shape[0] % m:
-            raise ValueError(
-                f"the number of steps ({dth.shape[0]}) must be a multiple of substeps={m}")
-        if m == 1:
-            return dth, dv
-        return dth.reshape(-1, m, 3).sum(axis=1), dv.reshape(-1, m, 3).sum(axis=1)
+__all__ = ["IncrementIntegrator", "PointTruth", "TruthBatch", "dcm_from_euler_batch",
+           "lever_arm_specific_force"]
