@@ -161,8 +161,8 @@ def _print_budgets(a: argparse.Namespace) -> None:
           for m in ("thesis", "cones")]
     v3 = [vertical_alpha_ms(3, alpha_sa_ms=sa, sigma_bias=b, sigma_scale=s, psi=psi3,
                             sensitive_axis_model=m) for m in ("thesis", "cones")]
-    _line("alpha, 2 nulling accelerometers (3.2-5)", *v2)
-    _line("alpha, 3 accelerometers (3.2-6)", *v3)
+    _line("alpha, 2 nulling accelerometers (3.2-5)", v2[0], v2[1])
+    _line("alpha, 3 accelerometers (3.2-6)", v3[0], v3[1])
     cor = coriolis_deflection_per_speed(lat) * a.speed
     _line("beta, uncompensated Coriolis at this speed (3.2-4)", cor ** 2, unit="arcmin")
     print(" Gyrocompassing (Sec. 3.3)")
@@ -172,8 +172,8 @@ def _print_budgets(a: argparse.Namespace) -> None:
                                    sensitive_axis_model=m) for m in ("thesis", "cones")]
     beta0 = gyrocompass_beta(vn, a.speed) ** 2
     beta = gyrocompass_beta_ms(a.v_bias, a.v_scale, vn)
-    _line("alpha, 2 nulling gyros (3.3-6)", *g2, unit="mrad")
-    _line("alpha, gyros east/north/vertical (3.3-8)", *g3, unit="mrad")
+    _line("alpha, 2 nulling gyros (3.3-6)", g2[0], g2[1], unit="mrad")
+    _line("alpha, gyros east/north/vertical (3.3-8)", g3[0], g3[1], unit="mrad")
     _line("beta, uncompensated northerly speed (3.3-3)", beta0, unit="mrad")
     _line("beta, velocity-compensated (3.3-5)", beta, unit="mrad")
     _line("gamma, 2 gyros, compensated (2.4-99)", total_error_ms(g2[0], beta),
@@ -199,7 +199,7 @@ def _print_budgets(a: argparse.Namespace) -> None:
                              alpha_sa_ms=f * f * sa, sensitive_axis_model=m, **kw)
           for m in ("thesis", "cones")]
     vm = [vector_match_ms(ma[i], sl[i]) for i in (0, 1)]
-    _line("Phi of one match (3.6-7)", *vm, unit="mrad")
+    _line("Phi of one match (3.6-7)", vm[0], vm[1], unit="mrad")
     print(f"  {'quality factor q (3.6-9)':<52} {quality_factor(ma[0], sl[0]):10.3f}")
     th = a.theta * DEG
     print(f" Composite of two such measurements at theta = {a.theta} deg (Sec. 2.4.3)")

@@ -12,6 +12,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
@@ -35,7 +36,7 @@ __all__ = [
 ]
 
 
-def _new(figsize: tuple[float, float] = (6.4, 4.6)) -> tuple[Figure, object]:
+def _new(figsize: tuple[float, float] = (6.4, 4.6)) -> tuple[Figure, Axes]:
     fig = Figure(figsize=figsize, layout="constrained")
     FigureCanvasAgg(fig)
     return fig, fig.add_subplot()
