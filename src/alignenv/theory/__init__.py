@@ -19,6 +19,7 @@ Modules
 * :mod:`~alignenv.theory.matching` -- vector matching, gimbal-angle matching,
   optical comparison (§3.6-3.8)
 * :mod:`~alignenv.theory.multi_system` -- multiple systems, §4.2 and Appendix D
+* :mod:`~alignenv.theory.calibration` -- Appendix A, two-position calibration
 * :mod:`~alignenv.theory.figures` -- Figures 2-8, 2-17, 2-20, 2-23, 2-26, 3-3, 4-4
 * :mod:`~alignenv.theory.cli` -- the ``alignenv theory`` command
 

@@ -69,7 +69,7 @@ def figure_2_17() -> Figure:
     fig.colorbar(cs, ax=ax, label="1 - sum cos^4 psi_i")
     ax.plot(45, np.arcsin(1 / np.sqrt(3)) / DEG, "r*", ms=10, label="triad centre (max 2/3)")
     ax.set(xlabel="azimuth of V in the triad [deg]", ylabel="elevation of V [deg]",
-           title="Fig. 2-17  scale-factor weight of the triad direction error (eq. 2.4-66)")
+           title="Fig. 2-17  triad scale-factor weight (eq. 2.4-66)")
     ax.legend(loc="upper right", fontsize=8)
     return fig
 
