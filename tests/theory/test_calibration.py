@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import assert_agrees
+from theory_mc import assert_agrees
 
 from alignenv.theory import calibration as cal
 from alignenv.theory.constants import ARCSEC, MRAD

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import angle_between, assert_agrees, assert_excluded, on_cone, unit
 from scipy.spatial.transform import Rotation
+from theory_mc import angle_between, assert_agrees, assert_excluded, on_cone, unit
 
 from alignenv.theory import composite as cm
 from alignenv.theory import composite_misalignment_ms, total_error_mean, total_error_ms

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import assert_agrees
+from theory_mc import assert_agrees
 
 from alignenv.theory import multi_system_posterior_cov, multi_system_posterior_var
 from alignenv.theory.multi_system import pair_measurement_matrix, posterior_covariance

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import angle_between, unit
 from scipy.spatial.transform import Rotation
+from theory_mc import angle_between, unit
 
 from alignenv.theory import rotations as R
 from alignenv.theory import whole_angle, whole_angle_from_axis_angles

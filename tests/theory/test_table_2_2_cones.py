@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import angle_between, assert_agrees, assert_excluded, on_cone, unit
+from theory_mc import angle_between, assert_agrees, assert_excluded, on_cone, unit
 
 from alignenv.theory.sensitive_axis import (
     fourbar_sa_angle,

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import angle_between, assert_agrees, on_cone, unit
+from theory_mc import angle_between, assert_agrees, on_cone, unit
 
 from alignenv.theory import direction_error_ms
 from alignenv.theory.constants import G0, MRAD

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import angle_between, assert_agrees, on_cone, unit
 from scipy.integrate import cumulative_trapezoid
 from scipy.spatial.transform import Rotation
+from theory_mc import angle_between, assert_agrees, on_cone, unit
 
 from alignenv.theory import (
     fma_bias_floor,

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import angle_between, assert_agrees, on_cone
 from scipy.integrate import quad
+from theory_mc import angle_between, assert_agrees, on_cone
 
 from alignenv.theory import vector_seeker as vs
 
