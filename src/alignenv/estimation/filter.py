@@ -1,0 +1,452 @@
+"""Transfer-alignment error-state Kalman filter (vector matching, Lipton §3.6).
+
+The unknown is the slave's mounting misalignment ``mu``: the true mounting is
+``C_ms = C_ms_est exp([dmu x])`` with ``dmu`` a small rotation in slave axes
+(the convention of :class:`alignenv.sensors.Mounting`, whose drawn
+``misalignment`` is the rotation vector from the nominal mounting).  After
+every update ``dmu`` is folded into ``C_ms_est`` and reset to zero
+(error-state reset); the other states are total estimates.
+
+States (``FilterConfig.states`` picks the optional blocks, in this order):
+
+=================  ====  ==========================================================
+block              size  model
+=================  ====  ==========================================================
+``misalignment``   3     random walk (``misalignment_random_walk``, default 0)
+``accel_bias``     3     constant + first-order Gauss-Markov of the assumed model
+``gyro_bias``      3     constant + first-order Gauss-Markov of the assumed model
+``accel_scale``    3     constant (diagonal scale-factor errors)
+``gyro_scale``     3     constant
+``droop``          3     quasi-static flexure per g: angle ``d (n - 1)``, master axes
+``flexure``        6     angle and rate per axis, second-order Gauss-Markov
+``lever_arm``      3     constant residual of the lever arm [m]
+=================  ====  ==========================================================
+
+Measurements per filter interval T (``FilterConfig.measurements``):
+
+* ``specific_force`` -- delta-v matching in slave axes (Lipton §3.6.3):
+  ``z = dv_s - C_sm_est (dv_m + dv_lever)`` where ``dv_lever`` carries the
+  master's delta-v to the slave station from the master's rates and angular
+  acceleration with the same discrete kinematics as the truth
+  (:mod:`alignenv.nav.kinematics`).  With ``u = C_sm_est (dv_m + dv_lever)``:
+  ``z = [u x] dmu + T b_a + diag(dv_s) s_a + [u x] C_sm theta_flex + C_sm_est A dr + v``,
+  with the droop term ``sum_k [u_k x] C_sm d (n_k - 1)`` over the interval's samples
+  where ``A`` maps a lever-arm error to delta-v.
+* ``angular_rate`` -- delta-theta matching ("any angular velocity vector",
+  §3.6.2): ``z = dth_s - C_sm_est dth_m = [w x] dmu + T b_g + diag(dth_s) s_g
+  + [w x] theta_flex + T theta_flex_dot + v``.
+
+The lever-arm compensation needs the master's rate at the *end* of each
+interval, i.e. the first IMU sample of the next interval; the filter therefore
+processes an interval as soon as one more IMU sample has arrived (a lag of one
+IMU sample).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from alignenv.errors import FilterDiverged, require
+from alignenv.estimation.kalman import update as kalman_update
+from alignenv.nav.rotations import dcm_from_rotvec, rotvec_from_dcm
+from alignenv.sensors import FlexureConfig, ImuErrorModel, navigation, tactical
+from alignenv.sensors.flexure import gm2_discrete
+from alignenv.sensors.mounting import DEFAULT_LEVER_ARM_M
+
+Array = NDArray[np.float64]
+
+STATE_BLOCKS: dict[str, int] = {
+    "misalignment": 3,
+    "accel_bias": 3,
+    "gyro_bias": 3,
+    "accel_scale": 3,
+    "gyro_scale": 3,
+    "droop": 3,
+    "flexure": 6,
+    "lever_arm": 3,
+}
+MEASUREMENTS = ("specific_force", "angular_rate")
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """What the filter assumes (configured apart from the truth: mismatch is a configuration).
+
+    Attributes
+    ----------
+    rate_hz, imu_rate_hz:
+        Filter and IMU rates [Hz]; the filter rate must divide the IMU rate.
+    measurements:
+        Subset of ``("specific_force", "angular_rate")``.
+    states:
+        Optional state blocks besides ``misalignment`` (see the module table).
+    prior_misalignment_sigma:
+        1-sigma of the misalignment per slave axis [rad].
+    slave_model, master_model:
+        Assumed error models of the two IMUs (noise gives R, biases give priors).
+    lever_arm_m:
+        Nominal lever arm used for the compensation [m, master axes].
+    lever_arm_sigma:
+        Prior 1-sigma of the residual lever-arm states [m].
+    flexure:
+        Assumed flexure model for the ``flexure`` states.
+    droop_sigma:
+        Prior 1-sigma of the quasi-static droop coefficients [rad/g].
+    misalignment_random_walk:
+        [rad/sqrt(s)] process noise on the misalignment (0: constant).
+    sf_noise_floor, rate_noise_floor:
+        Lower bounds of the measurement 1-sigma per interval [m/s, rad] (keep R
+        positive definite when the assumed sensors have no white noise).
+    inflate_unmodelled:
+        Add the variance of the error sources that have no state -- sensitive-axis
+        uncertainty of both IMUs and scale factors without a state -- to R, in
+        proportion to the measured increment: ``(sum of alpha^2 + sf^2) |dv|^2``
+        per component (Lipton's sensitive-axis and transducer terms, §2.4.2).
+        They are constant, so the filter still averages them down over time;
+        this only keeps a single update honest.
+    """
+
+    rate_hz: float = 10.0
+    imu_rate_hz: float = 120.0
+    measurements: tuple[str, ...] = MEASUREMENTS
+    states: tuple[str, ...] = ("accel_bias", "gyro_bias", "droop")
+    prior_misalignment_sigma: tuple[float, float, float] = (math.radians(1.0),) * 3
+    slave_model: ImuErrorModel = field(default_factory=tactical)
+    master_model: ImuErrorModel = field(default_factory=navigation)
+    lever_arm_m: tuple[float, float, float] = DEFAULT_LEVER_ARM_M
+    lever_arm_sigma: float = 0.05
+    flexure: FlexureConfig = field(default_factory=FlexureConfig.flexible)
+    droop_sigma: float = 2e-3
+    misalignment_random_walk: float = 0.0
+    sf_noise_floor: float = 1e-5
+    rate_noise_floor: float = 1e-8
+    inflate_unmodelled: bool = True
+
+    def __post_init__(self) -> None:
+        require(self.rate_hz > 0, "rate_hz", self.rate_hz, "> 0 Hz")
+        ratio = self.imu_rate_hz / self.rate_hz
+        require(abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1, "rate_hz", self.rate_hz,
+                f"a divisor of imu_rate_hz={self.imu_rate_hz} Hz")
+        require(len(self.measurements) > 0 and set(self.measurements) <= set(MEASUREMENTS),
+                "measurements", self.measurements, f"a non-empty subset of {MEASUREMENTS}")
+        opt = tuple(k for k in STATE_BLOCKS if k != "misalignment")
+        require(set(self.states) <= set(opt), "states", self.states, f"a subset of {opt}")
+        require(len(self.prior_misalignment_sigma) == 3
+                and all(0 < s <= math.radians(30) for s in self.prior_misalignment_sigma),
+                "prior_misalignment_sigma", self.prior_misalignment_sigma,
+                "three values in (0, 30 deg] (rad)")
+        require(0.0 <= self.lever_arm_sigma <= 5.0, "lever_arm_sigma", self.lever_arm_sigma,
+                "[0, 5] m")
+        require(self.misalignment_random_walk >= 0.0, "misalignment_random_walk",
+                self.misalignment_random_walk, ">= 0 rad/sqrt(s)")
+        require(self.sf_noise_floor > 0 and self.rate_noise_floor > 0, "sf_noise_floor",
+                (self.sf_noise_floor, self.rate_noise_floor), "> 0 (both floors)")
+
+    @property
+    def samples_per_update(self) -> int:
+        return int(round(self.imu_rate_hz / self.rate_hz))
+
+
+@dataclass
+class FilterUpdate:
+    """What one update exposed (copies)."""
+
+    time_index: int
+    innovation: Array
+    S: Array
+    nis: float
+    sigma: float
+    f_m: Array  # master mean specific force over the interval [m/s^2], master axes
+    omega_m: Array  # master mean angular rate over the interval [rad/s], master axes
+
+
+class TransferAlignmentFilter:
+    """Vector-matching transfer-alignment filter.  See the module docstring.
+
+    Feed IMU increments of both units with :meth:`add_samples`; the filter
+    runs an update for every completed interval.
+    """
+
+    def __init__(self, config: FilterConfig | None = None,
+                 C_ms_nominal: Array | None = None) -> None:
+        self.config = cfg = config or FilterConfig()
+        self.C_ms_nominal = np.eye(3) if C_ms_nominal is None else np.asarray(C_ms_nominal, float)
+        self.blocks: dict[str, slice] = {}
+        n = 0
+        for name in ("misalignment",) + tuple(k for k in STATE_BLOCKS if k in cfg.states):
+            self.blocks[name] = slice(n, n + STATE_BLOCKS[name])
+            n += STATE_BLOCKS[name]
+        self.n = n
+        self.M = cfg.samples_per_update
+        self.dt = 1.0 / cfg.imu_rate_hz
+        self.T = self.M * self.dt
+        self.r = np.asarray(cfg.lever_arm_m, dtype=float)
+        self._build_model()
+        self.reset()
+
+    # ------------------------------------------------------------------ model
+    def _build_model(self) -> None:
+        cfg, T, n, b = self.config, self.T, self.n, self.blocks
+        Phi = np.eye(n)
+        Qd = np.zeros((n, n))
+        P0 = np.zeros((n, n))
+        m = b["misalignment"]
+        P0[m, m] = np.diag(np.square(cfg.prior_misalignment_sigma))
+        Qd[m, m] = np.eye(3) * cfg.misalignment_random_walk**2 * T
+        for name, triad in (("accel_bias", cfg.slave_model.accel),
+                            ("gyro_bias", cfg.slave_model.gyro)):
+            if name not in b:
+                continue
+            s = b[name]
+            const = triad.bias_sigma if triad.enabled("bias") else 0.0
+            gm = triad.bias_instability_sigma if triad.enabled("bias_instability") else 0.0
+            tau = triad.bias_correlation_time
+            # Turn-on bias and bias instability lumped into one first-order
+            # Gauss-Markov state whose stationary variance is gm^2 on top of
+            # a constant: Phi = exp(-T/tau) on the GM part is approximated by
+            # keeping the state constant and adding the GM's increment variance.
+            var0 = const**2 + gm**2
+            P0[s, s] = np.eye(3) * max(var0, 1e-30)
+            if gm > 0:
+                Qd[s, s] = np.eye(3) * gm**2 * (1.0 - math.exp(-2.0 * T / tau))
+        for name, triad in (("accel_scale", cfg.slave_model.accel),
+                            ("gyro_scale", cfg.slave_model.gyro)):
+            if name in b:
+                s = b[name]
+                sf = triad.scale_factor_sigma if triad.enabled("scale_factor") else 0.0
+                P0[s, s] = np.eye(3) * max(sf**2, 1e-30)
+        if "droop" in b:
+            s = b["droop"]
+            P0[s, s] = np.eye(3) * max(cfg.droop_sigma**2, 1e-30)
+        if "flexure" in b:
+            s0 = b["flexure"].start
+            fx = cfg.flexure
+            for a in range(3):
+                Ph, Q = gm2_discrete(fx.natural_frequency[a], fx.damping[a], fx.sigma[a], T)
+                idx = [s0 + a, s0 + 3 + a]  # angle a, rate a
+                Phi[np.ix_(idx, idx)] = Ph
+                Qd[np.ix_(idx, idx)] = Q
+                sig = fx.sigma[a]
+                P0[idx[0], idx[0]] = max(sig**2, 1e-30)
+                P0[idx[1], idx[1]] = max((fx.natural_frequency[a] * sig) ** 2, 1e-30)
+        if "lever_arm" in b:
+            s = b["lever_arm"]
+            P0[s, s] = np.eye(3) * max(cfg.lever_arm_sigma**2, 1e-30)
+        self.Phi, self.Qd, self.P0 = Phi, Qd, P0
+        self.PhiT = Phi.T.copy()
+        # Measurement noise per interval.
+        s_acc, m_acc = cfg.slave_model.accel, cfg.master_model.accel
+        s_gyr, m_gyr = cfg.slave_model.gyro, cfg.master_model.gyro
+
+        def white(tr) -> float:  # type: ignore[no-untyped-def]
+            return tr.noise_density if tr.enabled("noise") else 0.0
+
+        var_v = (white(s_acc) ** 2 + white(m_acc) ** 2) * T + cfg.sf_noise_floor**2
+        var_w = (white(s_gyr) ** 2 + white(m_gyr) ** 2) * T + cfg.rate_noise_floor**2
+        rows = []
+        for meas in cfg.measurements:
+            rows.append(np.full(3, var_v if meas == "specific_force" else var_w))
+        self.R0 = np.diag(np.concatenate(rows))
+        self.R = self.R0.copy()
+
+        def unmodelled(tr_s, tr_m, sf_state: bool) -> float:  # type: ignore[no-untyped-def]
+            if not cfg.inflate_unmodelled:
+                return 0.0
+            k = 0.0
+            for tr in (tr_s, tr_m):
+                if tr.enabled("axis"):
+                    k += tr.axis_rms**2
+            if tr_m.enabled("scale_factor"):
+                k += tr_m.scale_factor_sigma**2
+            if tr_s.enabled("scale_factor") and not sf_state:
+                k += tr_s.scale_factor_sigma**2
+            return k
+
+        self._k_sf = unmodelled(s_acc, m_acc, "accel_scale" in self.blocks)
+        self._k_rate = unmodelled(s_gyr, m_gyr, "gyro_scale" in self.blocks)
+        self.n_z = self.R.shape[0]
+        self.H = np.zeros((self.n_z, n))
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, C_ms_nominal: Array | None = None) -> None:
+        """Start a new alignment from the nominal mounting and the prior."""
+        if C_ms_nominal is not None:
+            self.C_ms_nominal = np.asarray(C_ms_nominal, dtype=float)
+        self.C_ms_est = self.C_ms_nominal.copy()
+        self.x = np.zeros(self.n)
+        self.P = self.P0.copy()
+        self._buf_m = np.zeros((0, 6))
+        self._buf_s = np.zeros((0, 6))
+        self._a_prev: Array | None = None
+        self._dth_prev = np.zeros(3)
+        self.n_updates = 0
+        self.n_samples = 0
+        self.last: FilterUpdate | None = None
+        self.sigma0 = self.sigma
+
+    # -------------------------------------------------------------- accessors
+    @property
+    def misalignment_estimate(self) -> Array:
+        """Estimated misalignment rotation vector (slave axes) from the nominal mounting."""
+        return rotvec_from_dcm(self.C_ms_nominal.T @ self.C_ms_est)
+
+    @property
+    def P_mu(self) -> Array:
+        m = self.blocks["misalignment"]
+        return self.P[m, m]
+
+    @property
+    def sigma(self) -> float:
+        """Whole-angle 1-sigma of the misalignment, ``sqrt(trace P_mumu)`` [rad]."""
+        return math.sqrt(max(float(np.trace(self.P_mu)), 0.0))
+
+    @property
+    def sigma_axes(self) -> Array:
+        """Per-axis 1-sigma of the misalignment [rad]."""
+        return np.sqrt(np.maximum(np.diag(self.P_mu), 0.0))
+
+    def state(self, block: str) -> Array:
+        """Estimate of a state block (e.g. ``"accel_bias"``)."""
+        return self.x[self.blocks[block]].copy()
+
+    # ------------------------------------------------------------------- feed
+    def add_samples(self, dth_m: Array, dv_m: Array, dth_s: Array,
+                    dv_s: Array) -> list[FilterUpdate]:
+        """Add IMU samples (N, 3) of master and slave; returns the updates run."""
+        self._buf_m = np.concatenate([self._buf_m, np.hstack([dth_m, dv_m])])
+        self._buf_s = np.concatenate([self._buf_s, np.hstack([dth_s, dv_s])])
+        self.n_samples += dth_m.shape[0]
+        done: list[FilterUpdate] = []
+        M = self.M
+        while self._buf_m.shape[0] >= M + 1:  # one sample of look-ahead
+            self._interval(self._buf_m[: M + 1], self._buf_s[:M])
+            self._buf_m = self._buf_m[M:]
+            self._buf_s = self._buf_s[M:]
+            assert self.last is not None
+            done.append(self.last)
+        return done
+
+    def _lever_dv(self, dth: Array) -> tuple[Array, Array]:
+        """Delta-v of the lever-arm acceleration over the interval and d(dv)/dr.
+
+        *dth* holds M+1 master angle increments (the last starts the next
+        interval).  Same discrete kinematics as
+        :class:`alignenv.nav.kinematics.IncrementIntegrator`.
+        """
+        dt, r, M = self.dt, self.r, self.M
+        w = dth / dt  # rate at the start of each step
+        wdot = (w[1:] - w[:-1]) / dt  # (M, 3)
+        w0 = w[:M]
+        a = np.cross(wdot, r) + np.cross(w0, np.cross(w0, r))  # (M, 3)
+        a_prev = a[0] if self._a_prev is None else self._a_prev
+        a_before = np.vstack([a_prev[None, :], a[:-1]])
+        d_before = np.vstack([self._dth_prev[None, :], dth[: M - 1]])
+        F = 1.5 * a - 0.5 * (a_before - np.cross(d_before, a_before))
+        dv = (F - 0.5 * np.cross(dth[:M], F)) * dt
+        self._a_prev = a[-1].copy()
+        self._dth_prev = dth[M - 1].copy()
+        # d(dv)/dr to first order: sum of ([wdot x] + [w x]^2) dt.
+        S = np.zeros((3, 3))
+        wd_sum = wdot.sum(axis=0) * dt
+        S += _skew(wd_sum)
+        for k in range(M):
+            K = _skew(w0[k])
+            S += K @ K * dt
+        return dv, S
+
+    def _interval(self, m: Array, s: Array) -> None:
+        cfg, b, M, T = self.config, self.blocks, self.M, self.T
+        dth_m, dv_m = m[:, :3], m[:, 3:]
+        dth_s, dv_s = s[:, :3], s[:, 3:]
+        dv_lever_k, A = self._lever_dv(dth_m)
+        dv_lever = dv_lever_k.sum(axis=0)
+        if "droop" in b:
+            n_k = -dv_m[:, 2] / (9.80665 * self.dt)  # M+1 load factors
+
+        # Predict.
+        self.x = self.Phi @ self.x
+        self.P = self.Phi @ self.P @ self.PhiT + self.Qd
+
+        C_sm = self.C_ms_est.T
+        H = self.H
+        H[:] = 0.0
+        z = np.empty(self.n_z)
+        row = 0
+        mis = b["misalignment"]
+        for meas in cfg.measurements:
+            sl = slice(row, row + 3)
+            if meas == "specific_force":
+                u = C_sm @ (dv_m[:M].sum(axis=0) + dv_lever)
+                meas_s = dv_s.sum(axis=0)
+                z[sl] = meas_s - u
+                H[sl, mis] = _skew(u)
+                if "accel_bias" in b:
+                    H[sl, b["accel_bias"]] = np.eye(3) * T
+                if "accel_scale" in b:
+                    H[sl, b["accel_scale"]] = np.diag(meas_s)
+                if "flexure" in b:
+                    f0 = b["flexure"].start
+                    H[sl, f0:f0 + 3] = _skew(u) @ C_sm
+                if "droop" in b:
+                    U = C_sm @ (dv_m[:M] + dv_lever_k).T  # (3, M) per-sample u_k
+                    Hd = _skew_sum(U, n_k[:M] - 1.0)
+                    H[sl, b["droop"]] = Hd @ C_sm
+                if "lever_arm" in b:
+                    H[sl, b["lever_arm"]] = C_sm @ A
+            else:
+                w = C_sm @ dth_m[:M].sum(axis=0)
+                meas_s = dth_s.sum(axis=0)
+                z[sl] = meas_s - w
+                H[sl, mis] = _skew(w)
+                if "gyro_bias" in b:
+                    H[sl, b["gyro_bias"]] = np.eye(3) * T
+                if "gyro_scale" in b:
+                    H[sl, b["gyro_scale"]] = np.diag(meas_s)
+                if "flexure" in b:
+                    f0 = b["flexure"].start
+                    H[sl, f0:f0 + 3] = _skew(w) @ C_sm
+                    H[sl, f0 + 3:f0 + 6] = C_sm * T
+                if "droop" in b:
+                    W = C_sm @ dth_m[:M].T
+                    Hd = _skew_sum(W, n_k[:M] - 1.0) + np.eye(3) * (n_k[M] - n_k[0])
+                    H[sl, b["droop"]] = Hd @ C_sm
+            row += 3
+        if self._k_sf or self._k_rate:
+            Rd = self.R.reshape(-1)[:: self.n_z + 1]  # view of the diagonal
+            Rd[:] = np.diag(self.R0)
+            row = 0
+            for meas in cfg.measurements:
+                if meas == "specific_force":
+                    Rd[row:row + 3] += self._k_sf * float(dv_s.sum(axis=0) @ dv_s.sum(axis=0))
+                else:
+                    Rd[row:row + 3] += self._k_rate * float(dth_s.sum(axis=0)
+                                                            @ dth_s.sum(axis=0))
+                row += 3
+        res = kalman_update(self.x, self.P, z, H, self.R)
+        x, P = res.x, res.P
+        if not (np.isfinite(x).all() and np.isfinite(P).all()):
+            raise FilterDiverged("non_finite", "state or covariance became non-finite")
+        if np.any(np.diag(P) <= 0.0):
+            raise FilterDiverged("not_positive_definite", "covariance lost positive diagonal")
+        # Error-state reset of the misalignment.
+        dmu = x[mis].copy()
+        self.C_ms_est = self.C_ms_est @ dcm_from_rotvec(dmu)
+        x[mis] = 0.0
+        self.x, self.P = x, P
+        self.n_updates += 1
+        self.last = FilterUpdate(self.n_updates, res.innovation.copy(), res.S.copy(),
+                                 float(res.nis), self.sigma, dv_m[:M].sum(axis=0) / T,
+                                 dth_m[:M].sum(axis=0) / T)
+
+
+def _skew(v: Array) -> Array:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _skew_sum(V: Array, c: Array) -> Array:
+    """``sum_k c_k [v_k x]`` for the columns v_k of *V* (3, M)."""
+    return _skew(V @ c)

@@ -1,0 +1,226 @@
+"""One transfer alignment on a JSBSim flight: truth -> sensors -> filter (no gymnasium).
+
+:class:`AlignmentRun` is what the environment, the baselines, the evaluation
+and the estimation studies all drive.  Per call of :meth:`AlignmentRun.advance`
+it flies autopilot intervals, turns the truth of every simulation step into
+the master's and the slave's IMU increments, and feeds them to the
+:class:`~alignenv.estimation.filter.TransferAlignmentFilter` and, when given,
+the Lipton reference tracker.
+
+Randomness: :meth:`AlignmentRun.reset` takes one Generator and hands
+independent child streams to the aircraft, the mounting, both IMUs, the
+master INS memory error and the flexure, in a fixed order.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from alignenv.errors import require
+from alignenv.estimation.filter import FilterConfig, TransferAlignmentFilter
+from alignenv.nav.kinematics import IncrementIntegrator
+from alignenv.nav.rotations import rotvec_from_dcm, whole_angle
+from alignenv.sensors import (
+    Flexure,
+    FlexureConfig,
+    Imu,
+    ImuErrorModel,
+    MasterIns,
+    MasterInsConfig,
+    Mounting,
+    MountingConfig,
+    slave_truth_samples,
+    tactical,
+)
+from alignenv.sim.aircraft import AircraftConfig, InitialConditions
+from alignenv.sim.autopilot import AutopilotConfig, Command
+from alignenv.sim.flight import Flight
+from alignenv.sim.truth import TruthBatch
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """Everything that defines the world of an alignment (truth side).
+
+    Attributes
+    ----------
+    aircraft, autopilot:
+        Flight simulation (``autopilot=None``: the aircraft's defaults).
+    imu_rate_hz:
+        Both IMUs' rate [Hz]; must divide the simulation rate.
+    slave:
+        True error model of the slave IMU (default tactical grade).
+    master:
+        Master INS (memory error, navigation-grade IMU by default).
+    mounting:
+        Nominal mounting, misalignment distribution and lever arm.
+    flexure:
+        Wing flexure truth (default: quasi-static droop of ~1 mrad/g about roll).
+    filter:
+        What the estimator assumes (its own models; mismatch is a configuration).
+    """
+
+    aircraft: AircraftConfig = field(default_factory=AircraftConfig)
+    autopilot: AutopilotConfig | None = None
+    imu_rate_hz: float = 120.0
+    slave: ImuErrorModel = field(default_factory=tactical)
+    master: MasterInsConfig = field(default_factory=MasterInsConfig)
+    mounting: MountingConfig = field(default_factory=MountingConfig)
+    flexure: FlexureConfig = field(
+        default_factory=lambda: FlexureConfig(droop_per_g=(-1e-3, 0.0, 0.0)))
+    filter: FilterConfig = field(default_factory=FilterConfig)
+
+    def __post_init__(self) -> None:
+        sim = self.aircraft.sim_rate_hz
+        ratio = sim / self.imu_rate_hz
+        require(abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1, "imu_rate_hz",
+                self.imu_rate_hz, f"a divisor of the simulation rate {sim} Hz")
+        require(abs(self.filter.imu_rate_hz - self.imu_rate_hz) < 1e-9, "filter.imu_rate_hz",
+                self.filter.imu_rate_hz, f"equal to imu_rate_hz={self.imu_rate_hz} Hz")
+        require(abs(self.master.imu_rate_hz - self.imu_rate_hz) < 1e-9, "master.imu_rate_hz",
+                self.master.imu_rate_hz, f"equal to imu_rate_hz={self.imu_rate_hz} Hz")
+
+    def with_filter(self, **changes: Any) -> ScenarioConfig:
+        return replace(self, filter=replace(self.filter, **changes))
+
+
+class AlignmentRun:
+    """A flight with a master INS, a misaligned slave IMU and the alignment filter."""
+
+    def __init__(self, config: ScenarioConfig | None = None, reference: Any | None = None) -> None:
+        self.config = cfg = config or ScenarioConfig()
+        self.flight = Flight(cfg.aircraft, cfg.autopilot)
+        self.dt_sim = self.flight.aircraft.dt
+        self.imu_sub = int(round(cfg.aircraft.sim_rate_hz / cfg.imu_rate_hz))
+        self.filter = TransferAlignmentFilter(cfg.filter, np.asarray(cfg.mounting.C_ms_nominal))
+        self.reference = reference
+        self._m_integ = IncrementIntegrator(self.dt_sim, self.imu_sub)
+        self._s_integ = IncrementIntegrator(self.dt_sim, self.imu_sub)
+        self._prev_nz = 1.0
+        self.updates: list = []
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, rng: np.random.Generator, ic: InitialConditions | None = None,
+              misalignment: Array | None = None) -> None:
+        """New episode: draw all truth errors from *rng*, trim, start the filter."""
+        streams = [np.random.default_rng(s) for s in
+                   np.random.SeedSequence(rng.integers(0, 2**32, size=4).tolist()).spawn(6)]
+        row = self.flight.reset(streams[4], ic)
+        self._start(streams, row, misalignment)
+
+    def reset_sensors(self, rng: np.random.Generator, first_row: Array,
+                      misalignment: Array | None = None) -> None:
+        """New sensor errors, mounting and filter for a *recorded* flight starting at
+        *first_row* (a raw JSBSim row); feed its rows with :meth:`process_rows`.
+
+        Monte Carlo studies fly once and replay the truth for every seed: the
+        flight does not depend on the sensors.
+        """
+        streams = [np.random.default_rng(s) for s in
+                   np.random.SeedSequence(rng.integers(0, 2**32, size=4).tolist()).spawn(6)]
+        self._start(streams, np.asarray(first_row, dtype=float), misalignment)
+
+    def _start(self, streams: list[np.random.Generator], row: Array,
+               misalignment: Array | None) -> None:
+        cfg = self.config
+        mcfg = cfg.mounting
+        if misalignment is not None:
+            mcfg = replace(mcfg, misalignment=tuple(float(v) for v in misalignment))
+        self.mounting = Mounting(mcfg, streams[0])
+        self.slave_imu = Imu(cfg.slave, streams[1], cfg.imu_rate_hz)
+        self.master = MasterIns(cfg.master, streams[2])
+        self.flexure = Flexure(cfg.flexure, streams[3], self.dt_sim)
+        self._rigid = cfg.flexure.is_rigid
+        tb = TruthBatch.from_rows(row[None, :])
+        self.truth = tb
+        self._prev_nz = float(tb.load_factor[0])
+        self.flex_angle = np.zeros(3)
+        w_s, f_s = self._slave_samples(tb, np.array([self._prev_nz]), first=True)
+        self._m_integ.reset(tb.omega_ib_b[0], tb.f_b[0])
+        self._s_integ.reset(w_s[0], f_s[0])
+        self.filter.reset(np.asarray(mcfg.C_ms_nominal))
+        if self.reference is not None:
+            self.reference.reset()
+        self.time = 0.0
+        self.updates = []
+
+    def _slave_samples(self, tb: TruthBatch, nz: Array, first: bool = False) -> tuple[Array, Array]:
+        if self._rigid:
+            flex_a = flex_r = None
+        else:
+            nz_all = nz if first else np.concatenate([[self._prev_nz], nz])
+            a, r = self.flexure.sample(nz_all)
+            flex_a, flex_r = (a, r) if first else (a[1:], r[1:])
+            self.flex_angle = flex_a[-1].copy()
+        return slave_truth_samples(tb.omega_ib_b, tb.omegadot_ib_b, tb.f_b,
+                                   self.mounting.C_ms_true, self.mounting.lever_arm_m,
+                                   flex_a, flex_r)
+
+    # ---------------------------------------------------------------- advance
+    def advance(self, cmd: Command, n_intervals: int) -> TruthBatch:
+        """Fly *n_intervals* autopilot intervals holding *cmd*; returns their truth."""
+        return self.process_rows(self.flight.step(cmd, n_intervals))
+
+    def process_rows(self, rows: Array) -> TruthBatch:
+        """Run sensors and filter over raw JSBSim rows (flown or recorded)."""
+        tb = TruthBatch.from_rows(rows)
+        nz = tb.load_factor
+        w_s, f_s = self._slave_samples(tb, nz)
+        self._prev_nz = float(nz[-1])
+        dth_mt, dv_mt = self._m_integ(tb.omega_ib_b, tb.f_b)
+        dth_st, dv_st = self._s_integ(w_s, f_s)
+        dth_m, dv_m = self.master.measure(dth_mt, dv_mt)
+        dth_s, dv_s = self.slave_imu.measure(dth_st, dv_st)
+        self.updates = self.filter.add_samples(dth_m, dv_m, dth_s, dv_s)
+        if self.reference is not None:
+            for u in self.updates:
+                self.reference.update(u.f_m, u.omega_m)
+        self.truth = tb
+        self.time += rows.shape[0] * self.dt_sim
+        return tb
+
+    # -------------------------------------------------------------- metrics
+    @property
+    def C_ms_true_now(self) -> Array:
+        """True mounting including the current flexure angle."""
+        C = self.mounting.C_ms_true
+        if self._rigid:
+            return C
+        from alignenv.nav.rotations import dcm_from_rotvec
+
+        return dcm_from_rotvec(self.flex_angle) @ C
+
+    @property
+    def misalignment_error(self) -> float:
+        """Whole angle of the estimate's error against the true mounting [rad]."""
+        return whole_angle(self.filter.C_ms_est.T @ self.mounting.C_ms_true)
+
+    @property
+    def misalignment_error_axes(self) -> Array:
+        """Error rotation vector (slave axes) of the estimate [rad]."""
+        return rotvec_from_dcm(self.filter.C_ms_est.T @ self.mounting.C_ms_true)
+
+    @property
+    def total_misalignment(self) -> float:
+        """Slave attitude (master's indicated attitude x mounting estimate) against the true
+        slave attitude in the navigation frame: master memory error included [rad]."""
+        C_nm = self.truth.C_nb[-1]
+        C_ns_est = self.master.indicated_attitude(C_nm) @ self.filter.C_ms_est
+        C_ns_true = C_nm @ self.C_ms_true_now
+        return whole_angle(C_ns_est.T @ C_ns_true)
+
+    @property
+    def initial_error(self) -> float:
+        """Whole angle of the true misalignment (the error of the nominal mounting) [rad]."""
+        return whole_angle(self.mounting.C_ms_nominal.T @ self.mounting.C_ms_true)
+
+
+def degrees(x: float) -> float:  # pragma: no cover - convenience for notebooks
+    return math.degrees(x)
