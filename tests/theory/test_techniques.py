@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.integrate import cumulative_trapezoid
 from scipy.spatial.transform import Rotation
-from theory_mc import angle_between, assert_agrees, on_cone, unit
+from theory_mc import angle_between, assert_agrees, assert_excluded, on_cone, unit
 
 from alignenv.theory import (
     fma_bias_floor,
@@ -137,6 +137,21 @@ def test_one_gyro_eq_3_3_10_monte_carlo(rng):
     delta = np.arcsin(sin_d)
     assert_agrees(delta ** 2, tq.one_gyro_alpha_t_ms(sb, lat, sv ** 2), "3.3-10")
     assert tq.one_gyro_azimuth_ms(1e-8, 2e-8, 3e-8) == pytest.approx(6e-8)  # 3.3-11
+
+
+@pytest.mark.parametrize("lat_deg", [20.0, 60.0])
+def test_one_gyro_sensitive_axis_cone_model(rng, lat_deg):
+    """The gyro's input axis on a cone about its nominal east direction (perfect transducer,
+    level platform); the platform turns by delta about down until omega_IE . s = 0."""
+    lat, a = lat_deg * DEG, 1e-3
+    s = on_cone(rng, np.broadcast_to([0.0, 1.0, 0.0], (N, 3)), np.full(N, a))  # NED
+    # cos(lat)(s_n cos d - s_e sin d) = sin(lat) s_d  ->  d = atan2(A, B) - asin(C / r)
+    A, B, C = np.cos(lat) * s[:, 0], np.cos(lat) * s[:, 1], np.sin(lat) * s[:, 2]
+    delta = np.arctan2(A, B) - np.arcsin(C / np.hypot(A, B))
+    x = delta ** 2
+    cones = tq.one_gyro_azimuth_ms(a * a, 0.0, 0.0, latitude=lat, sensitive_axis_model="cones")
+    assert_agrees(x, cones, "one-gyro cones")
+    assert_excluded(x, tq.one_gyro_azimuth_ms(a * a, 0.0, 0.0), "3.3-11 published")
 
 
 # ----------------------------------------------------------------- 3.4 star tracking

@@ -179,7 +179,9 @@ def _print_budgets(a: argparse.Namespace) -> None:
     _line("gamma, 2 gyros, compensated (2.4-99)", total_error_ms(g2[0], beta),
           total_error_ms(g2[1], beta), unit="mrad")
     at = one_gyro_alpha_t_ms(gb, lat, (a.theta_vn * MRAD) ** 2)
-    _line("one-gyro azimuth (3.3-10, 3.3-11)", one_gyro_azimuth_ms(sa, at, beta), unit="mrad")
+    _line("one-gyro azimuth (3.3-10, 3.3-11)", one_gyro_azimuth_ms(sa, at, beta),
+          one_gyro_azimuth_ms(sa, at, beta, latitude=lat, sensitive_axis_model="cones"),
+          unit="mrad")
     print(" Star tracking (Sec. 3.4)")
     _line("gamma = tracker alpha with transfer beta (2.4-99)",
           star_tracking_gamma_ms((a.tracker * ARCSEC) ** 2, (a.tracker_transfer * ARCSEC) ** 2))

@@ -237,13 +237,29 @@ def one_gyro_alpha_t_ms(sigma_bias: Any, latitude: Any, theta_vn_ms: Any = 0.0, 
     return ck.out((b / (W * np.cos(lat))) ** 2 + v * np.tan(lat) ** 2)
 
 
-def one_gyro_azimuth_ms(alpha_sa_ms: Any, alpha_t_ms: Any, beta_ms: Any) -> Any:
+def one_gyro_azimuth_ms(alpha_sa_ms: Any, alpha_t_ms: Any, beta_ms: Any, *,
+                        latitude: Any = None, sensitive_axis_model: str = "thesis") -> Any:
     """Total mean-square azimuth error of the one-gyro gyrocompass, eq. 3.3-11 [rad^2].
 
     ``E theta_a^2 = E alpha_sa^2 + E alpha_T^2 + E beta^2`` (3.3-10 and 3.3-5).
+
+    ``sensitive_axis_model="cones"`` (needs *latitude*): with the gyro's input
+    axis on a cone of half-angle alpha_sa about its nominal (east) direction at a
+    uniform azimuth, the horizontal component of the displacement turns the
+    null directly and the vertical one tilts the axis into the vertical earth
+    rate (like theta_Vn in 3.3-10), so the sensitive-axis term is
+    ``E alpha_sa^2 / 2 * (1 + tan^2 lat)`` instead of ``E alpha_sa^2``.
     """
-    return ck.out(ck.nonneg(alpha_sa_ms, "alpha_sa_ms") + ck.nonneg(alpha_t_ms, "alpha_t_ms")
-                  + ck.nonneg(beta_ms, "beta_ms"))
+    sa = ck.nonneg(alpha_sa_ms, "alpha_sa_ms")
+    model = ck.choice(sensitive_axis_model, "sensitive_axis_model", ("thesis", "cones"))
+    if model == "cones":
+        if latitude is None:
+            raise ck.ConfigError("latitude=None is invalid for sensitive_axis_model='cones'; "
+                                 "allowed: a latitude in (-pi/2, pi/2) rad")
+        lat = ck.interval(latitude, "latitude", -np.pi / 2, np.pi / 2, open_lo=True,
+                          open_hi=True)
+        sa = 0.5 * sa * (1.0 + np.tan(lat) ** 2)
+    return ck.out(sa + ck.nonneg(alpha_t_ms, "alpha_t_ms") + ck.nonneg(beta_ms, "beta_ms"))
 
 
 # --------------------------------------------------------------------------- 3.4 star tracking
