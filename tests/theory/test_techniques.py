@@ -290,3 +290,28 @@ def test_technique_validation():
         tq.coriolis_deflection_per_speed(2.0)
     with pytest.raises(ValueError, match="not a rotation"):
         mt.gimbal_match_whole_angle(np.eye(3), 2 * np.eye(3), np.eye(3))
+
+
+def test_eq_3_3_4_against_exact_geometry_due_north():
+    """3.3-4 for a due-north track is sin(beta) of the exact 3.3-2 with the residual velocity."""
+    a0, d1, vn = np.array([0.5, -0.2]), np.array([1e-3, -2e-3]), 200.0
+    comp = tq.gyrocompass_beta_compensated(a0, d1, vn, vn)
+    exact = tq.gyrocompass_beta_exact(a0 + d1 * vn, 0.0, 0.7)
+    np.testing.assert_allclose(np.abs(np.arcsin(comp)), exact, rtol=1e-10)  # exact: unsigned
+
+
+def test_fma_lateral_error_terms():
+    """3.5-1 and 3.5-10 at constant speed (R = V t)."""
+    assert tq.fma_lateral_error(100e3, 1e-3) == pytest.approx(100.0)
+    tot = tq.fma_lateral_error_total(400.0, 1e-3, speed=250.0, drift_vertical=1e-6)
+    assert tot == pytest.approx(250.0 * 400.0 * 1e-3 + 0.5 * 250.0 * 1e-6 * 400.0 ** 2)
+
+
+def test_vector_match_planar_eq_3_6_5_against_sphere(rng):
+    am, as_, eta = 3e-4, 1e-3, rng.uniform(0, 2 * np.pi, 1000)
+    V = np.array([0.0, 0.0, 1.0])
+    p = np.stack([np.cos(eta), np.sin(eta), np.zeros_like(eta)], axis=-1)
+    dm = np.cos(am) * V + np.sin(am) * np.array([1.0, 0.0, 0.0])
+    ds = np.cos(as_) * V + np.sin(as_) * p
+    np.testing.assert_allclose(mt.vector_match_angle_cones(am, as_, eta),
+                               angle_between(np.broadcast_to(dm, ds.shape), ds), rtol=1e-5)
