@@ -232,3 +232,15 @@ def test_vectorized_over_psi():
     assert out.shape == (5,)
     assert isinstance(direction_error_ms("null", 2, sigma_bias=B, sigma_scale=S, magnitude=G0),
                       float)
+
+
+def test_eq_2_4_66_fourth_order_terms_stay_below_1_percent():
+    """Documented: dropping fourth-order terms in 2.4-66 costs < 1 % even at
+    sigma_a0/V = sigma_da1 = 0.1 (triad centre); the bound is 1 % plus 4 standard errors."""
+    rng = np.random.default_rng(5)
+    n, x = 1_000_000, 0.1
+    u = CENTER
+    ind = rng.normal(0, x, (n, 3)) + (1 + rng.normal(0, x, (n, 3))) * u
+    a2 = angle_between(ind, np.broadcast_to(u, ind.shape)) ** 2
+    f = triad_direction_ms(x, x, 1.0, np.arccos(u))
+    assert abs(a2.mean() / f - 1) < 0.01 + 4 * a2.std() / np.sqrt(n) / f
