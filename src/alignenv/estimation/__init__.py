@@ -1,1 +1,39 @@
-"""alignenv.estimation (no gymnasium)."""
+"""alignenv.estimation: what the estimator *assumes* (no gymnasium).
+
+* :mod:`~alignenv.estimation.kalman` -- Kalman primitives as pure functions
+  (Van Loan discretization, predict, Joseph-form update with innovation / S /
+  NIS, NEES and chi-square intervals);
+* :mod:`~alignenv.estimation.closed_form` -- closed-form vector matching
+  (azimuth from one horizontal vector, eq. 3.6-4; TRIAD; Wahba by SVD and by
+  Davenport's q-method);
+* :mod:`~alignenv.estimation.lipton_reference` -- the Lipton (1967) analytic
+  misalignment reference along a flight.
+
+Conventions as in :mod:`alignenv`: SI units, radians, ``C_ab`` maps frame-b
+vectors to frame a; the unknown mounting is ``C_ms`` with ``v_m = C_ms @ v_s``.
+See ``docs/estimation.md``.
+"""
+
+from __future__ import annotations
+
+from .kalman import (
+    UpdateResult,
+    chi2_interval,
+    floor_covariance,
+    nees,
+    predict,
+    symmetrize,
+    update,
+    van_loan,
+)
+
+__all__ = [
+    "UpdateResult",
+    "chi2_interval",
+    "floor_covariance",
+    "nees",
+    "predict",
+    "symmetrize",
+    "update",
+    "van_loan",
+]
