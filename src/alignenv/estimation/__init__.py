@@ -16,6 +16,16 @@ See ``docs/estimation.md``.
 
 from __future__ import annotations
 
+from .closed_form import (
+    azimuth_dcm,
+    azimuth_from_channel,
+    azimuth_from_horizontal,
+    azimuth_rms_error,
+    davenport_q,
+    triad,
+    wahba_loss,
+    wahba_svd,
+)
 from .kalman import (
     UpdateResult,
     chi2_interval,
@@ -28,6 +38,14 @@ from .kalman import (
 )
 
 __all__ = [
+    "azimuth_dcm",
+    "azimuth_from_channel",
+    "azimuth_from_horizontal",
+    "azimuth_rms_error",
+    "davenport_q",
+    "triad",
+    "wahba_loss",
+    "wahba_svd",
     "UpdateResult",
     "chi2_interval",
     "floor_covariance",
