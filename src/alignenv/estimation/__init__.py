@@ -36,6 +36,12 @@ from .kalman import (
     update,
     van_loan,
 )
+from .lipton_reference import (
+    LiptonReference,
+    MatchVector,
+    ReferenceValue,
+    triad_alpha_coefficients,
+)
 
 __all__ = [
     "azimuth_dcm",
@@ -54,4 +60,8 @@ __all__ = [
     "symmetrize",
     "update",
     "van_loan",
+    "LiptonReference",
+    "MatchVector",
+    "ReferenceValue",
+    "triad_alpha_coefficients",
 ]
