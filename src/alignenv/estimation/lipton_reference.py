@@ -153,12 +153,16 @@ def triad_alpha_coefficients(triad: TriadErrors, *, sensitive_axis_model: str = 
         b = math.hypot(b, triad.bias_instability_sigma)
     axis = np.array([0.0, math.pi / 2, math.pi / 2])
     centre = np.full(3, math.acos(1.0 / math.sqrt(3.0)))
-    kw = dict(sigma_scale=triad.scale_factor_sigma, magnitude=1.0,
-              alpha_sa_ms=triad.axis_rms ** 2, sensitive_axis_model=sensitive_axis_model)
     c1 = float(direction_error_ms("magnitude", 3, sigma_bias=b, sigma_scale=0.0, magnitude=1.0,
                                   alpha_sa_ms=0.0, psi=axis))
-    f_axis = float(direction_error_ms("magnitude", 3, sigma_bias=0.0, psi=axis, **kw))
-    f_centre = float(direction_error_ms("magnitude", 3, sigma_bias=0.0, psi=centre, **kw))
+
+    def no_bias(psi: Array) -> float:
+        return float(direction_error_ms("magnitude", 3, sigma_bias=0.0,
+                                        sigma_scale=triad.scale_factor_sigma, magnitude=1.0,
+                                        alpha_sa_ms=triad.axis_rms ** 2, psi=psi,
+                                        sensitive_axis_model=sensitive_axis_model))
+
+    f_axis, f_centre = no_bias(axis), no_bias(centre)
     c2 = (f_axis - f_centre) / (1.0 - 1.0 / 3.0)
     return f_axis - c2, c1, c2
 
@@ -290,14 +294,15 @@ class LiptonReference:
         self.use_rates, self.use_specific_force = bool(use_rates), bool(use_specific_force)
         self.min_rate, self.min_specific_force = float(min_rate), float(min_specific_force)
         self.C_sm = C.T.copy()
-        kw = dict(sensitive_axis_model=sensitive_axis_model,
-                  include_bias_instability=include_bias_instability)
+        def coef(t: TriadErrors) -> Array:
+            return np.asarray(triad_alpha_coefficients(
+                t, sensitive_axis_model=sensitive_axis_model,
+                include_bias_instability=include_bias_instability), dtype=float)
+
         # coefficient rows: (c0, c1, c2) for master / slave, per kind
-        self._coef = {
-            "f": (np.array(triad_alpha_coefficients(master_model.accel, **kw)),
-                  np.array(triad_alpha_coefficients(slave_model.accel, **kw))),
-            "omega": (np.array(triad_alpha_coefficients(master_model.gyro, **kw)),
-                      np.array(triad_alpha_coefficients(slave_model.gyro, **kw))),
+        self._coef: dict[str, tuple[Array, Array]] = {
+            "f": (coef(master_model.accel), coef(slave_model.accel)),
+            "omega": (coef(master_model.gyro), coef(slave_model.gyro)),
         }
         self._axes = fibonacci_axes(int(pool_size))
         self.reset()
@@ -466,7 +471,7 @@ class LiptonReference:
         return scale * (E @ M @ E.T)
 
 
-def _composite_screen(model: str, gp: Array, g: float, c: Array) -> tuple[Array, Array]:
+def _composite_screen(model: str, gp: Array, g: float, c: Array) -> tuple[Array, NDArray[np.bool_]]:
     """Composite mean squares of the new vector (gamma^2 = g) with pool members (gp) at
     |cos theta| = c, for choosing the candidate pair; the same closed forms as
     :func:`alignenv.theory.composite_misalignment_ms` (eq. 2.4-95 and the thesis'
