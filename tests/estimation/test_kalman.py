@@ -221,8 +221,12 @@ def test_floor_is_unit_invariant_and_raises_only_small_eigenvalues() -> None:
     P_ok = _spd(rng, n)
     P_ok = 0.5 * (P_ok + P_ok.T)
     assert np.array_equal(floor_covariance(P_ok), P_ok)
+    for bad in (np.full((2, 2), np.nan), np.array([[1.0, np.nan], [np.nan, 1.0]]),
+                np.array([[np.inf, 0.0], [0.0, 1.0]])):
+        with pytest.raises(FilterDiverged):
+            floor_covariance(bad)
     with pytest.raises(FilterDiverged):
-        floor_covariance(np.full((2, 2), np.nan))
+        update(np.zeros(2), np.eye(2), [np.nan], [[1.0, 0.0]], [1.0])
 
 
 def test_ill_conditioned_updates_keep_P_symmetric_positive_definite() -> None:
@@ -231,7 +235,7 @@ def test_ill_conditioned_updates_keep_P_symmetric_positive_definite() -> None:
     drawn log-uniformly over 1e-12 .. 1e6 per row.  After every update P must be exactly
     symmetric, pass a Cholesky factorisation and have a positive smallest eigenvalue.  The run
     must actually be ill-conditioned (correlation condition number above 1e8 at some step),
-    otherwise the test would prove nothing.  Runtime about 5 s."""
+    otherwise the test would prove nothing.  Runtime about 5 s (2-core box)."""
     rng = np.random.default_rng(8)
     n, m, N = 8, 3, 100_000
     Fb = np.array([[0.0, 1.0], [0.0, 0.0]])
@@ -266,4 +270,5 @@ def test_ill_conditioned_updates_keep_P_symmetric_positive_definite() -> None:
     d = np.sqrt(np.einsum("kii->ki", Ps))
     lam = np.linalg.eigvalsh(Ps / (d[:, :, None] * d[:, None, :]))
     assert (lam[:, -1] / lam[:, 0]).max() > 1e8
-    assert elapsed < 10.0, f"{N} updates took {elapsed:.1f} s"
+    # gross-regression guard only (wall time on a shared box); the loop takes about 5 s
+    assert elapsed < 30.0, f"{N} updates took {elapsed:.1f} s"

@@ -118,19 +118,20 @@ def floor_covariance(P: Array, min_rel_eig: float = DEFAULT_MIN_REL_EIG) -> Arra
     P = symmetrize(P)
     if min_rel_eig <= 0.0:
         return P
-    d2 = np.diag(P).copy()
     if not np.isfinite(P).all():
         raise FilterDiverged("non_finite", "covariance has non-finite entries")
+    d2 = P.diagonal().copy()
+    if d2.min() > 0.0:
+        d = np.sqrt(d2)
+        rho = P / (d[:, None] * d)
+        rho.flat[:: P.shape[0] + 1] -= min_rel_eig
+        if _chol(rho)[1] == 0:
+            return P
     bad = d2 <= 0.0
     if bad.any():
         pos = d2[~bad]
         d2[bad] = (pos.min() * min_rel_eig) if pos.size else 1e-300
     d = np.sqrt(d2)
-    if not bad.any():
-        rho = P / np.outer(d, d)
-        rho.flat[:: P.shape[0] + 1] -= min_rel_eig
-        if _chol(rho)[1] == 0:
-            return P
     rho = symmetrize(P / np.outer(d, d))
     np.fill_diagonal(rho, 1.0)
     lam, V = np.linalg.eigh(rho)
