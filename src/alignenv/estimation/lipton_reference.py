@@ -76,9 +76,11 @@ composite's closed form, and the winner's value is taken from
 
 * the value never increases as vectors are added (each update can only lower
   the minimum);
-* it equals the exact minimum over all pairs whenever the decisive vectors
-  sit in different bins or are the best of their bin; otherwise it can be
-  slightly higher (conservative), never lower;
+* it equals the exact minimum over all pairs whenever the earlier vector of
+  the optimal pair still holds its bin when the later one arrives (always,
+  for example, when the two are the best of their bins); otherwise a vector
+  of the same bin (within 2 x 14 deg) with a smaller gamma^2 stood in, and
+  the value can be slightly higher (conservative), never lower;
 * the cost per update is one pass over pool_size entries (tens of
   microseconds), independent of the flight's length.
 
