@@ -29,17 +29,26 @@ Measurements per filter interval T (``FilterConfig.measurements``):
   master's delta-v to the slave station from the master's rates and angular
   acceleration with the same discrete kinematics as the truth
   (:mod:`alignenv.nav.kinematics`).  With ``u = C_sm_est (dv_m + dv_lever)``:
-  ``z = [u x] dmu + T b_a + diag(dv_s) s_a + [u x] C_sm theta_flex + C_sm_est A dr + v``,
+  ``z = [dv_s x] dmu + T b_a + diag(dv_s) s_a + [u x] C_sm theta_flex + C_sm_est A dr + v``,
   with the droop term ``sum_k [u_k x] C_sm d (n_k - 1)`` over the interval's samples
   where ``A`` maps a lever-arm error to delta-v.
 * ``angular_rate`` -- delta-theta matching ("any angular velocity vector",
-  §3.6.2): ``z = dth_s - C_sm_est dth_m = [w x] dmu + T b_g + diag(dth_s) s_g
+  §3.6.2): ``z = dth_s - C_sm_est dth_m = [dth_s x] dmu + T b_g + diag(dth_s) s_g
   + [w x] theta_flex + T theta_flex_dot + v``.
 
 The lever-arm compensation needs the master's rate at the *end* of each
 interval, i.e. the first IMU sample of the next interval; the filter therefore
 processes an interval as soon as one more IMU sample has arrived (a lag of one
 IMU sample).
+
+Linearization: ``z = dv_s - u`` equals ``[u x] dmu`` and ``[dv_s x] dmu`` to
+first order; the filter uses the *measured* slave vector ``dv_s`` (and
+``dth_s``).  Its direction is fixed in the slave frame whatever the current
+estimate, so a constant specific force gives no information about the
+rotation about itself.  With the predicted ``u`` instead, the 1-deg initial
+corrections of the level axes turn ``u`` by up to 17 mrad in the first
+updates, and the filter wrongly learns the unobservable axis (its sigma about
+f fell from 17.5 to 10 mrad in 20 s of level flight).
 """
 
 from __future__ import annotations
@@ -52,6 +61,7 @@ from numpy.typing import NDArray
 
 from alignenv.errors import FilterDiverged, require
 from alignenv.estimation.kalman import update as kalman_update
+from alignenv.nav.kinematics import cross
 from alignenv.nav.rotations import dcm_from_rotvec, rotvec_from_dcm
 from alignenv.sensors import FlexureConfig, ImuErrorModel, navigation, tactical
 from alignenv.sensors.flexure import gm2_discrete
@@ -105,9 +115,10 @@ class FilterConfig:
         Add the variance of the error sources that have no state -- sensitive-axis
         uncertainty of both IMUs and scale factors without a state -- to R, in
         proportion to the measured increment: ``(sum of alpha^2 + sf^2) |dv|^2``
-        per component (Lipton's sensitive-axis and transducer terms, §2.4.2).
-        They are constant, so the filter still averages them down over time;
-        this only keeps a single update honest.
+        per component (Lipton's sensitive-axis and transducer terms, §2.4.2),
+        and the biases without a state (always the master's) as ``sigma_b^2 T^2``.
+        These errors are constant, so the filter still averages them down over
+        time; the inflation keeps a single update honest.
     """
 
     rate_hz: float = 10.0
@@ -162,6 +173,8 @@ class FilterUpdate:
     sigma: float
     f_m: Array  # master mean specific force over the interval [m/s^2], master axes
     omega_m: Array  # master mean angular rate over the interval [rad/s], master axes
+    C_ms_est: Array  # mounting estimate after the update
+    P_mu: Array  # misalignment covariance after the update (slave axes)
 
 
 class TransferAlignmentFilter:
@@ -247,10 +260,25 @@ class TransferAlignmentFilter:
 
         var_v = (white(s_acc) ** 2 + white(m_acc) ** 2) * T + cfg.sf_noise_floor**2
         var_w = (white(s_gyr) ** 2 + white(m_gyr) ** 2) * T + cfg.rate_noise_floor**2
+        def bias_var(tr_s, tr_m, bias_state: bool) -> float:  # type: ignore[no-untyped-def]
+            if not cfg.inflate_unmodelled:
+                return 0.0
+            v = 0.0
+            for tr, has_state in ((tr_s, bias_state), (tr_m, False)):
+                if not has_state:
+                    if tr.enabled("bias"):
+                        v += tr.bias_sigma**2
+                    if tr.enabled("bias_instability"):
+                        v += tr.bias_instability_sigma**2
+            return v * T**2
+
+        var_v += bias_var(s_acc, m_acc, "accel_bias" in self.blocks)
+        var_w += bias_var(s_gyr, m_gyr, "gyro_bias" in self.blocks)
         rows = []
         for meas in cfg.measurements:
             rows.append(np.full(3, var_v if meas == "specific_force" else var_w))
         self.R0 = np.diag(np.concatenate(rows))
+        self._R0_diag = np.diag(self.R0).copy()
         self.R = self.R0.copy()
 
         def unmodelled(tr_s, tr_m, sf_state: bool) -> float:  # type: ignore[no-untyped-def]
@@ -341,21 +369,17 @@ class TransferAlignmentFilter:
         w = dth / dt  # rate at the start of each step
         wdot = (w[1:] - w[:-1]) / dt  # (M, 3)
         w0 = w[:M]
-        a = np.cross(wdot, r) + np.cross(w0, np.cross(w0, r))  # (M, 3)
+        a = cross(wdot, r) + cross(w0, cross(w0, r))  # (M, 3)
         a_prev = a[0] if self._a_prev is None else self._a_prev
         a_before = np.vstack([a_prev[None, :], a[:-1]])
         d_before = np.vstack([self._dth_prev[None, :], dth[: M - 1]])
-        F = 1.5 * a - 0.5 * (a_before - np.cross(d_before, a_before))
-        dv = (F - 0.5 * np.cross(dth[:M], F)) * dt
+        F = 1.5 * a - 0.5 * (a_before - cross(d_before, a_before))
+        dv = (F - 0.5 * cross(dth[:M], F)) * dt
         self._a_prev = a[-1].copy()
         self._dth_prev = dth[M - 1].copy()
         # d(dv)/dr to first order: sum of ([wdot x] + [w x]^2) dt.
-        S = np.zeros((3, 3))
-        wd_sum = wdot.sum(axis=0) * dt
-        S += _skew(wd_sum)
-        for k in range(M):
-            K = _skew(w0[k])
-            S += K @ K * dt
+        # [w x]^2 = w w^T - |w|^2 I, summed over the steps.
+        S = _skew(wdot.sum(axis=0) * dt) + (w0.T @ w0 - np.eye(3) * float(np.sum(w0 * w0))) * dt
         return dv, S
 
     def _interval(self, m: Array, s: Array) -> None:
@@ -383,14 +407,14 @@ class TransferAlignmentFilter:
                 u = C_sm @ (dv_m[:M].sum(axis=0) + dv_lever)
                 meas_s = dv_s.sum(axis=0)
                 z[sl] = meas_s - u
-                H[sl, mis] = _skew(u)
+                H[sl, mis] = _skew(meas_s)
                 if "accel_bias" in b:
                     H[sl, b["accel_bias"]] = np.eye(3) * T
                 if "accel_scale" in b:
                     H[sl, b["accel_scale"]] = np.diag(meas_s)
                 if "flexure" in b:
                     f0 = b["flexure"].start
-                    H[sl, f0:f0 + 3] = _skew(u) @ C_sm
+                    H[sl, f0:f0 + 3] = _skew(meas_s) @ C_sm
                 if "droop" in b:
                     U = C_sm @ (dv_m[:M] + dv_lever_k).T  # (3, M) per-sample u_k
                     Hd = _skew_sum(U, n_k[:M] - 1.0)
@@ -401,31 +425,35 @@ class TransferAlignmentFilter:
                 w = C_sm @ dth_m[:M].sum(axis=0)
                 meas_s = dth_s.sum(axis=0)
                 z[sl] = meas_s - w
-                H[sl, mis] = _skew(w)
+                H[sl, mis] = _skew(meas_s)
                 if "gyro_bias" in b:
                     H[sl, b["gyro_bias"]] = np.eye(3) * T
                 if "gyro_scale" in b:
                     H[sl, b["gyro_scale"]] = np.diag(meas_s)
                 if "flexure" in b:
                     f0 = b["flexure"].start
-                    H[sl, f0:f0 + 3] = _skew(w) @ C_sm
+                    H[sl, f0:f0 + 3] = _skew(meas_s) @ C_sm
                     H[sl, f0 + 3:f0 + 6] = C_sm * T
                 if "droop" in b:
                     W = C_sm @ dth_m[:M].T
                     Hd = _skew_sum(W, n_k[:M] - 1.0) + np.eye(3) * (n_k[M] - n_k[0])
                     H[sl, b["droop"]] = Hd @ C_sm
             row += 3
-        if self._k_sf or self._k_rate:
-            Rd = self.R.reshape(-1)[:: self.n_z + 1]  # view of the diagonal
-            Rd[:] = np.diag(self.R0)
-            row = 0
-            for meas in cfg.measurements:
-                if meas == "specific_force":
-                    Rd[row:row + 3] += self._k_sf * float(dv_s.sum(axis=0) @ dv_s.sum(axis=0))
-                else:
-                    Rd[row:row + 3] += self._k_rate * float(dth_s.sum(axis=0)
-                                                            @ dth_s.sum(axis=0))
-                row += 3
+        # R of this update: white noise and unmodelled biases (R0), plus the
+        # unmodelled constant errors in proportion to the measured vector, plus
+        # the second-order term of the misalignment, 1/2 dmu x (dmu x v), whose
+        # mean square per component is about 0.1 (tr P_mumu)^2 |v|^2 (isotropic
+        # P: 1/4, 1/4 and 2 sigma^4 |v|^2 across and along v): large only in the first
+        # updates from a 1-deg prior, where the first-order model is overconfident.
+        Rd = self.R.reshape(-1)[:: self.n_z + 1]  # view of the diagonal
+        Rd[:] = self._R0_diag
+        tr_mu = float(np.trace(self.P[mis, mis]))
+        row = 0
+        for meas in cfg.measurements:
+            v = dv_s.sum(axis=0) if meas == "specific_force" else dth_s.sum(axis=0)
+            k = self._k_sf if meas == "specific_force" else self._k_rate
+            Rd[row:row + 3] += (k + 0.1 * tr_mu * tr_mu) * float(v @ v)
+            row += 3
         res = kalman_update(self.x, self.P, z, H, self.R)
         x, P = res.x, res.P
         if not (np.isfinite(x).all() and np.isfinite(P).all()):
@@ -440,7 +468,8 @@ class TransferAlignmentFilter:
         self.n_updates += 1
         self.last = FilterUpdate(self.n_updates, res.innovation.copy(), res.S.copy(),
                                  float(res.nis), self.sigma, dv_m[:M].sum(axis=0) / T,
-                                 dth_m[:M].sum(axis=0) / T)
+                                 dth_m[:M].sum(axis=0) / T, self.C_ms_est.copy(),
+                                 self.P_mu.copy())
 
 
 def _skew(v: Array) -> Array:

@@ -12,6 +12,21 @@ from numpy.typing import NDArray
 Array = NDArray[np.float64]
 
 
+def cross(a: Array, b: Array) -> Array:
+    """Row-wise cross product of (..., 3) arrays (a fast ``numpy.cross`` for 3-vectors).
+
+    ``numpy.cross`` spends most of its time on axis handling for the small
+    batches of the per-step hot path; this writes the three components directly.
+    """
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    out = np.empty(np.broadcast_shapes(np.shape(a), np.shape(b)))
+    out[..., 0] = a1 * b2 - a2 * b1
+    out[..., 1] = a2 * b0 - a0 * b2
+    out[..., 2] = a0 * b1 - a1 * b0
+    return out
+
+
 def lever_arm_specific_force(f: Array, omega: Array, omegadot: Array, r: Array) -> Array:
     """Specific force at body point *r*: ``f + omegadot x r + omega x (omega x r)``.
 
@@ -21,7 +36,8 @@ def lever_arm_specific_force(f: Array, omega: Array, omegadot: Array, r: Array) 
     """
     r = np.broadcast_to(np.asarray(r, dtype=float), np.shape(f))
     w = np.asarray(omega, dtype=float)
-    return np.asarray(f, dtype=float) + np.cross(omegadot, r) + np.cross(w, np.cross(w, r))
+    return np.asarray(f, dtype=float) + cross(np.asarray(omegadot, dtype=float), r) \
+        + cross(w, cross(w, r))
 
 
 class IncrementIntegrator:
@@ -79,8 +95,8 @@ class IncrementIntegrator:
         dth_before[1:] = dth[:-1]
         f_start = fa[1:-1]
         f_before = fa[:-2]
-        F = 1.5 * f_start - 0.5 * (f_before - np.cross(dth_before, f_before))
-        dv = (F - 0.5 * np.cross(dth, F)) * dt
+        F = 1.5 * f_start - 0.5 * (f_before - cross(dth_before, f_before))
+        dv = (F - 0.5 * cross(dth, F)) * dt
         self._omega_prev = w[-1].copy()
         self._f_prev2 = fa[-2].copy()
         self._f_prev = fa[-1].copy()
