@@ -170,3 +170,59 @@ def test_one_channel_worst_case_is_eq_3_6_3() -> None:
     assert errs.max() == pytest.approx(azimuth_rms_error(dV, V), rel=1e-12)
     assert np.degrees(psis[np.argmax(errs)]) % 90.0 == pytest.approx(45.0, abs=0.1)
     assert errs.min() == pytest.approx(dV / V, rel=1e-12)
+
+
+# ----------------------------------------------------------------- against the theory layer
+def test_triad_and_wahba_equal_the_theory_layer_rotations() -> None:
+    """closed_form.triad / wahba_svd equal alignenv.theory.composite.triad_rotation /
+    wahba_rotation (which map reference v to indicated d: here slave to master)."""
+    from alignenv.theory.composite import triad_rotation, wahba_rotation
+
+    rng = np.random.default_rng(18)
+    for _ in range(20):
+        s1, s2, m1, m2 = rng.standard_normal((4, 3))
+        np.testing.assert_allclose(triad(m1, m2, s1, s2), triad_rotation(s1, s2, m1, m2),
+                                   atol=EXACT)
+        w1, w2 = rng.uniform(0.1, 3.0, 2)
+        np.testing.assert_allclose(wahba_svd(np.stack([m1, m2]), np.stack([s1, s2]), [w1, w2]),
+                                   wahba_rotation(s1, s2, m1, m2, w1, w2), atol=1e-10)
+
+
+def _on_cone(rng: np.random.Generator, u: np.ndarray, alpha: float, n: int) -> np.ndarray:
+    """n unit vectors at angle alpha from u, uniform azimuth (Lipton's cone, Figure 3-9a)."""
+    p = np.cross(u, [0.0, 0.0, 1.0] if abs(u[2]) < 0.9 else [1.0, 0.0, 0.0])
+    p /= np.linalg.norm(p)
+    q = np.cross(u, p)
+    eta = rng.uniform(0.0, 2 * np.pi, n)[:, None]
+    return np.cos(alpha) * u + np.sin(alpha) * (np.cos(eta) * p + np.sin(eta) * q)
+
+
+@pytest.mark.parametrize("theta_deg", [90.0, 60.0])
+def test_estimator_errors_match_the_composite_models(theta_deg: float) -> None:
+    """Lipton's two-vector error model: each master indication lies on a cone of half-angle
+    alpha_k about the true vector at a uniform azimuth, the slave's are exact.  The whole angle of
+    TRIAD (better vector first) has E Phi^2 = composite 'triad', and of Wahba with weights
+    1/alpha_k^2 E Phi^2 = composite 'optimal'; the published 2.4-95 is an upper bound that the
+    same samples exclude (docs/errata.md §2).
+
+    Tolerance: |mean - formula| <= 4 standard errors of the sample mean (std / sqrt N, N = 4 000;
+    false-failure probability 6e-5, seeded).  alpha <= 1e-3 keeps the first-order formulas'
+    truncation (relative O(alpha^2) = 1e-6) far below the ~1 % standard error.  The published
+    value lies 12 % (triad, 60 deg) or more above, i.e. > 10 standard errors."""
+    from alignenv.theory import composite_misalignment_ms, whole_angle
+
+    rng = np.random.default_rng(int(theta_deg) + 19)
+    N, a1, a2 = 4_000, 1e-3, 6e-4
+    th = math.radians(theta_deg)
+    u1, u2 = np.array([1.0, 0.0, 0.0]), np.array([math.cos(th), math.sin(th), 0.0])
+    d1, d2 = _on_cone(rng, u1, a1, N), _on_cone(rng, u2, a2, N)
+    U, w = np.stack([u1, u2]), [1 / a1 ** 2, 1 / a2 ** 2]
+    phi_t = whole_angle(np.array([triad(x, y, u1, u2) for x, y in zip(d1, d2, strict=True)]))
+    phi_w = whole_angle(np.array([wahba_svd(np.stack([x, y]), U, w)
+                                  for x, y in zip(d1, d2, strict=True)]))
+    for sample, model in ((phi_t ** 2, "triad"), (phi_w ** 2, "optimal")):
+        m, se = sample.mean(), sample.std(ddof=1) / math.sqrt(N)
+        ref = composite_misalignment_ms(a1 ** 2, a2 ** 2, th, model=model)
+        assert abs(m - ref) <= 4 * se, f"{model}: {m:.4g} +- {se:.2g} vs {ref:.4g}"
+        published = composite_misalignment_ms(a1 ** 2, a2 ** 2, th, model="thesis")
+        assert published - m > 4 * se
