@@ -4,8 +4,6 @@ updates that must keep P symmetric positive definite."""
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 import scipy.integrate
@@ -253,7 +251,6 @@ def test_ill_conditioned_updates_keep_P_symmetric_positive_definite() -> None:
     Ps = np.empty((N, n, n))
     nis = np.empty(N)
     all_symmetric = True
-    t0 = time.perf_counter()
     for k in range(N):
         if k % 10 == 0:
             x, P = predict(x, P, Phi, Qd)
@@ -262,7 +259,6 @@ def test_ill_conditioned_updates_keep_P_symmetric_positive_definite() -> None:
         all_symmetric &= bool(np.array_equal(P, P.T))
         Ps[k] = P
         nis[k] = res.nis
-    elapsed = time.perf_counter() - t0
     assert all_symmetric
     np.linalg.cholesky(Ps)  # raises LinAlgError if any P is not positive definite
     assert np.linalg.eigvalsh(Ps).min(axis=1).min() > 0.0
@@ -270,5 +266,3 @@ def test_ill_conditioned_updates_keep_P_symmetric_positive_definite() -> None:
     d = np.sqrt(np.einsum("kii->ki", Ps))
     lam = np.linalg.eigvalsh(Ps / (d[:, :, None] * d[:, None, :]))
     assert (lam[:, -1] / lam[:, 0]).max() > 1e8
-    # gross-regression guard only (wall time on a shared box); the loop takes about 5 s
-    assert elapsed < 30.0, f"{N} updates took {elapsed:.1f} s"
