@@ -40,4 +40,14 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
+
+def _register() -> None:
+    # Registration needs gymnasium (a runtime dependency); the inner layers never import it.
+    from alignenv.envs import register_envs
+
+    register_envs()
+
+
+_register()
+
 __all__ = ["__version__"]

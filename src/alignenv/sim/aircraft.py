@@ -281,6 +281,8 @@ class Aircraft:
         self.steps = 0
         self._rudder_limit = RUDDER_COMMAND_LIMIT.get(self.config.name, 1.0)
         self._loaded_ic: InitialConditions | None = None
+        #: Initial conditions of every reset so far, in order (see :meth:`replay_resets`).
+        self.reset_log: list[InitialConditions] = []
         self._settle_a = np.zeros(N_RAW)
         self._settle_b = np.zeros(N_RAW)
         catalog = self._fdm.query_property_catalog("")
@@ -301,6 +303,7 @@ class Aircraft:
         flights whatever was flown before.
         """
         ic = ic or self.config.ic
+        self.reset_log.append(ic)
         fdm = self._fdm
         fdm["simulation/randomseed"] = float(rng.integers(0, 2**31 - 1))
         key = ic.trim_key()
@@ -385,6 +388,18 @@ class Aircraft:
             if np.array_equal(cur, prev):
                 break
             prev, cur = cur, prev
+    def replay_resets(self, log: list[InitialConditions]) -> None:
+        """Repeat the resets of another Aircraft's :attr:`reset_log` on this fresh one.
+
+        JSBSim's initial-condition object keeps round-off of its previous
+        settings (~1e-10), so two instances are bit-identical only after the
+        same sequence of initial conditions; this reproduces that sequence
+        (used to copy and unpickle a running environment exactly).
+        """
+        rng = np.random.default_rng(0)
+        for ic in log:
+            self.reset(rng, ic)
+
     def trim_controls(self) -> dict[str, float]:
         """Trimmed control positions of the current initial condition."""
         return dict(self._trims[self.ic.trim_key()].controls)

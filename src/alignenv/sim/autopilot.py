@@ -49,6 +49,10 @@ class Command:
         Feed-forward of the bank command's rate [rad/s] (for periodic maneuvers).
     airspeed_offset:
         Added to the airspeed command [m/s] (a speed change relative to the held airspeed).
+    load_factor_offset:
+        In altitude-hold mode (``load_factor is None``): added to the level-flight load
+        factor [g].  While it is non-zero the hold's reference altitude follows the
+        aircraft, so the hold resumes from wherever the offset took it.
     """
 
     bank: float = 0.0
@@ -57,6 +61,7 @@ class Command:
     throttle: float | None = None
     bank_rate: float = 0.0
     airspeed_offset: float = 0.0
+    load_factor_offset: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -197,7 +202,10 @@ class Autopilot:
             cphi = max(math.cos(phi), 0.2)
             a_v = g.k_h * (s.h_ref - h) - g.k_hdot * hdot
             a_v = min(g.max_level_accel, max(-g.max_level_accel, a_v))
-            n_c = math.cos(theta) / cphi + a_v / G0
+            if cmd.load_factor_offset != 0.0:
+                s.h_ref = h  # the offset flies the path; the hold re-captures afterwards
+                a_v = 0.0
+            n_c = math.cos(theta) / cphi + a_v / G0 + cmd.load_factor_offset
         else:
             n_c = cmd.load_factor
         n_c = min(c.max_load_factor, max(c.min_load_factor, n_c))

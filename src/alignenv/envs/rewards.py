@@ -1,0 +1,55 @@
+"""Reward terms of the transfer-alignment env: named terms whose sum is the reward."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from alignenv.envs.config import RewardConfig
+from alignenv.sim.truth import TruthBatch
+
+
+@dataclass
+class RewardState:
+    """What the alignment term needs between steps."""
+
+    sigma: float
+    error: float
+    sigma0: float
+    error0: float
+
+
+def reward_terms(cfg: RewardConfig, state: RewardState, sigma: float, error: float,
+                 tb: TruthBatch, h0: float, action: np.ndarray, dt: float,
+                 terminated: bool) -> dict[str, float]:
+    """The step's reward terms (and advance *state*).
+
+    ``alignment`` telescopes: summed over an episode it is the total reduction
+    ``(sigma_0 - sigma_T) / sigma_0`` (mode ``"sigma"``), ``(e_0 - e_T) / e_0``
+    (``"error"``) or ``ln(sigma_0 / sigma_T) / ln(sigma_0 / sigma_ref)``
+    (``"log_sigma"``), times ``alignment_weight``.  Penalties are per second
+    of the step spent outside the limits (mean excess over its samples).
+    """
+    w = cfg.alignment_weight
+    if cfg.mode == "sigma":
+        align = w * (state.sigma - sigma) / state.sigma0
+    elif cfg.mode == "error":
+        align = w * (state.error - error) / state.error0
+    else:
+        norm = math.log(state.sigma0 / cfg.sigma_ref)
+        align = w * math.log(state.sigma / max(sigma, 1e-15)) / norm
+    state.sigma, state.error = sigma, error
+    n = np.abs(tb.load_factor)
+    lf = -cfg.load_factor_weight * float(np.mean(np.maximum(n - cfg.load_factor_limit, 0.0))) * dt
+    dh = np.abs(tb.alt - h0)
+    alt = -cfg.altitude_weight * float(np.mean(np.maximum(dh - cfg.altitude_band, 0.0))) \
+        / cfg.altitude_band * dt
+    v = tb.airspeed
+    spd = -cfg.airspeed_weight * float(np.mean(np.maximum(cfg.min_airspeed - v, 0.0))) \
+        / max(cfg.min_airspeed, 1.0) * dt
+    effort = -cfg.effort_weight * float(action @ action) * dt
+    term = -cfg.termination_penalty if terminated else 0.0
+    return {"alignment": float(align), "load_factor": lf, "altitude": alt, "airspeed": spd,
+            "effort": effort, "termination": term}

@@ -1,0 +1,443 @@
+"""The transfer-alignment environment (``alignenv/TransferAlign-v0`` and its variants)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from alignenv.envs.config import ActionConfig, EnvOptions, EpisodeConfig, RewardConfig
+from alignenv.envs.rewards import RewardState, reward_terms
+from alignenv.errors import ConfigError, FilterDiverged, SimulationDiverged, require
+from alignenv.estimation.filter import FilterConfig
+from alignenv.estimation.lipton_reference import LiptonReference
+from alignenv.estimation.pipeline import AlignmentRun, ScenarioConfig
+from alignenv.sensors import (
+    FlexureConfig,
+    ImuErrorModel,
+    MasterInsConfig,
+    MountingConfig,
+    preset,
+)
+from alignenv.sensors.mounting import DEFAULT_LEVER_ARM_M
+from alignenv.sim.aircraft import COL, AircraftConfig, InitialConditions, available_aircraft
+from alignenv.sim.autopilot import AutopilotConfig, Command
+from alignenv.units import FT, LBF, SLUG
+
+Array = NDArray[np.float64]
+
+FLEXURE_PRESETS = ("rigid", "quasi_static", "flexible")
+#: Observation layout (name, size); see the class docstring for the scaling.
+OBS_FIELDS: tuple[tuple[str, int], ...] = (
+    ("sin_cos_roll", 2), ("sin_cos_pitch", 2), ("sin_cos_heading_change", 2),
+    ("body_rates", 3), ("airspeed_change", 1), ("altitude_change", 1),
+    ("load_factor", 1), ("log_sigma_axes", 3), ("time_fraction", 1),
+)
+OBS_BOUND = 10.0
+
+
+def _flexure(value: str | FlexureConfig) -> FlexureConfig:
+    if isinstance(value, FlexureConfig):
+        return value
+    require(value in FLEXURE_PRESETS, "flexure", value,
+            f"one of {FLEXURE_PRESETS} or a FlexureConfig")
+    if value == "rigid":
+        return FlexureConfig()
+    if value == "quasi_static":
+        return FlexureConfig(droop_per_g=(-1e-3, 0.0, 0.0))
+    return FlexureConfig.flexible()
+
+
+def _model(value: str | ImuErrorModel, field: str) -> ImuErrorModel:
+    if isinstance(value, ImuErrorModel):
+        return value
+    try:
+        return preset(value)
+    except Exception as exc:
+        raise ConfigError(f"{field}={value!r} is invalid; allowed: a preset name "
+                          f"('navigation', 'tactical', 'consumer', 'lipton1967', ...) "
+                          f"or an ImuErrorModel") from exc
+
+
+class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
+    """Fly maneuvers that make a slave IMU's mounting misalignment observable.
+
+    A JSBSim aircraft carries a pre-aligned master INS and a slave IMU on a
+    wing pylon whose mounting is misaligned by about 1 deg per axis.  A
+    vector-matching Kalman filter (specific force and angular rate, Lipton
+    1967 §3.6) estimates the misalignment; the agent chooses the maneuver.
+
+    Action space
+    ------------
+    ``Box(-1, 1, (3,), float32)`` (``action_mode="autopilot"``, default):
+    ``[bank, load, speed]`` -> bank command ``bank * max_bank`` (60 deg),
+    load factor ``n_level(bank) + load * max_load_factor_offset`` (2 g; 0 flies
+    a coordinated level turn), airspeed ``v0 + speed * max_airspeed_offset``
+    (30 m/s).  ``action_mode="stick"``: ``Box(-1, 1, (4,))`` raw aileron,
+    elevator, rudder and throttle (``(a + 1) / 2``) added to the trim and held
+    over the agent step.  Out-of-range actions are clipped; non-finite ones
+    raise ``ValueError``.
+
+    Observation space
+    -----------------
+    ``Box(-10, 10, (16,), float32)`` (19 with ``include_estimate=True``):
+    sin/cos of roll, pitch and of the heading change since the start; body
+    rates [rad/s]; airspeed change / 50 m/s; altitude change / 500 m;
+    (load factor - 1) / 3; ``log(sigma_i / prior_i) / log(1000)`` for the
+    filter's per-axis 1-sigma; fraction of the episode elapsed; optionally the
+    estimate / prior.  Never the true misalignment; never NaN (clipped to the
+    bounds).
+
+    Rewards
+    -------
+    Named terms in ``info["reward_terms"]`` whose sum is the reward:
+    ``alignment`` (mode ``"sigma"``: decrease of the filter's whole-angle
+    1-sigma over its initial value; ``"error"``: decrease of the true whole-angle
+    error over the initial error; ``"log_sigma"``: decrease of ln sigma over
+    ``ln(sigma_0 / sigma_ref)``; each telescopes to the episode's total
+    reduction), ``load_factor``, ``altitude``, ``airspeed`` (envelope
+    penalties, per second outside the limits), ``effort`` (off by default) and
+    ``termination`` (once, on termination).
+
+    Episode end
+    -----------
+    ``terminated`` on a crash or any envelope breach of the simulation
+    (``SimulationDiverged``), filter divergence, or the altitude leaving
+    ``h0 +- max_altitude_deviation``, with ``info["termination_reason"]``;
+    ``truncated`` only at the time limit (``duration``, 60 s).
+
+    Info keys (plain floats in radians, arrays, strings)
+    -----------------------------------------------------
+    ``misalignment`` true whole-angle error of the current estimate;
+    ``misalignment_axes`` its rotation vector (slave axes); ``misalignment_sigma``
+    the filter's whole-angle 1-sigma; ``lipton_reference`` the thesis' analytic
+    misalignment for the match vectors flown so far; ``total_misalignment`` the
+    slave's attitude error in the navigation frame (master memory error
+    included); ``reward_terms``; ``time`` [s]; ``termination_reason``.
+
+    Arguments
+    ---------
+    aircraft ("f16"), altitude (5000 m), airspeed (220 m/s), latitude (45 deg,
+    rad), heading (0, rad), sim_rate_hz (120), imu_rate_hz (120),
+    filter_rate_hz (10), agent_rate_hz (5), duration (60 s), slave
+    ("tactical"), master ("navigation"), misalignment_sigma (1 deg, rad),
+    lever_arm (f16 mid-wing pylon, m), flexure ("quasi_static" | "rigid" |
+    "flexible"), measurements (("specific_force", "angular_rate")),
+    filter_states (("accel_bias", "gyro_bias", "droop")), action_mode,
+    reward_mode, reward (RewardConfig or dict of its fields), action
+    (ActionConfig or dict), heading_jitter (pi rad), max_altitude_deviation
+    (2000 m), include_estimate (False), render_mode (None | "rgb_array").
+    ``reset(options=...)`` accepts ``misalignment`` (3,) [rad, slave axes] and
+    ``heading`` [rad].
+
+    Version history
+    ---------------
+    * v0: initial release.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 5}
+
+    def __init__(
+        self,
+        *,
+        aircraft: str = "f16",
+        altitude: float | None = None,
+        airspeed: float | None = None,
+        latitude: float = math.radians(45.0),
+        heading: float = 0.0,
+        sim_rate_hz: float = 120.0,
+        imu_rate_hz: float = 120.0,
+        filter_rate_hz: float = 10.0,
+        agent_rate_hz: float = 5.0,
+        duration: float = 60.0,
+        slave: str | ImuErrorModel = "tactical",
+        master: str | ImuErrorModel = "navigation",
+        misalignment_sigma: float = math.radians(1.0),
+        lever_arm: tuple[float, float, float] = DEFAULT_LEVER_ARM_M,
+        flexure: str | FlexureConfig = "quasi_static",
+        measurements: tuple[str, ...] = ("specific_force", "angular_rate"),
+        filter_states: tuple[str, ...] | None = None,
+        action_mode: str = "autopilot",
+        reward_mode: str = "sigma",
+        reward: RewardConfig | dict[str, Any] | None = None,
+        action: ActionConfig | dict[str, Any] | None = None,
+        heading_jitter: float = math.pi,
+        max_altitude_deviation: float = 2000.0,
+        include_estimate: bool = False,
+        render_mode: str | None = None,
+    ) -> None:
+        self._kwargs = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
+        require(render_mode in (None, "rgb_array"), "render_mode", render_mode,
+                "None or 'rgb_array'")
+        self.render_mode = render_mode
+        require(aircraft in available_aircraft(), "aircraft", aircraft,
+                "an aircraft of the installed jsbsim package, e.g. 'f16' or 'c172p'")
+        require(math.isfinite(misalignment_sigma) and 0 < misalignment_sigma <= math.radians(10),
+                "misalignment_sigma", misalignment_sigma, "(0, 10 deg] in rad")
+        r = np.asarray(lever_arm, dtype=float)
+        require(r.shape == (3,) and bool(np.isfinite(r).all()) and float(np.linalg.norm(r)) <= 30,
+                "lever_arm", lever_arm, "three finite values with |r| <= 30 m")
+        ratio = filter_rate_hz / agent_rate_hz if agent_rate_hz > 0 else 0.0
+        require(agent_rate_hz > 0 and abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1,
+                "agent_rate_hz", agent_rate_hz,
+                f"a divisor of filter_rate_hz={filter_rate_hz} Hz")
+        require(duration >= 1.0 / filter_rate_hz if filter_rate_hz > 0 else False, "duration",
+                duration, f">= one filter interval (1/filter_rate_hz = "
+                f"{1.0 / filter_rate_hz if filter_rate_hz > 0 else float('inf')} s)")
+        steps = duration * agent_rate_hz
+        require(abs(steps - round(steps)) < 1e-9 and round(steps) >= 1, "duration", duration,
+                f"a whole number (>= 1) of agent steps of 1/agent_rate_hz = "
+                f"{1.0 / agent_rate_hz} s")
+
+        ic = InitialConditions.for_aircraft(
+            aircraft, latitude=latitude, heading=heading,
+            **({"altitude": altitude} if altitude is not None else {}),
+            **({"airspeed": airspeed} if airspeed is not None else {}))
+        ac_cfg = AircraftConfig(aircraft, initial_conditions=ic, sim_rate_hz=sim_rate_hz)
+        slave_m = _model(slave, "slave")
+        master_m = _model(master, "master")
+        flex = _flexure(flexure)
+        if filter_states is None:
+            filter_states = ("accel_bias", "gyro_bias", "droop")
+            if not flex.is_rigid and any(s > 0 for s in flex.sigma):
+                filter_states = filter_states + ("flexure",)
+        sig = (float(misalignment_sigma),) * 3
+        fcfg = FilterConfig(rate_hz=filter_rate_hz, imu_rate_hz=imu_rate_hz,
+                            measurements=tuple(measurements), states=tuple(filter_states),
+                            prior_misalignment_sigma=sig, slave_model=slave_m,
+                            master_model=master_m, lever_arm_m=tuple(float(v) for v in r),
+                            flexure=flex if not flex.is_rigid else FlexureConfig.flexible())
+        ap_rate = 40.0 if sim_rate_hz % 40 == 0 else sim_rate_hz
+        self.scenario = ScenarioConfig(
+            aircraft=ac_cfg, autopilot=AutopilotConfig.for_aircraft(aircraft, rate_hz=ap_rate),
+            imu_rate_hz=imu_rate_hz, slave=slave_m,
+            master=MasterInsConfig(imu=master_m, imu_rate_hz=imu_rate_hz),
+            mounting=MountingConfig(misalignment_sigma=sig,
+                                    lever_arm_m=tuple(float(v) for v in r)),
+            flexure=flex, filter=fcfg)
+        act = action if isinstance(action, ActionConfig) else ActionConfig(
+            **{"mode": action_mode, **(action or {})})
+        rew = reward if isinstance(reward, RewardConfig) else RewardConfig(
+            **{"mode": reward_mode, **(reward or {})})
+        if aircraft == "c172p" and reward is None:
+            rew = replace(rew, min_airspeed=30.0, load_factor_limit=3.0)
+        self.options = EnvOptions(
+            action=act, reward=rew,
+            episode=EpisodeConfig(agent_rate_hz=agent_rate_hz, duration=duration,
+                                  max_altitude_deviation=max_altitude_deviation,
+                                  heading_jitter=heading_jitter,
+                                  include_estimate=include_estimate))
+        ap_sub = self.scenario.autopilot.rate_hz / agent_rate_hz  # type: ignore[union-attr]
+        require(abs(ap_sub - round(ap_sub)) < 1e-9 and round(ap_sub) >= 1, "agent_rate_hz",
+                agent_rate_hz, f"a divisor of the autopilot rate {ap_rate} Hz")
+        self.ap_intervals = int(round(ap_sub))
+        self.max_steps = int(round(duration * agent_rate_hz))
+        self.dt_agent = 1.0 / agent_rate_hz
+
+        self.reference = LiptonReference(master_m, slave_m, prior_sigma=sig)
+        self.run = AlignmentRun(self.scenario, reference=self.reference)
+
+        n_act = 3 if act.mode == "autopilot" else 4
+        self.action_space = spaces.Box(-1.0, 1.0, (n_act,), dtype=np.float32)
+        self.obs_size = sum(n for _, n in OBS_FIELDS) + (3 if include_estimate else 0)
+        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (self.obs_size,),
+                                            dtype=np.float32)
+        self._obs = np.zeros(self.obs_size, dtype=np.float32)
+        self._prior = np.asarray(sig)
+        self._history: dict[str, list[float]] = {}
+        self._renderer: Any = None
+        self._episode: dict[str, Any] | None = None
+        self._actions: list[Array] = []
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, *, seed: int | None = None,
+              options: dict[str, Any] | None = None) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        super().reset(seed=seed)
+        self._episode = {
+            "rng_state": self.np_random.bit_generator.state,
+            "options": None if options is None else dict(options),
+            "log_mark": len(self.run.flight.aircraft.reset_log),
+        }
+        self._actions = []
+        return self._reset_episode(options)
+
+    def _reset_episode(self, options: dict[str, Any] | None) -> tuple[NDArray[np.float32],
+                                                                     dict[str, Any]]:
+        options = dict(options or {})
+        unknown = set(options) - {"misalignment", "heading"}
+        require(not unknown, "options", sorted(unknown), "keys 'misalignment', 'heading'")
+        rng = self.np_random
+        ep = self.options.episode
+        ic = self.scenario.aircraft.ic
+        jitter = float(rng.uniform(-ep.heading_jitter, ep.heading_jitter))
+        heading = float(options["heading"]) if "heading" in options else ic.heading + jitter
+        heading = (heading + math.pi) % (2 * math.pi) - math.pi
+        mis = options.get("misalignment")
+        if mis is not None:
+            mis = np.asarray(mis, dtype=float)
+            require(mis.shape == (3,) and bool(np.isfinite(mis).all())
+                    and float(np.linalg.norm(mis)) < 0.5, "options['misalignment']",
+                    mis.tolist(), "(3,) finite rad with |mu| < 0.5 rad")
+        self.run.reset(rng, replace(ic, heading=heading), misalignment=mis)
+        self._steps = 0
+        self._start = self.run.truth
+        self._h0 = float(self._start.alt[0])
+        self._v0 = float(self._start.airspeed[0])
+        self._psi0 = float(self._start.euler[0, 2])
+        self._rstate = RewardState(sigma=self.run.filter.sigma,
+                                   error=self.run.misalignment_error,
+                                   sigma0=self.run.filter.sigma,
+                                   error0=max(self.run.misalignment_error, 1e-9))
+        self._terminated_reason: str | None = None
+        self._history = {k: [] for k in ("t", "misalignment", "sigma", "lipton", "north",
+                                         "east", "bank", "load_factor")}
+        self._record()
+        return self._observation(), self._info({name: 0.0 for name in reward_terms_names()})
+
+    # ------------------------------------------------------------------- step
+    def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        if self._episode is None:
+            raise RuntimeError("call reset() before step()")
+        a = np.asarray(action, dtype=float).reshape(-1)
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"action has shape {a.shape}; expected {self.action_space.shape}")
+        if not np.isfinite(a).all():
+            raise ValueError(f"action={a.tolist()} is not finite")
+        a = np.clip(a, -1.0, 1.0)
+        self._actions.append(a.copy())
+        reason: str | None = None
+        try:
+            if self.options.action.mode == "autopilot":
+                self.run.advance(self._command(a), self.ap_intervals)
+            else:
+                self._stick(a)
+        except SimulationDiverged as exc:
+            reason = exc.reason
+        except FilterDiverged as exc:
+            reason = f"filter_{exc.reason}"
+        self._steps += 1
+        tb = self.run.truth
+        if reason is None and abs(float(tb.alt[-1]) - self._h0) > \
+                self.options.episode.max_altitude_deviation:
+            reason = "altitude_deviation"
+        terminated = reason is not None
+        truncated = (not terminated) and self._steps >= self.max_steps
+        terms = reward_terms(self.options.reward, self._rstate, self.run.filter.sigma,
+                             self.run.misalignment_error, tb, self._h0, a, self.dt_agent,
+                             terminated)
+        reward = float(sum(terms.values()))
+        self._terminated_reason = reason
+        self._record()
+        info = self._info(terms)
+        return self._observation(), reward, terminated, truncated, info
+
+    def _command(self, a: Array) -> Command:
+        c = self.options.action
+        return Command(bank=float(a[0]) * c.max_bank, load_factor=None,
+                       load_factor_offset=float(a[1]) * c.max_load_factor_offset,
+                       airspeed_offset=float(a[2]) * c.max_airspeed_offset)
+
+    def _stick(self, a: Array) -> None:
+        ac = self.run.flight.aircraft
+        trim = ac.trim_controls()
+        ac.set_controls(trim["fcs/aileron-cmd-norm"] + float(a[0]),
+                        trim["fcs/elevator-cmd-norm"] + float(a[1]),
+                        trim["fcs/rudder-cmd-norm"] + float(a[2]), 0.5 * (float(a[3]) + 1.0))
+        n = self.ap_intervals * self.run.flight.substeps
+        self.run.process_rows(ac.run(n))
+
+    # ------------------------------------------------------------ observation
+    def _observation(self) -> NDArray[np.float32]:
+        row = self.run.flight.aircraft.last
+        o = self._obs
+        phi, theta, psi = row[COL["phi-rad"]], row[COL["theta-rad"]], row[COL["psi-rad"]]
+        dpsi = psi - self._psi0
+        o[0], o[1] = math.sin(phi), math.cos(phi)
+        o[2], o[3] = math.sin(theta), math.cos(theta)
+        o[4], o[5] = math.sin(dpsi), math.cos(dpsi)
+        o[6] = row[COL["pi-rad_sec"]]
+        o[7] = row[COL["qi-rad_sec"]]
+        o[8] = row[COL["ri-rad_sec"]]
+        o[9] = (row[COL["vtrue-fps"]] * FT - self._v0) / 50.0
+        o[10] = (row[COL["geod-alt-ft"]] * FT - self._h0) / 500.0
+        nz = -row[COL["fbz-total-lbs"]] / row[COL["mass-slugs"]] * (LBF / SLUG) / 9.80665
+        o[11] = (nz - 1.0) / 3.0
+        sig = np.maximum(self.run.filter.sigma_axes, 1e-12)
+        o[12:15] = np.log(sig / self._prior) / math.log(1000.0)
+        o[15] = self._steps / self.max_steps
+        if self.options.episode.include_estimate:
+            o[16:19] = self.run.filter.misalignment_estimate / self._prior
+        np.nan_to_num(o, copy=False, nan=0.0, posinf=OBS_BOUND, neginf=-OBS_BOUND)
+        np.clip(o, -OBS_BOUND, OBS_BOUND, out=o)
+        return o.copy()
+
+    def _info(self, terms: dict[str, float]) -> dict[str, Any]:
+        run = self.run
+        info: dict[str, Any] = {
+            "misalignment": float(run.misalignment_error),
+            "misalignment_axes": run.misalignment_error_axes.astype(float),
+            "misalignment_sigma": float(run.filter.sigma),
+            "lipton_reference": float(self.reference.value().whole_angle),
+            "total_misalignment": float(run.total_misalignment),
+            "reward_terms": {k: float(v) for k, v in terms.items()},
+            "time": float(run.time),
+        }
+        if self._terminated_reason is not None:
+            info["termination_reason"] = self._terminated_reason
+        return info
+
+    # ------------------------------------------------------------- rendering
+    def _record(self) -> None:
+        h = self._history
+        tb = self.run.truth
+        h["t"].append(float(self.run.time))
+        h["misalignment"].append(float(self.run.misalignment_error))
+        h["sigma"].append(float(self.run.filter.sigma))
+        h["lipton"].append(float(self.reference.value().whole_angle))
+        lat0, lon0 = float(self._start.lat[0]), float(self._start.lon[0])
+        h["north"].append((float(tb.lat[-1]) - lat0) * 6.371e6)
+        h["east"].append((float(tb.lon[-1]) - lon0) * 6.371e6 * math.cos(lat0))
+        h["bank"].append(math.degrees(float(tb.euler[-1, 0])))
+        h["load_factor"].append(float(tb.load_factor[-1]))
+
+    def render(self) -> NDArray[np.uint8] | None:
+        if self.render_mode is None:
+            return None
+        from alignenv.envs.render import render_frame
+
+        return render_frame(self._history)
+
+    # -------------------------------------------------------- copy / pickle
+    def __getstate__(self) -> dict[str, Any]:
+        ac = self.run.flight.aircraft
+        mark = self._episode["log_mark"] if self._episode else len(ac.reset_log)
+        return {"kwargs": self._kwargs, "reset_log": list(ac.reset_log[:mark]),
+                "episode": self._episode, "actions": [a.copy() for a in self._actions]}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        kwargs = dict(state["kwargs"])
+        self.__init__(**kwargs)  # type: ignore[misc]
+        self.run.flight.aircraft.replay_resets(state["reset_log"])
+        ep = state["episode"]
+        if ep is None:
+            return
+        rng = np.random.Generator(np.random.PCG64())
+        rng.bit_generator.state = ep["rng_state"]
+        self._np_random = rng
+        self._episode = dict(ep)
+        self._actions = []
+        self._reset_episode(ep["options"])
+        for a in state["actions"]:
+            self.step(a)
+
+    def close(self) -> None:
+        self._renderer = None
+
+
+def reward_terms_names() -> tuple[str, ...]:
+    return ("alignment", "load_factor", "altitude", "airspeed", "effort", "termination")
