@@ -119,7 +119,7 @@ class EpisodeConfig:
     agent_rate_hz: float = 5.0
     duration: float = 60.0
     max_altitude_deviation: float = 2000.0
-    heading_jitter: float = math.pi
+    heading_jitter: float = 0.0
     include_estimate: bool = False
 
     def __post_init__(self) -> None:

@@ -135,6 +135,15 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     ``reset(options=...)`` accepts ``misalignment`` (3,) [rad, slave axes] and
     ``heading`` [rad].
 
+    Randomness comes from ``self.np_random`` only: sensor errors of both IMUs,
+    mounting misalignment, flexure, master memory error, JSBSim's seed, and
+    (if ``heading_jitter > 0``) the initial heading.  Same seed, same actions:
+    bit-identical episodes.  One caveat of JSBSim: its initial-condition
+    object keeps round-off (~1e-10) of the previous initial conditions, so
+    with heading jitter on, an episode repeated *within one env* after other
+    headings agrees to ~1e-10 only (two envs with the same history, and
+    copies, stay bit-identical).  Heading jitter is therefore off by default.
+
     Version history
     ---------------
     * v0: initial release.
@@ -166,7 +175,7 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         reward_mode: str = "sigma",
         reward: RewardConfig | dict[str, Any] | None = None,
         action: ActionConfig | dict[str, Any] | None = None,
-        heading_jitter: float = math.pi,
+        heading_jitter: float = 0.0,
         max_altitude_deviation: float = 2000.0,
         include_estimate: bool = False,
         render_mode: str | None = None,
