@@ -1,0 +1,1 @@
+"""Training and evaluation entry points for stable-baselines3 agents (outside the library)."""

@@ -1,0 +1,42 @@
+"""SB3 callbacks: alignment metrics per finished episode into TensorBoard."""
+
+from __future__ import annotations
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+
+class AlignmentMetricsCallback(BaseCallback):
+    """Logs, per finished episode: final true misalignment, filter 1-sigma, Lipton
+    reference and the ratio achieved / reference (means over the episodes finished since
+    the last log)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._buf: dict[str, list[float]] = {}
+
+    def _on_step(self) -> bool:
+        dones = self.locals.get("dones")
+        infos = self.locals.get("infos", [])
+        if dones is None:
+            return True
+        for done, info in zip(dones, infos, strict=False):
+            if not done or "misalignment" not in info:
+                continue
+            ref = max(float(info["lipton_reference"]), 1e-12)
+            vals = {
+                "alignment/final_misalignment_mrad": 1e3 * float(info["misalignment"]),
+                "alignment/final_sigma_mrad": 1e3 * float(info["misalignment_sigma"]),
+                "alignment/lipton_reference_mrad": 1e3 * ref,
+                "alignment/ratio_to_lipton": float(info["misalignment"]) / ref,
+                "alignment/terminated": float("termination_reason" in info),
+            }
+            for k, v in vals.items():
+                self._buf.setdefault(k, []).append(v)
+        return True
+
+    def _on_rollout_end(self) -> None:
+        for k, v in self._buf.items():
+            if v:
+                self.logger.record(k, float(np.mean(v)))
+        self._buf = {}
