@@ -1,0 +1,30 @@
+"""Smoke run of the benchmark (issue 8): it runs and writes its JSON keys; no timing thresholds."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPT = ROOT / "benchmarks" / "bench_env.py"
+
+
+def test_bench_env_quick_writes_json(tmp_path: Path) -> None:
+    pytest.importorskip("stable_baselines3")
+    out = tmp_path / "bench.json"
+    proc = subprocess.run([sys.executable, str(SCRIPT), "--quick", "--out", str(out)],
+                          capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "overhead ratio" in proc.stdout
+    r = json.loads(out.read_text())
+    for key in ("overhead_ratio", "reset_ms", "ppo_steps_per_s", "memory", "memory_growth_mb",
+                "machine", "raw_ms_per_agent_step", "env_step_ms"):
+        assert key in r, key
+    for key in ("cpu", "cores", "python", "numpy", "jsbsim"):
+        assert key in r["machine"], key
+    assert r["overhead_ratio"] > 0 and r["reset_ms"] > 0 and r["ppo_steps_per_s"] > 0
+    assert r["memory"]["method"].startswith("RSS")
