@@ -8,7 +8,9 @@ with the tests' own scenarios, flights and seeds, for docs/estimation.md:
   thesis' published Table 2-2 beside it), and the RMS about f against the prior;
 * consistency (wing rock 60 s, 100 runs): fraction of update times at which
   the average NEES of mu and the average NIS lie in their two-sided 95 %
-  chi-square intervals, and the percentiles of both averages;
+  chi-square intervals, and the percentiles of both averages -- over the
+  update times the test checks (its ``n_up = rows // chunk - 1``, the first
+  29 of the 599 updates) and over all 599;
 * robustness (wing rock + turn + S-turn 120 s, unmodelled flexure and a 5 cm
   lever-arm error, 3 seeds): final error, its ratio to the initial error and
   the smallest eigenvalue of P seen.
@@ -76,7 +78,9 @@ def lipton_single_vector() -> None:
           f"min {math.degrees(min(sig_par)):.3f} deg")
 
 
-def consistency() -> None:
+def consistency(all_updates: bool = False) -> None:
+    """As the test; with *all_updates*, over every update of the 60 s rather than the first
+    ``rows // chunk - 1`` (= 29) updates the test's ``n_up`` counts."""
     first, rows = record("wing_rock", 60.0)
     slave = tactical().only("bias", "noise", "bias_instability")
     master = tactical().only("noise").without("noise").perfect()
@@ -87,6 +91,8 @@ def consistency() -> None:
     run = AlignmentRun(cfg)
     n_runs, chunk = 100, 240
     n_up = rows.shape[0] // chunk - 1
+    if all_updates:
+        n_up = (rows.shape[0] - 1) // run.filter.M
     nees = np.zeros(n_up)
     nis = np.zeros(n_up)
     for seed in range(n_runs):
@@ -134,4 +140,5 @@ def robustness() -> None:
 if __name__ == "__main__":
     lipton_single_vector()
     consistency()
+    consistency(all_updates=True)
     robustness()
