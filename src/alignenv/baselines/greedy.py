@@ -1,0 +1,254 @@
+"""Greedy information baseline: a one-step D-optimal choice among candidate commands.
+
+At every agent step :class:`GreedyInformationPolicy` evaluates a grid of
+candidate autopilot actions ``[bank, load, speed]``.  For each it
+
+1. **predicts the flight** over a look-ahead ``horizon`` [s] with a
+   linearized coordinated-flight model started from the latest truth batch
+   (the master's attitude, rates, load factor and airspeed; never the
+   mounting): roll rate ``p = sat(k_phi (phi_c - phi))`` (the autopilot's roll
+   loop, limited to ``max_roll_rate``) followed with time constant
+   ``roll_time_constant``; load factor lagging its command
+   ``cos(theta) / cos(phi) + load * max_load_factor_offset`` with
+   ``load_time_constant``; airspeed acceleration ``sat(speed_gain (v_c - v))``;
+   and the kinematics of flight without sideslip (body x along the velocity):
+   ``f_b = (a_x + g sin(theta), 0, -n g)``,
+   ``q = (n g - g cos(phi) cos(theta)) / V``, ``r = g sin(phi) cos(theta) / V``,
+   ``theta' = q cos(phi) - r sin(phi)``;
+2. **forms the match vectors** both IMUs would measure: the master's
+   increments ``omega dt`` and ``f_b dt`` and the slave's, carried to the
+   pylon with the filter's nominal lever arm and rotated by the filter's
+   *estimated* mounting ``C_ms_est`` (the true mounting is never used);
+3. **propagates the filter's covariance**: a copy of the env's
+   :class:`~alignenv.estimation.filter.TransferAlignmentFilter` is fed these
+   increments through its public ``add_samples``, so the prediction uses
+   the filter's own state blocks, ``Phi``, ``Q``, measurement matrix ``H``
+   (built from the measured slave vectors) and its update-by-update ``R``.
+   The covariance does not depend on the measured values' noise, only on
+   the vectors, so this is the filter's exact predicted covariance for the
+   predicted flight;
+4. **scores** the predicted misalignment block ``P_mumu``: ``criterion="logdet"``
+   (D-optimal, default: the largest decrease of ``ln det P_mumu``, i.e. of
+   the volume of the uncertainty ellipsoid, which values a halving of the
+   unobservable heading axis as much as a halving of a tilt axis) or
+   ``"trace"`` (A-optimal: the whole-angle variance, the env's ``sigma``
+   reward, dominated by the largest axis).
+
+The first candidate with the lowest score is flown for one agent step, then
+the choice is made again (receding horizon).  Envelope guards: a candidate
+whose predicted load factor exceeds ``max_load_factor`` is dropped, and when
+the altitude change (observation element 10, times 500 m) is beyond
+``altitude_guard`` only loads that return towards the start altitude remain.
+
+The policy needs the env (``make_baseline("greedy_information", env=env)``)
+and reads ``env.unwrapped.run.filter`` and ``env.unwrapped.run.truth``; it
+flies one env, so a batch of observations must have one row.
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from alignenv.errors import FilterDiverged, require
+
+Array = NDArray[np.float64]
+G0 = 9.80665
+CRITERIA = ("logdet", "trace")
+
+
+@dataclass
+class GreedyInformationPolicy:
+    """Greedy D-optimal (or A-optimal) choice of the next autopilot command.
+
+    Attributes
+    ----------
+    env:
+        The env whose filter and truth are read (``env.unwrapped`` is taken).
+    bank_levels, load_levels, speed_levels:
+        Candidate action components in [-1, 1]; the candidates are their product.
+    horizon:
+        Look-ahead over which a candidate is held in the prediction [s].
+    criterion:
+        ``"logdet"`` (D-optimal) or ``"trace"`` (A-optimal) of the predicted ``P_mumu``.
+    roll_gain, max_roll_rate, roll_time_constant:
+        Roll model: bank error -> roll rate [1/s], its limit [rad/s], lag [s]
+        (the autopilot's ``k_phi`` and ``max_roll_rate``).
+    load_time_constant:
+        Lag of the load factor behind its command [s].
+    speed_gain, max_longitudinal_accel:
+        Airspeed model [1/s] and its acceleration limit [m/s^2].
+    max_load_factor:
+        Candidates predicted to exceed this load factor are dropped [g].
+    altitude_guard:
+        Beyond this altitude change only loads towards the start altitude remain [m].
+    max_bank, max_load_factor_offset, max_airspeed_offset:
+        The env's action scaling [rad, g, m/s] (read from the env when given).
+    """
+
+    env: Any = field(default=None, repr=False, compare=False)
+    bank_levels: tuple[float, ...] = (-1.0, -0.5, 0.0, 0.5, 1.0)
+    load_levels: tuple[float, ...] = (0.0,)
+    speed_levels: tuple[float, ...] = (0.0,)
+    horizon: float = 1.0
+    criterion: str = "logdet"
+    roll_gain: float = 2.0
+    max_roll_rate: float = math.radians(90.0)
+    roll_time_constant: float = 0.1
+    load_time_constant: float = 0.3
+    speed_gain: float = 0.05
+    max_longitudinal_accel: float = 3.0
+    max_load_factor: float = 5.0
+    altitude_guard: float = 300.0
+    max_bank: float = math.radians(60.0)
+    max_load_factor_offset: float = 2.0
+    max_airspeed_offset: float = 30.0
+
+    def __post_init__(self) -> None:
+        require(self.criterion in CRITERIA, "criterion", self.criterion, f"one of {CRITERIA}")
+        for name in ("bank_levels", "load_levels", "speed_levels"):
+            v = tuple(float(x) for x in getattr(self, name))
+            require(len(v) > 0 and all(-1.0 <= x <= 1.0 for x in v), name, v,
+                    "a non-empty tuple of values in [-1, 1]")
+            setattr(self, name, v)
+        require(0.0 < self.horizon <= 10.0, "horizon", self.horizon, "(0, 10] s")
+        require(self.roll_gain > 0 and self.max_roll_rate > 0, "roll_gain",
+                (self.roll_gain, self.max_roll_rate), "> 0 (gain and rate limit)")
+        require(self.roll_time_constant >= 0 and self.load_time_constant >= 0,
+                "roll_time_constant", (self.roll_time_constant, self.load_time_constant),
+                ">= 0 s (roll and load lags)")
+        require(self.altitude_guard > 0, "altitude_guard", self.altitude_guard, "> 0 m")
+        self.candidates = np.array(list(itertools.product(
+            self.bank_levels, self.load_levels, self.speed_levels)), dtype=float)
+        if self.env is not None:
+            self.bind(self.env)
+        self.last_scores: Array | None = None
+
+    def bind(self, env: Any) -> GreedyInformationPolicy:
+        """Attach to *env* (its ``unwrapped`` env) and take its action scaling."""
+        self.env = env
+        base = getattr(env, "unwrapped", env)
+        opts = getattr(base, "options", None)
+        act = getattr(opts, "action", None)
+        if act is not None:
+            if getattr(act, "mode", "autopilot") != "autopilot":
+                raise ValueError("greedy_information needs the autopilot action space "
+                                 f"(action mode is {act.mode!r})")
+            self.max_bank = float(act.max_bank)
+            self.max_load_factor_offset = float(act.max_load_factor_offset)
+            self.max_airspeed_offset = float(act.max_airspeed_offset)
+        self._base = base
+        return self
+
+    # ------------------------------------------------------------- prediction
+    def _flight(self, cands: Array, tb: Any, obs: Array, n_samples: int,
+                dt: float) -> tuple[Array, Array]:
+        """Predicted body rates and specific force (K, N, 3) for candidates (K, 3)."""
+        K = cands.shape[0]
+        phi = np.full(K, float(tb.euler[-1, 0]))
+        theta = np.full(K, float(tb.euler[-1, 1]))
+        p = np.full(K, float(tb.omega_ib_b[-1, 0]))
+        n = np.full(K, float(tb.load_factor[-1]))
+        V = np.full(K, max(float(tb.airspeed[-1]), 1.0))
+        v0 = float(tb.airspeed[-1]) - 50.0 * float(obs[9])
+        phi_c = cands[:, 0] * self.max_bank
+        off = cands[:, 1] * self.max_load_factor_offset
+        v_c = v0 + cands[:, 2] * self.max_airspeed_offset
+        a_r = 1.0 if self.roll_time_constant <= 0 else min(1.0, dt / self.roll_time_constant)
+        a_n = 1.0 if self.load_time_constant <= 0 else min(1.0, dt / self.load_time_constant)
+        w = np.empty((K, n_samples, 3))
+        f = np.empty((K, n_samples, 3))
+        for k in range(n_samples):
+            p_c = np.clip(self.roll_gain * (phi_c - phi), -self.max_roll_rate, self.max_roll_rate)
+            p += a_r * (p_c - p)
+            n_c = np.cos(theta) / np.maximum(np.cos(phi), 0.2) + off
+            n += a_n * (n_c - n)
+            ax = np.clip(self.speed_gain * (v_c - V), -self.max_longitudinal_accel,
+                         self.max_longitudinal_accel)
+            q = (n * G0 - G0 * np.cos(phi) * np.cos(theta)) / V
+            r = G0 * np.sin(phi) * np.cos(theta) / V
+            w[:, k, 0], w[:, k, 1], w[:, k, 2] = p, q, r
+            f[:, k, 0] = ax + G0 * np.sin(theta)
+            f[:, k, 1] = 0.0
+            f[:, k, 2] = -n * G0
+            phi = phi + p * dt
+            theta = theta + (q * np.cos(phi) - r * np.sin(phi)) * dt
+            V = V + ax * dt
+        return w, f
+
+    def predicted_covariances(self, obs: Array | None = None) -> tuple[Array, Array]:
+        """Candidates (K, 3) and the filter's predicted ``P_mumu`` (K, 3, 3) after the horizon."""
+        base = self._require_env()
+        run = base.run
+        filt, tb = run.filter, run.truth
+        o = np.zeros(16) if obs is None else np.asarray(obs, dtype=float).reshape(-1)
+        dt = filt.dt
+        N = max(1, int(round(self.horizon / dt)))
+        w, f = self._flight(self.candidates, tb, o, N, dt)
+        C_sm = filt.C_ms_est.T
+        r_arm = np.asarray(filt.r, dtype=float)
+        wdot = np.gradient(w, dt, axis=1) if N > 1 else np.zeros_like(w)
+        f_s = f + np.cross(wdot, r_arm) + np.cross(w, np.cross(w, r_arm))
+        memo = {id(filt.config): filt.config}
+        out = np.empty((self.candidates.shape[0], 3, 3))
+        mis = filt.blocks["misalignment"]
+        for i in range(self.candidates.shape[0]):
+            fc = copy.deepcopy(filt, memo=dict(memo))
+            try:
+                fc.add_samples(w[i] * dt, f[i] * dt, (w[i] @ C_sm.T) * dt,
+                               (f_s[i] @ C_sm.T) * dt)
+                out[i] = fc.P[mis, mis]
+            except (FilterDiverged, np.linalg.LinAlgError, FloatingPointError):
+                out[i] = np.full((3, 3), np.nan)
+        self._pred_n = float(self.max_load_factor)
+        self._n_max = np.max(np.abs(-f[:, :, 2] / G0), axis=1)
+        return self.candidates.copy(), out
+
+    def _score(self, P: Array) -> Array:
+        if self.criterion == "trace":
+            s = np.trace(P, axis1=1, axis2=2)
+        else:
+            sign, logdet = np.linalg.slogdet(P)
+            s = np.where(sign > 0, logdet, np.inf)
+        return np.where(np.isfinite(s), s, np.inf)
+
+    def _require_env(self) -> Any:
+        if self.env is None:
+            raise ValueError("greedy_information needs the env: "
+                             "make_baseline('greedy_information', env=env)")
+        return self._base
+
+    # --------------------------------------------------------- SB3 interface
+    def predict(self, obs: Any, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[NDArray[np.float32], Any]:
+        o = np.asarray(obs, dtype=float)
+        if o.ndim == 2:
+            if o.shape[0] != 1:
+                raise ValueError("greedy_information flies one env; got a batch of "
+                                 f"{o.shape[0]} observations")
+            a, state = self.predict(o[0], state, episode_start, deterministic)
+            return a[None, :], state
+        if o.ndim != 1:
+            raise ValueError(f"obs has shape {o.shape}; expected (obs_dim,) or (1, obs_dim)")
+        cands, P = self.predicted_covariances(o)
+        score = self._score(P)
+        score = np.where(self._n_max > self.max_load_factor, np.inf, score)
+        dh = 500.0 * float(o[10])
+        if dh > self.altitude_guard:
+            score = np.where(cands[:, 1] > 0, np.inf, score)
+        elif dh < -self.altitude_guard:
+            score = np.where(cands[:, 1] < 0, np.inf, score)
+        self.last_scores = score
+        i = int(np.argmin(score)) if np.isfinite(score).any() else 0
+        if not np.isfinite(score).any():
+            cands = np.zeros((1, 3))  # nothing predicted safely: fly wings level
+        return cands[i].astype(np.float32), state
+
+    def __call__(self, obs: Any) -> NDArray[np.float32]:
+        return self.predict(obs)[0]
