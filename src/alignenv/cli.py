@@ -19,6 +19,7 @@ from collections.abc import Sequence
 _COMMAND_MODULES = (
     "alignenv.sim.cli",
     "alignenv.theory.cli",
+    "alignenv.evaluation.cli",
 )
 
 

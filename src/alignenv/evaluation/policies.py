@@ -1,0 +1,229 @@
+"""Resolve a policy spec (``baseline:NAME`` or a saved stable-baselines3 model) to a policy.
+
+A saved model is either a ``.zip`` or a run directory written by the
+training entry point (``agents/``): ``model.zip``, optionally
+``vecnormalize.pkl`` and ``run.json`` with keys ``algo`` ("PPO" | "SAC"),
+``env_id``, ``env_kwargs``, ``normalize``, ``seed`` and ``train_seeds``
+``[first, last]``.  For a bare ``.zip`` the ``run.json`` and
+``vecnormalize.pkl`` beside it (or in its parent directory, for checkpoints)
+are used when present.  Every missing or unreadable file raises
+:class:`PolicyLoadError` naming it.
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ALGOS = ("PPO", "SAC", "TD3", "A2C", "DDPG")
+
+
+class PolicyLoadError(ValueError):
+    """A policy spec, model file, run config or normalization file could not be used."""
+
+
+@dataclass
+class PolicySpec:
+    """What a policy string refers to, before the env exists."""
+
+    spec: str
+    kind: str  # "baseline" | "sb3"
+    name: str
+    baseline: str | None = None
+    params: dict[str, Any] = field(default_factory=dict)
+    model_path: Path | None = None
+    run_json: Path | None = None
+    vecnormalize: Path | None = None
+    run_config: dict[str, Any] | None = None
+
+    @property
+    def env_id(self) -> str | None:
+        return None if self.run_config is None else self.run_config.get("env_id")
+
+    @property
+    def env_kwargs(self) -> dict[str, Any] | None:
+        return None if self.run_config is None else dict(self.run_config.get("env_kwargs") or {})
+
+    @property
+    def train_seeds(self) -> tuple[int, int] | None:
+        if self.run_config is None or self.run_config.get("train_seeds") is None:
+            return None
+        first, last = self.run_config["train_seeds"]
+        return int(first), int(last)
+
+
+def _read_run_json(path: Path) -> dict[str, Any]:
+    try:
+        cfg = json.loads(path.read_text())
+    except OSError as exc:
+        raise PolicyLoadError(f"cannot read run config {path}: {exc}") from exc
+    except json.JSONDecodeError as exc:
+        raise PolicyLoadError(f"run config {path} is not valid JSON: {exc}") from exc
+    if not isinstance(cfg, dict):
+        raise PolicyLoadError(f"run config {path} must hold a JSON object, got "
+                              f"{type(cfg).__name__}")
+    if "algo" in cfg and str(cfg["algo"]).upper() not in ALGOS:
+        raise PolicyLoadError(f"run config {path}: algo={cfg['algo']!r} is not one of {ALGOS}")
+    ts = cfg.get("train_seeds")
+    if ts is not None and not (isinstance(ts, list | tuple) and len(ts) == 2
+                               and all(isinstance(v, int) for v in ts) and ts[0] <= ts[1]):
+        raise PolicyLoadError(f"run config {path}: train_seeds={ts!r} must be [first, last] "
+                              f"integers with first <= last")
+    if "env_kwargs" in cfg and cfg["env_kwargs"] is not None \
+            and not isinstance(cfg["env_kwargs"], dict):
+        raise PolicyLoadError(f"run config {path}: env_kwargs must be an object")
+    return cfg
+
+
+def parse_policy(spec: str) -> PolicySpec:
+    """Parse ``baseline:NAME[?key=value&...]`` or a model path (``.zip`` or run directory)."""
+    if spec.startswith("baseline:"):
+        from alignenv.baselines import BASELINES
+
+        body = spec[len("baseline:"):]
+        name, _, query = body.partition("?")
+        if name not in BASELINES:
+            raise PolicyLoadError(f"unknown baseline {name!r} in {spec!r}; available: "
+                                  f"{', '.join(BASELINES)}")
+        params: dict[str, Any] = {}
+        for item in filter(None, query.split("&")):
+            key, eq, value = item.partition("=")
+            if not eq:
+                raise PolicyLoadError(f"baseline parameter {item!r} in {spec!r} is not key=value")
+            try:
+                params[key] = json.loads(value)
+            except json.JSONDecodeError:
+                params[key] = value
+            if isinstance(params[key], list):
+                params[key] = tuple(params[key])
+        return PolicySpec(spec, "baseline", body if query else name, baseline=name,
+                          params=params)
+    path = Path(spec)
+    if path.is_dir():
+        model = path / "model.zip"
+        if not model.is_file():
+            raise PolicyLoadError(f"run directory {path} has no model file {model}")
+        run_json = path / "run.json"
+        if not run_json.is_file():
+            raise PolicyLoadError(f"run directory {path} has no run config {run_json}")
+        vn = path / "vecnormalize.pkl"
+        cfg = _read_run_json(run_json)
+        if cfg.get("normalize") and not vn.is_file():
+            raise PolicyLoadError(f"run config {run_json} says normalize=true but {vn} is "
+                                  f"missing")
+        return PolicySpec(spec, "sb3", path.name, model_path=model, run_json=run_json,
+                          vecnormalize=vn if vn.is_file() else None, run_config=cfg)
+    if path.suffix == ".zip" or path.exists():
+        if not path.is_file():
+            raise PolicyLoadError(f"model file {path} does not exist")
+        run_json = vn_path = None
+        for d in (path.parent, path.parent.parent):
+            if run_json is None and (d / "run.json").is_file():
+                run_json = d / "run.json"
+            if vn_path is None and (d / "vecnormalize.pkl").is_file():
+                vn_path = d / "vecnormalize.pkl"
+        cfg = _read_run_json(run_json) if run_json is not None else None
+        if cfg is not None and not cfg.get("normalize", vn_path is not None):
+            vn_path = None
+        return PolicySpec(spec, "sb3", path.stem if path.stem != "model" else
+                          path.parent.name or path.stem, model_path=path, run_json=run_json,
+                          vecnormalize=vn_path, run_config=cfg)
+    raise PolicyLoadError(f"policy {spec!r} is neither 'baseline:NAME' nor an existing model "
+                          f"file or run directory (no file {path})")
+
+
+class SB3Policy:
+    """A loaded stable-baselines3 model with its observation normalization (if any)."""
+
+    def __init__(self, model: Any, vecnormalize: Any | None = None) -> None:
+        self.model = model
+        self.vecnormalize = vecnormalize
+
+    def predict(self, obs: Any, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        o = np.asarray(obs, dtype=np.float32)
+        if self.vecnormalize is not None:
+            o = self.vecnormalize.normalize_obs(o).astype(np.float32)
+        return self.model.predict(o, state=state, episode_start=episode_start,
+                                  deterministic=deterministic)
+
+
+def _load_sb3(spec: PolicySpec, env: Any) -> SB3Policy:
+    import stable_baselines3 as sb3
+
+    path = spec.model_path
+    assert path is not None
+    if not zipfile.is_zipfile(path):
+        raise PolicyLoadError(f"model file {path} is not a stable-baselines3 .zip "
+                              f"(corrupt or wrong format)")
+    algos = [str(spec.run_config["algo"]).upper()] if spec.run_config and \
+        spec.run_config.get("algo") else list(ALGOS)
+    errors = []
+    model = None
+    for name in algos:
+        cls = getattr(sb3, name)
+        try:
+            model = cls.load(str(path), device="cpu")
+            break
+        except Exception as exc:  # noqa: BLE001 - reported below with the file name
+            errors.append(f"{name}: {type(exc).__name__}: {exc}")
+    if model is None:
+        raise PolicyLoadError(f"cannot load model file {path} ("
+                              + "; ".join(errors) + ")")
+    if model.observation_space.shape != env.observation_space.shape:
+        raise PolicyLoadError(f"model file {path} expects observations of shape "
+                              f"{model.observation_space.shape}, the env gives "
+                              f"{env.observation_space.shape}")
+    vn = None
+    if spec.vecnormalize is not None:
+        import pickle
+
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        try:
+            with open(spec.vecnormalize, "rb") as fh:
+                vn = pickle.load(fh)
+        except Exception as exc:  # noqa: BLE001
+            raise PolicyLoadError(f"cannot load normalization file {spec.vecnormalize}: "
+                                  f"{type(exc).__name__}: {exc}") from exc
+        if not isinstance(vn, VecNormalize):
+            raise PolicyLoadError(f"normalization file {spec.vecnormalize} holds a "
+                                  f"{type(vn).__name__}, not a VecNormalize")
+        shape = getattr(getattr(vn, "obs_rms", None), "mean", np.zeros(0)).shape
+        if vn.norm_obs and shape != env.observation_space.shape:
+            raise PolicyLoadError(f"normalization file {spec.vecnormalize} has statistics of "
+                                  f"shape {shape}; the env's observations are "
+                                  f"{env.observation_space.shape}")
+        vn.training = False
+        vn.norm_reward = False
+    return SB3Policy(model, vn)
+
+
+def build_policy(spec: PolicySpec, env: Any) -> Any:
+    """The policy object (``predict`` interface) for *spec* on *env*."""
+    if spec.kind == "baseline":
+        from alignenv.baselines import make_baseline
+
+        try:
+            return make_baseline(spec.baseline or spec.name, env=env, **spec.params)
+        except (TypeError, ValueError) as exc:
+            raise PolicyLoadError(f"{spec.spec}: {exc}") from exc
+    return _load_sb3(spec, env)
+
+
+def check_seed_overlap(spec: PolicySpec, seeds: list[int]) -> None:
+    """Refuse evaluation seeds inside the model's training seed range."""
+    ts = spec.train_seeds
+    if ts is None or not seeds:
+        return
+    lo, hi = min(seeds), max(seeds)
+    if lo <= ts[1] and hi >= ts[0]:
+        raise PolicyLoadError(
+            f"evaluation seeds {lo}..{hi} overlap the training seeds {ts[0]}..{ts[1]} of "
+            f"{spec.spec} (from {spec.run_json}); choose --seed above {ts[1]} or below "
+            f"{ts[0] - len(seeds)}")

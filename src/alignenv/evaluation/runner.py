@@ -1,0 +1,130 @@
+"""Evaluate one or several policies on the same evaluation seeds and build the report data."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from alignenv.evaluation.episodes import DEFAULT_THRESHOLDS, EpisodeResult, evaluate, summarize
+from alignenv.evaluation.policies import (
+    PolicyLoadError,
+    PolicySpec,
+    build_policy,
+    check_seed_overlap,
+    parse_policy,
+)
+
+DEFAULT_ENV_ID = "alignenv/TransferAlign-v0"
+DEFAULT_EVAL_SEED = 100_000
+
+
+def resolve_env(specs: Sequence[PolicySpec], env_id: str | None,
+                env_kwargs: dict[str, Any] | None) -> tuple[str, dict[str, Any]]:
+    """Env id and kwargs: explicit values win, else those of the runs' ``run.json``."""
+    runs = [s for s in specs if s.run_config is not None]
+    if env_id is None:
+        ids = {s.env_id for s in runs if s.env_id}
+        if len(ids) > 1:
+            raise PolicyLoadError(f"the models were trained on different envs {sorted(ids)}; "
+                                  f"pass --env")
+        env_id = ids.pop() if ids else DEFAULT_ENV_ID
+    if env_kwargs is None:
+        kws = [s.env_kwargs or {} for s in runs if s.env_id == env_id]
+        for s in runs:
+            if s.env_id and s.env_id != env_id:
+                print(f"warning: {s.spec} was trained on {s.env_id}, evaluating on {env_id}",
+                      file=sys.stderr)
+        if any(k != kws[0] for k in kws[1:]):
+            raise PolicyLoadError("the models' run.json files have different env_kwargs; "
+                                  "pass --env-kwargs")
+        env_kwargs = dict(kws[0]) if kws else {}
+    return env_id, dict(env_kwargs)
+
+
+def make_env(env_id: str, env_kwargs: dict[str, Any]) -> Any:
+    import gymnasium as gym
+
+    import alignenv  # noqa: F401 - registers the ids
+
+    try:
+        return gym.make(env_id, **env_kwargs)
+    except gym.error.Error as exc:
+        raise PolicyLoadError(f"cannot make env {env_id!r}: {exc}") from exc
+
+
+def run_policies(policies: Sequence[str], env_id: str | None = None,
+                 env_kwargs: dict[str, Any] | None = None, episodes: int = 10,
+                 seed: int = DEFAULT_EVAL_SEED,
+                 thresholds: Sequence[float] = DEFAULT_THRESHOLDS,
+                 progress: bool = True) -> tuple[dict[str, Any],
+                                                 dict[str, tuple[list[EpisodeResult],
+                                                                 dict[str, Any]]]]:
+    """Evaluate every policy on seeds ``seed .. seed + episodes - 1``.
+
+    Returns the report data (``env_id``, ``env_kwargs``, ``seeds``, ``thresholds``,
+    ``policies``: one entry per policy with ``episodes`` and ``summary``) and the
+    raw results per policy name (for the plots).
+    """
+    if episodes < 1:
+        raise PolicyLoadError(f"--episodes={episodes} must be >= 1")
+    if seed < 0:
+        raise PolicyLoadError(f"--seed={seed} must be >= 0")
+    specs = [parse_policy(p) for p in policies]
+    seeds = list(range(int(seed), int(seed) + int(episodes)))
+    for s in specs:
+        check_seed_overlap(s, seeds)
+    env_id, env_kwargs = resolve_env(specs, env_id, env_kwargs)
+    names: list[str] = []
+    for s in specs:
+        n, k = s.name, 2
+        while n in names:
+            n, k = f"{s.name}#{k}", k + 1
+        names.append(n)
+    results: dict[str, tuple[list[EpisodeResult], dict[str, Any]]] = {}
+    entries = []
+    for name, spec in zip(names, specs, strict=True):
+        env = make_env(env_id, env_kwargs)
+        try:
+            policy = build_policy(spec, env)
+            eps = evaluate(env, policy, seeds, thresholds, progress=progress, desc=name)
+        finally:
+            env.close()
+        summ = summarize(eps, thresholds)
+        results[name] = (eps, summ)
+        entries.append({"name": name, "policy": spec.spec, "kind": spec.kind,
+                        "params": spec.params, "train_seeds": spec.train_seeds,
+                        "run_config": str(spec.run_json) if spec.run_json else None,
+                        "episodes": [e.to_dict() for e in eps], "summary": summ})
+    from alignenv import __version__
+
+    data = {"alignenv_version": __version__, "env_id": env_id, "env_kwargs": env_kwargs,
+            "seeds": seeds, "thresholds": list(thresholds), "policies": entries,
+            "train_seeds": {e["name"]: e["train_seeds"] for e in entries}}
+    return data, results
+
+
+def single_report(data: dict[str, Any]) -> dict[str, Any]:
+    """The ``evaluate`` JSON: one policy's ``episodes`` and ``summary`` at the top level."""
+    (entry,) = data["policies"]
+    out = {k: v for k, v in data.items() if k not in ("policies", "train_seeds")}
+    out.update({"policy": entry["policy"], "name": entry["name"], "kind": entry["kind"],
+                "params": entry["params"], "train_seeds": entry["train_seeds"],
+                "run_config": entry["run_config"], "episodes": entry["episodes"],
+                "summary": entry["summary"]})
+    return out
+
+
+def compare_report(data: dict[str, Any]) -> dict[str, Any]:
+    """The ``compare`` JSON: per-policy entries plus ``summary`` keyed by policy name."""
+    out = dict(data)
+    out["summary"] = {e["name"]: e["summary"] for e in data["policies"]}
+    out["ranking"] = sorted(out["summary"], key=lambda n: (
+        out["summary"][n]["rms_final_misalignment"] is None,
+        out["summary"][n]["rms_final_misalignment"] or 0.0))
+    return out
+
+
+def output_dir(out: str | Path | None) -> Path | None:
+    return None if out is None else Path(out)
