@@ -16,9 +16,9 @@ at the end of the 60 s:
    the study; not asserted.)
 
 Sample size: the standard error of the RMS over N seeds is about
-0.4 / sqrt(N) of the RMS here, so 30 seeds (SE 0.075) cannot show claim 1
-with the 2-SE margin below: a first version with 30 seeds (7000..7029)
-measured 0.91 +- 0.08 and failed it; 60 seeds give SE ~0.05.  The study's
+0.5 / sqrt(N) of the RMS here (9 % at 30 seeds), so 30 seeds cannot show
+claim 1 with the 2-SE margin below: a first version with 30 seeds
+(7000..7029) measured 0.91 +- 0.08 and failed it; 60 seeds give 7 %.  The study's
 no-bias-state contrast (1.5-2x the mean square) is left to the study.
 
 Measured (``python -m pytest tests/estimation/test_beyond_reference.py -q -s``):
@@ -73,7 +73,7 @@ def test_filter_with_bias_states_beats_single_match_reference(study):
           f"{whole / composite:.3f} +- {whole_se / composite:.3f}, whole/Phi_1 "
           f"{whole / phi1:.3f} +- {whole_se / phi1:.3f}")
     # Tolerances: the references are deterministic (one flight), so the only sampling
-    # error is that of the seeds' RMS, estimated from the seeds themselves (about 5 % of
+    # error is that of the seeds' RMS, estimated from the seeds themselves (about 7 % of
     # the RMS with 60 seeds).  Claims 1 and 2 are one-sided: the RMS plus 2 standard errors
     # (one-sided 98 %) must stay below the reference.
     assert normal + 2.0 * normal_se < phi1, (normal, normal_se, phi1)
