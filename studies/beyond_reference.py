@@ -31,7 +31,9 @@ and per slave axis, the RMS of the error normal to the single-match vector
     python studies/beyond_reference.py --seeds 30 --out /tmp/br
 
 Writes ``beyond_reference.md`` (the table and the command) and
-``beyond_reference.png`` (RMS misalignment vs time with both references).
+``beyond_reference.png`` (RMS misalignment vs time with both references; the
+filter's whole angle, its error normal to the single-match vector and its
+mean sigma).
 """
 
 from __future__ import annotations
@@ -237,6 +239,10 @@ def plot(path: Path, curves: dict[str, dict[str, tuple[Result, References | None
             if style == "-":
                 ax.semilogy(t, 1e3 * np.mean(res.sigma, axis=0), ":", color="C0",
                             label=f"filter mean sigma, {filt}")
+                along = np.einsum("nkj,kj->nk", res.err, refs.single_dir)
+                normal2 = np.sum(res.err ** 2, axis=2) - along ** 2
+                ax.semilogy(t, 1e3 * np.sqrt(np.mean(normal2, axis=0)), "-", color="C1", lw=1.0,
+                            label=f"filter RMS normal to the Φ₁ vector, {filt}")
         t = dt * (np.arange(refs.single.size) + 1)
         ax.semilogy(t, 1e3 * refs.single, color="k", lw=1.2, label="Lipton single match Φ₁ (3.6-7)")
         ax.semilogy(t, 1e3 * refs.composite, color="C2", lw=1.2,
@@ -245,7 +251,7 @@ def plot(path: Path, curves: dict[str, dict[str, tuple[Result, References | None
         ax.set_xlabel("time [s]")
         ax.grid(True, which="both", alpha=0.3)
     axs[0].set_ylabel("misalignment error, whole angle [mrad]")
-    axs[0].legend(fontsize=7, loc="upper right")
+    axs[0].legend(fontsize=7, loc="center right")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
