@@ -6,13 +6,15 @@ training entry point (``agents/``): ``model.zip``, optionally
 ``env_id``, ``env_kwargs``, ``normalize``, ``seed`` and ``train_seeds``
 ``[first, last]``.  For a bare ``.zip`` the ``run.json`` and
 ``vecnormalize.pkl`` beside it (or in its parent directory, for checkpoints)
-are used when present.  Every missing or unreadable file raises
+are used when present; a checkpoint ``<prefix>_<N>_steps.zip`` takes the
+``<prefix>_vecnormalize_<N>_steps.pkl`` saved with it.  Every missing or unreadable file raises
 :class:`PolicyLoadError` naming it.
 """
 
 from __future__ import annotations
 
 import json
+import re
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -122,6 +124,10 @@ def parse_policy(spec: str) -> PolicySpec:
         if not path.is_file():
             raise PolicyLoadError(f"model file {path} does not exist")
         run_json = vn_path = None
+        m = re.fullmatch(r"(.*)_(\d+)_steps", path.stem)  # SB3 CheckpointCallback naming
+        if m is not None:
+            ck = path.parent / f"{m.group(1)}_vecnormalize_{m.group(2)}_steps.pkl"
+            vn_path = ck if ck.is_file() else None
         for d in (path.parent, path.parent.parent):
             if run_json is None and (d / "run.json").is_file():
                 run_json = d / "run.json"
@@ -225,5 +231,5 @@ def check_seed_overlap(spec: PolicySpec, seeds: list[int]) -> None:
     if lo <= ts[1] and hi >= ts[0]:
         raise PolicyLoadError(
             f"evaluation seeds {lo}..{hi} overlap the training seeds {ts[0]}..{ts[1]} of "
-            f"{spec.spec} (from {spec.run_json}); choose --seed above {ts[1]} or below "
-            f"{ts[0] - len(seeds)}")
+            f"{spec.spec} (from {spec.run_json}); choose --seed above {ts[1]}"
+            + (f" or at most {ts[0] - len(seeds)}" if ts[0] - len(seeds) >= 0 else ""))
