@@ -198,6 +198,7 @@ class TransferAlignmentFilter:
         self.dt = 1.0 / cfg.imu_rate_hz
         self.T = self.M * self.dt
         self.r = np.asarray(cfg.lever_arm_m, dtype=float)
+        self._skew_r = _skew(self.r)  # X @ [r x] == cross(X, r) row-wise
         self._build_model()
         self.reset()
 
@@ -298,6 +299,15 @@ class TransferAlignmentFilter:
         self._k_rate = unmodelled(s_gyr, m_gyr, "gyro_scale" in self.blocks)
         self.n_z = self.R.shape[0]
         self.H = np.zeros((self.n_z, n))
+        self._z = np.empty(self.n_z)
+        # Constant blocks of H (the bias rows); the others are written per update.
+        row = 0
+        for meas in cfg.measurements:
+            bias = "accel_bias" if meas == "specific_force" else "gyro_bias"
+            if bias in b:
+                self.H[row:row + 3, b[bias]] = np.eye(3) * T
+            row += 3
+        self._phi_identity = bool(np.array_equal(Phi, np.eye(n)))
 
     # ------------------------------------------------------------------ reset
     def reset(self, C_ms_nominal: Array | None = None) -> None:
@@ -307,8 +317,9 @@ class TransferAlignmentFilter:
         self.C_ms_est = self.C_ms_nominal.copy()
         self.x = np.zeros(self.n)
         self.P = self.P0.copy()
-        self._buf_m = np.zeros((0, 6))
-        self._buf_s = np.zeros((0, 6))
+        self._buf_m = np.zeros((4 * self.M + 8, 6))  # preallocated; rows [0, _n_buf) live
+        self._buf_s = np.zeros((4 * self.M + 8, 6))
+        self._n_buf = 0
         self._a_prev: Array | None = None
         self._dth_prev = np.zeros(3)
         self.n_updates = 0
@@ -345,17 +356,36 @@ class TransferAlignmentFilter:
     def add_samples(self, dth_m: Array, dv_m: Array, dth_s: Array,
                     dv_s: Array) -> list[FilterUpdate]:
         """Add IMU samples (N, 3) of master and slave; returns the updates run."""
-        self._buf_m = np.concatenate([self._buf_m, np.hstack([dth_m, dv_m])])
-        self._buf_s = np.concatenate([self._buf_s, np.hstack([dth_s, dv_s])])
-        self.n_samples += dth_m.shape[0]
+        k = dth_m.shape[0]
+        nb = self._n_buf
+        if nb + k > self._buf_m.shape[0]:
+            grow = max(2 * self._buf_m.shape[0], nb + k)
+            for name in ("_buf_m", "_buf_s"):
+                old = getattr(self, name)
+                new = np.zeros((grow, 6))
+                new[:nb] = old[:nb]
+                setattr(self, name, new)
+        bm, bs = self._buf_m, self._buf_s
+        bm[nb:nb + k, :3] = dth_m
+        bm[nb:nb + k, 3:] = dv_m
+        bs[nb:nb + k, :3] = dth_s
+        bs[nb:nb + k, 3:] = dv_s
+        nb += k
+        self.n_samples += k
         done: list[FilterUpdate] = []
         M = self.M
-        while self._buf_m.shape[0] >= M + 1:  # one sample of look-ahead
-            self._interval(self._buf_m[: M + 1], self._buf_s[:M])
-            self._buf_m = self._buf_m[M:]
-            self._buf_s = self._buf_s[M:]
+        start = 0
+        while nb - start >= M + 1:  # one sample of look-ahead
+            self._interval(bm[start:start + M + 1], bs[start:start + M])
+            start += M
             assert self.last is not None
             done.append(self.last)
+        if start:
+            rest = nb - start
+            bm[:rest] = bm[start:nb].copy()
+            bs[:rest] = bs[start:nb].copy()
+            nb = rest
+        self._n_buf = nb
         return done
 
     def _lever_dv(self, dth: Array) -> tuple[Array, Array]:
@@ -369,17 +399,23 @@ class TransferAlignmentFilter:
         w = dth / dt  # rate at the start of each step
         wdot = (w[1:] - w[:-1]) / dt  # (M, 3)
         w0 = w[:M]
-        a = cross(wdot, r) + cross(w0, cross(w0, r))  # (M, 3)
-        a_prev = a[0] if self._a_prev is None else self._a_prev
-        a_before = np.vstack([a_prev[None, :], a[:-1]])
-        d_before = np.vstack([self._dth_prev[None, :], dth[: M - 1]])
+        # x cross r == x @ [r x] for rows x;  w x (w x r) = w (w . r) - r |w|^2.
+        ww = (w0 * w0).sum(axis=1)
+        a = wdot @ self._skew_r + (w0 @ r)[:, None] * w0 - ww[:, None] * r  # (M, 3)
+        a_before = np.empty_like(a)
+        a_before[0] = a[0] if self._a_prev is None else self._a_prev
+        a_before[1:] = a[:-1]
+        d_before = np.empty((M, 3))
+        d_before[0] = self._dth_prev
+        d_before[1:] = dth[: M - 1]
         F = 1.5 * a - 0.5 * (a_before - cross(d_before, a_before))
         dv = (F - 0.5 * cross(dth[:M], F)) * dt
         self._a_prev = a[-1].copy()
         self._dth_prev = dth[M - 1].copy()
         # d(dv)/dr to first order: sum of ([wdot x] + [w x]^2) dt.
         # [w x]^2 = w w^T - |w|^2 I, summed over the steps.
-        S = _skew(wdot.sum(axis=0) * dt) + (w0.T @ w0 - np.eye(3) * float(np.sum(w0 * w0))) * dt
+        S = _skew(wdot.sum(axis=0) * dt) + w0.T @ w0 * dt
+        S.flat[::4] -= float(ww.sum()) * dt
         return dv, S
 
     def _interval(self, m: Array, s: Array) -> None:
@@ -387,89 +423,92 @@ class TransferAlignmentFilter:
         dth_m, dv_m = m[:, :3], m[:, 3:]
         dth_s, dv_s = s[:, :3], s[:, 3:]
         dv_lever_k, A = self._lever_dv(dth_m)
-        dv_lever = dv_lever_k.sum(axis=0)
+        sum_dv_m = dv_m[:M].sum(axis=0)
+        sum_dth_m = dth_m[:M].sum(axis=0)
+        sum_dv_s = dv_s.sum(axis=0)
+        sum_dth_s = dth_s.sum(axis=0)
         if "droop" in b:
             n_k = -dv_m[:, 2] / (9.80665 * self.dt)  # M+1 load factors
+            c_k = n_k[:M] - 1.0
 
-        # Predict.
-        self.x = self.Phi @ self.x
-        self.P = self.Phi @ self.P @ self.PhiT + self.Qd
+        # Predict (Phi is the identity unless there are flexure states).
+        if self._phi_identity:
+            self.P = self.P + self.Qd
+        else:
+            self.x = self.Phi @ self.x
+            self.P = self.Phi @ self.P @ self.PhiT + self.Qd
 
         C_sm = self.C_ms_est.T
+        # H keeps its fixed structure between updates: the constant blocks (bias
+        # rows T I) are written once in _build_model; only the blocks that depend on
+        # the measured vectors and the estimate are overwritten here.
         H = self.H
-        H[:] = 0.0
-        z = np.empty(self.n_z)
-        row = 0
-        mis = b["misalignment"]
-        for meas in cfg.measurements:
-            sl = slice(row, row + 3)
-            if meas == "specific_force":
-                u = C_sm @ (dv_m[:M].sum(axis=0) + dv_lever)
-                meas_s = dv_s.sum(axis=0)
-                z[sl] = meas_s - u
-                H[sl, mis] = _skew(meas_s)
-                if "accel_bias" in b:
-                    H[sl, b["accel_bias"]] = np.eye(3) * T
-                if "accel_scale" in b:
-                    H[sl, b["accel_scale"]] = np.diag(meas_s)
-                if "flexure" in b:
-                    f0 = b["flexure"].start
-                    H[sl, f0:f0 + 3] = _skew(meas_s) @ C_sm
-                if "droop" in b:
-                    U = C_sm @ (dv_m[:M] + dv_lever_k).T  # (3, M) per-sample u_k
-                    Hd = _skew_sum(U, n_k[:M] - 1.0)
-                    H[sl, b["droop"]] = Hd @ C_sm
-                if "lever_arm" in b:
-                    H[sl, b["lever_arm"]] = C_sm @ A
-            else:
-                w = C_sm @ dth_m[:M].sum(axis=0)
-                meas_s = dth_s.sum(axis=0)
-                z[sl] = meas_s - w
-                H[sl, mis] = _skew(meas_s)
-                if "gyro_bias" in b:
-                    H[sl, b["gyro_bias"]] = np.eye(3) * T
-                if "gyro_scale" in b:
-                    H[sl, b["gyro_scale"]] = np.diag(meas_s)
-                if "flexure" in b:
-                    f0 = b["flexure"].start
-                    H[sl, f0:f0 + 3] = _skew(meas_s) @ C_sm
-                    H[sl, f0 + 3:f0 + 6] = C_sm * T
-                if "droop" in b:
-                    W = C_sm @ dth_m[:M].T
-                    Hd = _skew_sum(W, n_k[:M] - 1.0) + np.eye(3) * (n_k[M] - n_k[0])
-                    H[sl, b["droop"]] = Hd @ C_sm
-            row += 3
-        # R of this update: white noise and unmodelled biases (R0), plus the
-        # unmodelled constant errors in proportion to the measured vector, plus
-        # the second-order term of the misalignment, 1/2 dmu x (dmu x v), whose
-        # mean square per component is about 0.1 (tr P_mumu)^2 |v|^2 (isotropic
-        # P: 1/4, 1/4 and 2 sigma^4 |v|^2 across and along v): large only in the first
-        # updates from a 1-deg prior, where the first-order model is overconfident.
+        z = self._z
         Rd = self.R.reshape(-1)[:: self.n_z + 1]  # view of the diagonal
         Rd[:] = self._R0_diag
-        tr_mu = float(np.trace(self.P[mis, mis]))
+        tr_mu = float(np.trace(self.P[:3, :3]))
+        second = 0.1 * tr_mu * tr_mu
         row = 0
         for meas in cfg.measurements:
-            v = dv_s.sum(axis=0) if meas == "specific_force" else dth_s.sum(axis=0)
-            k = self._k_sf if meas == "specific_force" else self._k_rate
-            Rd[row:row + 3] += (k + 0.1 * tr_mu * tr_mu) * float(v @ v)
-            row += 3
-        res = kalman_update(self.x, self.P, z, H, self.R)
+            r1 = row + 3
+            if meas == "specific_force":
+                u = C_sm @ (sum_dv_m + dv_lever_k.sum(axis=0))
+                meas_s = sum_dv_s
+                z[row:r1] = meas_s - u
+                H[row:r1, :3] = _skew(meas_s)
+                if "accel_scale" in b:
+                    H[row:r1, b["accel_scale"]] = np.diag(meas_s)
+                if "flexure" in b:
+                    f0 = b["flexure"].start
+                    H[row:r1, f0:f0 + 3] = _skew(meas_s) @ C_sm
+                if "droop" in b:
+                    # sum_k c_k [u_k x] with u_k = C_sm (dv_m,k + dv_lever,k)
+                    Hd = _skew(C_sm @ ((dv_m[:M] + dv_lever_k).T @ c_k))
+                    H[row:r1, b["droop"]] = Hd @ C_sm
+                if "lever_arm" in b:
+                    H[row:r1, b["lever_arm"]] = C_sm @ A
+                k = self._k_sf
+            else:
+                w = C_sm @ sum_dth_m
+                meas_s = sum_dth_s
+                z[row:r1] = meas_s - w
+                H[row:r1, :3] = _skew(meas_s)
+                if "gyro_scale" in b:
+                    H[row:r1, b["gyro_scale"]] = np.diag(meas_s)
+                if "flexure" in b:
+                    f0 = b["flexure"].start
+                    H[row:r1, f0:f0 + 3] = _skew(meas_s) @ C_sm
+                    H[row:r1, f0 + 3:f0 + 6] = C_sm * T
+                if "droop" in b:
+                    Hd = _skew(C_sm @ (dth_m[:M].T @ c_k))
+                    Hd.flat[::4] += n_k[M] - n_k[0]
+                    H[row:r1, b["droop"]] = Hd @ C_sm
+                k = self._k_rate
+            # R of this update: white noise and unmodelled biases (R0), plus the
+            # unmodelled constant errors in proportion to the measured vector, plus
+            # the second-order term of the misalignment, 1/2 dmu x (dmu x v), whose
+            # mean square per component is about 0.1 (tr P_mumu)^2 |v|^2 (isotropic
+            # P: 1/4, 1/4 and 2 sigma^4 |v|^2 across and along v): large only in the
+            # first updates from a 1-deg prior, where the first-order model is
+            # overconfident.
+            Rd[row:r1] += (k + second) * float(meas_s @ meas_s)
+            row = r1
+        res = kalman_update(self.x, self.P, z, H, Rd)
         x, P = res.x, res.P
         if not (np.isfinite(x).all() and np.isfinite(P).all()):
             raise FilterDiverged("non_finite", "state or covariance became non-finite")
-        if np.any(np.diag(P) <= 0.0):
+        if (P.diagonal() <= 0.0).any():
             raise FilterDiverged("not_positive_definite", "covariance lost positive diagonal")
         # Error-state reset of the misalignment.
-        dmu = x[mis].copy()
+        dmu = x[:3].copy()
         self.C_ms_est = self.C_ms_est @ dcm_from_rotvec(dmu)
-        x[mis] = 0.0
+        x[:3] = 0.0
         self.x, self.P = x, P
         self.n_updates += 1
-        self.last = FilterUpdate(self.n_updates, res.innovation.copy(), res.S.copy(),
-                                 float(res.nis), self.sigma, dv_m[:M].sum(axis=0) / T,
-                                 dth_m[:M].sum(axis=0) / T, self.C_ms_est.copy(),
-                                 self.P_mu.copy())
+        self.last = FilterUpdate(self.n_updates, res.innovation, res.S,
+                                 float(res.nis), self.sigma, sum_dv_m / T,
+                                 sum_dth_m / T, self.C_ms_est.copy(),
+                                 P[:3, :3].copy())
 
 
 def _skew(v: Array) -> Array:

@@ -206,10 +206,18 @@ def update(x: Array, P: Array, z: ArrayLike, H: ArrayLike, R: ArrayLike, *,
     z = np.atleast_1d(np.asarray(z, dtype=float))
     H = np.atleast_2d(np.asarray(H, dtype=float))
     m = z.shape[0]
-    R = _as_R(R, m)
+    R = np.asarray(R, dtype=float)
+    diag = R.ndim == 1 and R.shape[0] == m  # diagonal R: no (m, m) matrix is built
+    if not diag:
+        R = _as_R(R, m)
     y = z - H @ x
     HP = H @ P
-    S = symmetrize(HP @ H.T + R)
+    S = HP @ H.T
+    if diag:
+        S.flat[:: m + 1] += R
+    else:
+        S += R
+    S = symmetrize(S)
     L, info = _chol(S)
     if info != 0:
         if not np.isfinite(S).all():
@@ -225,7 +233,8 @@ def update(x: Array, P: Array, z: ArrayLike, H: ArrayLike, R: ArrayLike, *,
     x_new = x + K @ y
     A = -(K @ H)
     A.flat[:: P.shape[0] + 1] += 1.0  # A = I - K H
-    P_new = floor_covariance(A @ P @ A.T + K @ R @ KT, min_rel_eig)
+    KRK = (K * R) @ KT if diag else K @ R @ KT
+    P_new = floor_covariance(A @ P @ A.T + KRK, min_rel_eig)
     if not np.isfinite(x_new).all():
         raise FilterDiverged("non_finite", "state became non-finite in the update")
     return UpdateResult(x_new, P_new, y, S, float(y @ X[:, -1]))

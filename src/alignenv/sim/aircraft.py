@@ -57,6 +57,9 @@ RAW_FIELDS: tuple[str, ...] = (
 )
 COL = {name.split("/")[-1]: i for i, name in enumerate(RAW_FIELDS)}
 N_RAW = len(RAW_FIELDS)
+_ALT, _VT, _FZ, _MASS = COL["geod-alt-ft"], COL["vtrue-fps"], COL["fbz-total-lbs"], \
+    COL["mass-slugs"]
+_FS = LBF / (SLUG * 9.80665)
 
 #: Default initial conditions per aircraft (SI): a cruise point inside the envelope.
 #: f16: 5000 m, 220 m/s TAS (Mach ~0.69); c172p: 1500 m, 55 m/s TAS (~107 kt).
@@ -280,6 +283,10 @@ class Aircraft:
         self.ic = self.config.ic
         self.steps = 0
         self._rudder_limit = RUDDER_COMMAND_LIMIT.get(self.config.name, 1.0)
+        e = self.config.envelope
+        assert e is not None
+        self._env_tuple = (e.min_altitude, e.max_altitude, e.min_airspeed, e.max_airspeed,
+                           e.max_load_factor)
         self._loaded_ic: InitialConditions | None = None
         #: Initial conditions of every reset so far, in order (see :meth:`replay_resets`).
         self.reset_log: list[InitialConditions] = []
@@ -422,25 +429,50 @@ class Aircraft:
         Row k holds the properties read after step k.  Raises
         :class:`SimulationDiverged` if any row is non-finite or outside the envelope.
         """
+        rows = self.run_rows(n_steps)
         buf = self._buf
         if n_steps > buf.shape[0]:
             self._buf = buf = np.zeros((n_steps, N_RAW))
-        run = self._fdm.run
-        get = self._get
-        for k in range(n_steps):
-            run()
-            row = buf[k]
-            for j, g in enumerate(get):
-                row[j] = g()
         out = buf[:n_steps]
-        self.steps += n_steps
-        self._last[:] = out[-1]
-        self.check(out)
+        out[:] = rows
         return out
 
+    def run_rows(self, n_steps: int) -> list[list[float]]:
+        """:meth:`run` returning the rows as Python lists (the hot path of :class:`Flight`).
+
+        The cached nodes are read into one list per step and the rows are
+        checked with Python floats (the same arithmetic as :meth:`check`, which
+        is called for the message whenever the fast check flags a row);
+        :attr:`last` is updated.  No numpy work per step.
+        """
+        run = self._fdm.run
+        get = self._get
+        rows = []
+        append = rows.append
+        for _ in range(n_steps):
+            run()
+            append([g() for g in get])
+        self.steps += n_steps
+        if n_steps:
+            self._fast_check(rows)
+            self._last[:] = rows[-1]
+        return rows
+
+    def _fast_check(self, rows: list[list[float]]) -> None:
+        env = self._env_tuple
+        min_alt, max_alt, min_v, max_v, max_n = env
+        fs = _FS
+        for row in rows:
+            alt = row[_ALT] * FT
+            vt = row[_VT] * FT
+            fz = row[_FZ] / row[_MASS] * fs
+            if not (min_alt <= alt <= max_alt and min_v <= vt <= max_v
+                    and abs(fz) <= max_n and math.isfinite(sum(row))):
+                self.check(np.array(rows))
+                return
+
     def _read(self, row: Array) -> None:
-        for j, g in enumerate(self._get):
-            row[j] = g()
+        row[:] = [g() for g in self._get]
 
     def check(self, rows: Array) -> None:
         """Raise :class:`SimulationDiverged` if a raw row is non-finite or outside the envelope."""

@@ -179,17 +179,19 @@ class Autopilot:
         return self._s.h_ref
 
     def controls(self, cmd: Command, row: np.ndarray) -> tuple[float, float, float, float]:
-        """Aileron, elevator, rudder, throttle for command *cmd* at state *row*."""
+        """Aileron, elevator, rudder, throttle for command *cmd* at state *row*.
+
+        *row* is a raw JSBSim row (array, or the list of :meth:`Aircraft.run_rows`).
+        """
         g, c, s, dt = self.gains, self.config, self._s, self.dt
-        phi = row[COL["phi-rad"]]
-        theta = row[COL["theta-rad"]]
-        p, q, r = row[COL["pi-rad_sec"]], row[COL["qi-rad_sec"]], row[COL["ri-rad_sec"]]
-        vt = row[COL["vtrue-fps"]] * FT
-        beta = row[COL["beta-rad"]]
-        h = row[COL["geod-alt-ft"]] * FT
-        hdot = -row[COL["v-down-fps"]] * FT
-        n = -row[COL["fbz-total-lbs"]] / row[COL["mass-slugs"]] * (4.4482216152605
-                                                                    / 14.593902937206364) / G0
+        phi = row[_PHI]
+        theta = row[_THETA]
+        p, q, r = row[_P], row[_Q], row[_R]
+        vt = row[_VT] * FT
+        beta = row[_BETA]
+        h = row[_ALT] * FT
+        hdot = -row[_VD] * FT
+        n = -row[_FZ] / row[_MASS] * (4.4482216152605 / 14.593902937206364) / G0
 
         # Roll.
         bank = min(c.max_bank, max(-c.max_bank, cmd.bank))
@@ -228,6 +230,12 @@ class Autopilot:
             s.int_v = min(50.0, max(-50.0, s.int_v + e_v * dt))
             throttle = self.trim["fcs/throttle-cmd-norm"] + g.k_v * e_v + g.ki_v * s.int_v
         return aileron, elevator, rudder, throttle
+
+
+_PHI, _THETA = COL["phi-rad"], COL["theta-rad"]
+_P, _Q, _R = COL["pi-rad_sec"], COL["qi-rad_sec"], COL["ri-rad_sec"]
+_VT, _BETA, _ALT, _VD = COL["vtrue-fps"], COL["beta-rad"], COL["geod-alt-ft"], COL["v-down-fps"]
+_FZ, _MASS = COL["fbz-total-lbs"], COL["mass-slugs"]
 
 
 def _wrap(a: float) -> float:

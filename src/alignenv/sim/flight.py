@@ -47,9 +47,15 @@ class Flight:
             self._rows = np.zeros((n, N_RAW))
         out = self._rows[:n]
         ac, ap = self.aircraft, self.autopilot
-        for i in range(n_intervals):
-            ac.set_controls(*ap.controls(cmd, ac.last))
-            out[i * m:(i + 1) * m] = ac.run(m)
+        # Python lists per step (no numpy per sub-step); one array copy per call.
+        rows: list[list[float]] = []
+        last: object = ac.last
+        for _ in range(n_intervals):
+            ac.set_controls(*ap.controls(cmd, last))  # type: ignore[arg-type]
+            block = ac.run_rows(m)
+            rows += block
+            last = block[-1]
+        out[:] = rows
         return out
 
     def fly(self, schedule: Schedule, duration: float) -> TruthBatch:
