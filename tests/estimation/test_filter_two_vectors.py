@@ -31,7 +31,7 @@ simulated sensors and seeds gives 0.32 mrad, below the cones value 0.40 mrad;
 an equal-weight Wahba fit of all 200 intervals gives 0.51 mrad.  The filter
 (0.45 mrad) lies between the two: it weighs the intervals by an R that
 treats each one's constant bias, axis and scale-factor errors as independent
-(its final sigma, 0.09 mrad, is 5x too small), so -- most likely -- it
+(its final sigma, 0.10 mrad, is 4.5x too small), so -- most likely -- it
 averages the push-overs' low-|f| vectors, whose accelerometer-bias direction
 error is large and common to all of them, rather than favouring the best.
 """
