@@ -112,7 +112,7 @@ def test_consistency_nees_nis(wing_rock_60s):
                             master_model=master))
     run = AlignmentRun(cfg)
     n_runs, chunk = 100, 240
-    n_up = rows.shape[0] // chunk - 1
+    n_up = (rows.shape[0] - 1) // run.filter.M  # every update of the flight
     nees = np.zeros(n_up)
     nis = np.zeros(n_up)
     n_z = 6
