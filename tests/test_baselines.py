@@ -164,3 +164,14 @@ def test_greedy_predicted_covariance_prefers_rolling_from_level_flight() -> None
     with pytest.raises(ValueError, match="one env"):
         greedy.predict(np.stack([obs, obs]))
     env.close()
+
+
+def test_greedy_replan_every_holds_the_choice() -> None:
+    env = gym.make(ENV_ID, duration=3.0)
+    pol = make_baseline("greedy_information", env=env, replan_every=3)
+    acts, _ = _rollout(env, pol, 5)
+    for k in range(0, len(acts), 3):
+        assert np.all(acts[k:k + 3] == acts[k])
+    with pytest.raises(ValueError, match="replan_every"):
+        make_baseline("greedy_information", env=env, replan_every=0)
+    env.close()

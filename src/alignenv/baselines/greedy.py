@@ -88,6 +88,9 @@ class GreedyInformationPolicy:
         Candidates predicted to exceed this load factor are dropped [g].
     altitude_guard:
         Beyond this altitude change only loads towards the start altitude remain [m].
+    replan_every:
+        Choose anew every this many agent steps and hold the choice in between
+        (1: every step; larger values trade quality for speed).
     max_bank, max_load_factor_offset, max_airspeed_offset:
         The env's action scaling [rad, g, m/s] (read from the env when given).
     """
@@ -106,6 +109,7 @@ class GreedyInformationPolicy:
     max_longitudinal_accel: float = 3.0
     max_load_factor: float = 5.0
     altitude_guard: float = 300.0
+    replan_every: int = 1
     max_bank: float = math.radians(60.0)
     max_load_factor_offset: float = 2.0
     max_airspeed_offset: float = 30.0
@@ -124,6 +128,9 @@ class GreedyInformationPolicy:
                 "roll_time_constant", (self.roll_time_constant, self.load_time_constant),
                 ">= 0 s (roll and load lags)")
         require(self.altitude_guard > 0, "altitude_guard", self.altitude_guard, "> 0 m")
+        require(int(self.replan_every) == self.replan_every and self.replan_every >= 1,
+                "replan_every", self.replan_every, "an integer >= 1")
+        self._held: tuple[int, NDArray[np.float32]] | None = None
         self.candidates = np.array(list(itertools.product(
             self.bank_levels, self.load_levels, self.speed_levels)), dtype=float)
         if self.env is not None:
@@ -236,6 +243,10 @@ class GreedyInformationPolicy:
             return a[None, :], state
         if o.ndim != 1:
             raise ValueError(f"obs has shape {o.shape}; expected (obs_dim,) or (1, obs_dim)")
+        step = int(round(float(o[-1]) * getattr(self._require_env(), "max_steps", 0)))
+        if self.replan_every > 1 and self._held is not None and step > self._held[0] \
+                and step - self._held[0] < self.replan_every:
+            return self._held[1].copy(), state
         cands, P = self.predicted_covariances(o)
         score = self._score(P)
         score = np.where(self._n_max > self.max_load_factor, np.inf, score)
@@ -248,7 +259,9 @@ class GreedyInformationPolicy:
         i = int(np.argmin(score)) if np.isfinite(score).any() else 0
         if not np.isfinite(score).any():
             cands = np.zeros((1, 3))  # nothing predicted safely: fly wings level
-        return cands[i].astype(np.float32), state
+        action = cands[i].astype(np.float32)
+        self._held = (step, action.copy())
+        return action, state
 
     def __call__(self, obs: Any) -> NDArray[np.float32]:
         return self.predict(obs)[0]
