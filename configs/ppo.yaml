@@ -3,10 +3,11 @@
 alignenv/TransferAlign-v0:
   algo: PPO
   policy: MlpPolicy
-  n_timesteps: 200000
+  n_timesteps: 120000
   n_envs: 2
   normalize: true          # VecNormalize on observations (rewards left as they are)
-  env_kwargs: {}
+  env_kwargs:
+    reward_mode: error     # trained best in studies/reward_modes.py (docs/agents.md)
   eval_freq: 20000         # agent steps (summed over envs) between evaluations
   eval_episodes: 4
   checkpoint_freq: 50000
