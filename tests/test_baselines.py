@@ -119,7 +119,7 @@ class _Forbidden:
 
 
 def test_greedy_beats_straight_and_level_without_the_true_mounting() -> None:
-    env = gym.make(ENV_ID, duration=20.0)
+    env = gym.make(ENV_ID, duration=15.0)  # short episodes keep this test well under 60 s
     base = env.unwrapped
     greedy = make_baseline("greedy_information", env=env)
     level = make_baseline("straight_and_level", env=env)

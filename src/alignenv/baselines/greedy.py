@@ -99,7 +99,7 @@ class GreedyInformationPolicy:
     bank_levels: tuple[float, ...] = (-1.0, -0.5, 0.0, 0.5, 1.0)
     load_levels: tuple[float, ...] = (0.0,)
     speed_levels: tuple[float, ...] = (0.0,)
-    horizon: float = 1.0
+    horizon: float = 2.0
     criterion: str = "logdet"
     roll_gain: float = 2.0
     max_roll_rate: float = math.radians(90.0)

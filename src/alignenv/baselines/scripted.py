@@ -26,7 +26,8 @@ space and is dropped (``lead`` compensates part of the autopilot's lag).
 Actions are clipped to [-1, 1].
 
 All policies are frozen dataclasses: their fields are the tunable
-parameters; :func:`alignenv.baselines.make_baseline` builds them by name.
+parameters, whose defaults are tuned on ``alignenv/TransferAlign-v0`` by
+``studies/tune_baselines.py`` (results in ``docs/baselines.md``); :func:`alignenv.baselines.make_baseline` builds them by name.
 The interface is stable-baselines3's ``predict(obs, state=None,
 episode_start=None, deterministic=True) -> (action, state)``, for one
 observation (16,) or a batch (n, 16); ``state`` is returned unchanged.
@@ -137,8 +138,8 @@ class CoordinatedTurnPolicy(ScheduledPolicy):
 class STurnPolicy(ScheduledPolicy):
     """Level turns alternating between +bank and -bank every half *period* [s]."""
 
-    bank: float = math.radians(45.0)
-    period: float = 20.0
+    bank: float = math.radians(60.0)
+    period: float = 40.0
 
     def schedule(self) -> maneuvers.Schedule:
         return maneuvers.STurn(bank=self.bank, period=self.period)
@@ -148,8 +149,8 @@ class STurnPolicy(ScheduledPolicy):
 class WingRockPolicy(ScheduledPolicy):
     """Sinusoidal bank ``amplitude sin(2 pi frequency t)`` about wings level."""
 
-    amplitude: float = math.radians(20.0)
-    frequency: float = 0.5
+    amplitude: float = math.radians(45.0)
+    frequency: float = 0.25
 
     def schedule(self) -> maneuvers.Schedule:
         return maneuvers.WingRock(amplitude=self.amplitude, frequency=self.frequency)
@@ -159,8 +160,8 @@ class WingRockPolicy(ScheduledPolicy):
 class PullUpPushOverPolicy(ScheduledPolicy):
     """Load pulses: *high* g then *low* g, *pulse* s each, every *period* s from *start*."""
 
-    high: float = 2.5
-    low: float = 0.2
+    high: float = 2.0
+    low: float = 0.5
     pulse: float = 2.0
     period: float = 10.0
     start: float = 1.0
@@ -174,7 +175,7 @@ class PullUpPushOverPolicy(ScheduledPolicy):
 class SpeedChangePolicy(ScheduledPolicy):
     """Airspeed step of *delta* [m/s] at *start* [s], back after *hold* [s] (None: never)."""
 
-    delta: float = 30.0
+    delta: float = -30.0
     start: float = 1.0
     hold: float | None = None
 
@@ -186,9 +187,9 @@ class SpeedChangePolicy(ScheduledPolicy):
 class WingRockThenTurnPolicy(ScheduledPolicy):
     """Wing rock (*amplitude*, *frequency*) for *rock_time* s, then a turn at *bank*."""
 
-    amplitude: float = math.radians(20.0)
-    frequency: float = 0.5
-    rock_time: float = 20.0
+    amplitude: float = math.radians(30.0)
+    frequency: float = 0.25
+    rock_time: float = 5.0
     bank: float = math.radians(60.0)
 
     def schedule(self) -> maneuvers.Schedule:
