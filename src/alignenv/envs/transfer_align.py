@@ -298,6 +298,7 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._h0 = float(self._start.alt[0])
         self._v0 = float(self._start.airspeed[0])
         self._psi0 = float(self._start.euler[0, 2])
+        self._lat0, self._lon0 = float(self._start.lat[0]), float(self._start.lon[0])
         self._rstate = RewardState(sigma=self.run.filter.sigma,
                                    error=self.run.misalignment_error,
                                    sigma0=self.run.filter.sigma,
@@ -317,7 +318,7 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             raise ValueError(f"action has shape {a.shape}; expected {self.action_space.shape}")
         if not np.isfinite(a).all():
             raise ValueError(f"action={a.tolist()} is not finite")
-        a = np.clip(a, -1.0, 1.0)
+        a = np.minimum(np.maximum(a, -1.0), 1.0)  # = np.clip, without its wrapper
         self._actions.append(a.copy())
         reason: str | None = None
         try:
@@ -336,13 +337,17 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             reason = "altitude_deviation"
         terminated = reason is not None
         truncated = (not terminated) and self._steps >= self.max_steps
-        terms = reward_terms(self.options.reward, self._rstate, self.run.filter.sigma,
-                             self.run.misalignment_error, tb, self._h0, a, self.dt_agent,
-                             terminated)
+        # Filter-derived values are computed once per step and shared by the reward,
+        # the info dict and the render history.
+        err = float(self.run.misalignment_error)
+        sigma = float(self.run.filter.sigma)
+        lipton = float(self.reference.value().whole_angle)
+        terms = reward_terms(self.options.reward, self._rstate, sigma, err, tb, self._h0, a,
+                             self.dt_agent, terminated)
         reward = float(sum(terms.values()))
         self._terminated_reason = reason
-        self._record()
-        info = self._info(terms)
+        self._record(err, sigma, lipton)
+        info = self._info(terms, err, sigma, lipton)
         return self._observation(), reward, terminated, truncated, info
 
     def _command(self, a: Array) -> Command:
@@ -381,17 +386,20 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         o[15] = self._steps / self.max_steps
         if self.options.episode.include_estimate:
             o[16:19] = self.run.filter.misalignment_estimate / self._prior
-        np.nan_to_num(o, copy=False, nan=0.0, posinf=OBS_BOUND, neginf=-OBS_BOUND)
-        np.clip(o, -OBS_BOUND, OBS_BOUND, out=o)
+        if not np.isfinite(o).all():
+            np.nan_to_num(o, copy=False, nan=0.0, posinf=OBS_BOUND, neginf=-OBS_BOUND)
+        np.minimum(np.maximum(o, -OBS_BOUND, out=o), OBS_BOUND, out=o)  # = np.clip
         return o.copy()
 
-    def _info(self, terms: dict[str, float]) -> dict[str, Any]:
+    def _info(self, terms: dict[str, float], err: float | None = None,
+              sigma: float | None = None, lipton: float | None = None) -> dict[str, Any]:
         run = self.run
         info: dict[str, Any] = {
-            "misalignment": float(run.misalignment_error),
+            "misalignment": float(run.misalignment_error) if err is None else err,
             "misalignment_axes": run.misalignment_error_axes.astype(float),
-            "misalignment_sigma": float(run.filter.sigma),
-            "lipton_reference": float(self.reference.value().whole_angle),
+            "misalignment_sigma": float(run.filter.sigma) if sigma is None else sigma,
+            "lipton_reference": (float(self.reference.value().whole_angle) if lipton is None
+                                 else lipton),
             "total_misalignment": float(run.total_misalignment),
             "reward_terms": {k: float(v) for k, v in terms.items()},
             "time": float(run.time),
@@ -401,14 +409,16 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         return info
 
     # ------------------------------------------------------------- rendering
-    def _record(self) -> None:
+    def _record(self, err: float | None = None, sigma: float | None = None,
+                lipton: float | None = None) -> None:
         h = self._history
         tb = self.run.truth
         h["t"].append(float(self.run.time))
-        h["misalignment"].append(float(self.run.misalignment_error))
-        h["sigma"].append(float(self.run.filter.sigma))
-        h["lipton"].append(float(self.reference.value().whole_angle))
-        lat0, lon0 = float(self._start.lat[0]), float(self._start.lon[0])
+        h["misalignment"].append(float(self.run.misalignment_error) if err is None else err)
+        h["sigma"].append(float(self.run.filter.sigma) if sigma is None else sigma)
+        h["lipton"].append(float(self.reference.value().whole_angle) if lipton is None
+                           else lipton)
+        lat0, lon0 = self._lat0, self._lon0
         h["north"].append((float(tb.lat[-1]) - lat0) * 6.371e6)
         h["east"].append((float(tb.lon[-1]) - lon0) * 6.371e6 * math.cos(lat0))
         h["bank"].append(math.degrees(float(tb.euler[-1, 0])))

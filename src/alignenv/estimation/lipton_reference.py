@@ -306,6 +306,9 @@ class LiptonReference:
             "f": (coef(master_model.accel), coef(slave_model.accel)),
             "omega": (coef(master_model.gyro), coef(slave_model.gyro)),
         }
+        self._coef_f = {k: (tuple(float(c) for c in m), tuple(float(c) for c in s_))
+                        for k, (m, s_) in self._coef.items()}
+        self._C_identity = bool(np.array_equal(self.C_sm, np.eye(3)))
         self._axes = fibonacci_axes(int(pool_size))
         self.reset()
 
@@ -339,12 +342,17 @@ class LiptonReference:
         return self._alpha(kind, u, V)
 
     def _alpha(self, kind: str, u: Array, V: float) -> tuple[float, float]:
-        cm, cs = self._coef[kind]
-        us = self.C_sm @ u
+        (m0, m1, m2), (s0, s1, s2) = self._coef_f[kind]
+        x, y, z = u.tolist()
         inv2 = 1.0 / (V * V)
-        am = cm[0] + cm[1] * inv2 + cm[2] * float(np.sum(u ** 4))
-        as_ = cs[0] + cs[1] * inv2 + cs[2] * float(np.sum(us ** 4))
-        return am, as_
+        x2, y2, z2 = x * x, y * y, z * z
+        q = x2 * x2 + y2 * y2 + z2 * z2  # sum of u_i^4
+        if self._C_identity:
+            qs = q
+        else:
+            us = self.C_sm @ u
+            qs = float(np.sum(us ** 4))
+        return m0 + m1 * inv2 + m2 * q, s0 + s1 * inv2 + s2 * qs
 
     def update(self, f_m: ArrayLike, omega_m: ArrayLike) -> None:
         """Offer one filter interval's master-frame mean specific force [m/s^2] and angular

@@ -40,7 +40,7 @@ from alignenv.sensors import (
 from alignenv.sim.aircraft import AircraftConfig, InitialConditions
 from alignenv.sim.autopilot import AutopilotConfig, Command
 from alignenv.sim.flight import Flight
-from alignenv.sim.truth import TruthBatch
+from alignenv.sim.truth import TruthBatch, dcm_from_euler_batch
 
 Array = NDArray[np.float64]
 
@@ -211,7 +211,7 @@ class AlignmentRun:
     def total_misalignment(self) -> float:
         """Slave attitude (master's indicated attitude x mounting estimate) against the true
         slave attitude in the navigation frame: master memory error included [rad]."""
-        C_nm = self.truth.C_nb[-1]
+        C_nm = dcm_from_euler_batch(self.truth.euler[-1:])[0]  # the last row's C_nb
         C_ns_est = self.master.indicated_attitude(C_nm) @ self.filter.C_ms_est
         C_ns_true = C_nm @ self.C_ms_true_now
         return whole_angle(C_ns_est.T @ C_ns_true)

@@ -34,10 +34,18 @@ def lever_arm_specific_force(f: Array, omega: Array, omegadot: Array, r: Array) 
     *omega* must be the inertial rate omega_ib (thesis §3.6.3: the slave
     accelerometers sense the master's motion plus the lever-arm terms).
     """
-    r = np.broadcast_to(np.asarray(r, dtype=float), np.shape(f))
+    r = np.asarray(r, dtype=float)
     w = np.asarray(omega, dtype=float)
-    return np.asarray(f, dtype=float) + cross(np.asarray(omegadot, dtype=float), r) \
-        + cross(w, cross(w, r))
+    wd = np.asarray(omegadot, dtype=float)
+    f = np.asarray(f, dtype=float)
+    if r.shape == (3,) and w.ndim == 2 and wd.shape == w.shape:
+        # One point for the whole batch: x cross r == x @ [r x], and
+        # w x (w x r) == w (w . r) - r |w|^2 (no per-row cross products).
+        Sr = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+        ww = (w * w).sum(axis=1)
+        return f + wd @ Sr + (w @ r)[:, None] * w - ww[:, None] * r
+    r = np.broadcast_to(r, np.shape(f))
+    return f + cross(wd, r) + cross(w, cross(w, r))
 
 
 class IncrementIntegrator:

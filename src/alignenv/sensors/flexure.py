@@ -39,6 +39,7 @@ Configurations: ``FlexureConfig()`` is rigid (every term zero);
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -53,6 +54,8 @@ Array = NDArray[np.float64]
 __all__ = ["Flexure", "FlexureConfig", "gm2_discrete"]
 
 _CHUNK = 128
+#: Discrete models (Phi, L) per (config, dt): a new episode's Flexure reuses them.
+_MODELS: dict[tuple[object, float], tuple[Array, Array]] = {}
 
 
 @dataclass(frozen=True)
@@ -92,8 +95,15 @@ def gm2_discrete(omega_n: float, zeta: float, sigma: float, dt: float) -> tuple[
     """Exact ``(Phi, Q_d)`` of the 2nd-order Gauss-Markov state ``(theta, theta')`` over *dt*.
 
     Van Loan: ``expm([[-A, G q G^T], [0, A^T]] dt)`` gives ``Phi = E22^T`` and
-    ``Q_d = Phi E12``.
+    ``Q_d = Phi E12``.  Results are memoized per argument tuple (a new episode's
+    :class:`Flexure` costs no matrix exponential); fresh copies are returned.
     """
+    Phi, Qd = _gm2_cached(float(omega_n), float(zeta), float(sigma), float(dt))
+    return Phi.copy(), Qd.copy()
+
+
+@functools.lru_cache(maxsize=256)
+def _gm2_cached(omega_n: float, zeta: float, sigma: float, dt: float) -> tuple[Array, Array]:
     A = np.array([[0.0, 1.0], [-omega_n**2, -2.0 * zeta * omega_n]])
     q = 4.0 * zeta * omega_n**3 * sigma**2
     M = np.zeros((4, 4))
@@ -121,16 +131,23 @@ class Flexure:
         require(isinstance(config, FlexureConfig), "config", config, "FlexureConfig")
         require(math.isfinite(dt) and dt > 0.0, "dt", dt, "finite > 0 [s]")
         self.config, self.dt = config, float(dt)
-        phis, chols = [], []
-        for a in range(3):
-            Phi, Qd = gm2_discrete(config.natural_frequency[a], config.damping[a],
-                                   config.sigma[a], self.dt)
-            phis.append(Phi)
-            chols.append(_psd_sqrt(Qd))
-        self.Phi = np.array(phis)  # (3, 2, 2)
-        self.L = np.array(chols)  # (3, 2, 2), L L^T = Q_d
+        key = (config, self.dt)
+        model = _MODELS.get(key)
+        if model is None:
+            phis, chols = [], []
+            for a in range(3):
+                Phi, Qd = gm2_discrete(config.natural_frequency[a], config.damping[a],
+                                       config.sigma[a], self.dt)
+                phis.append(Phi)
+                chols.append(_psd_sqrt(Qd))
+            model = (np.array(phis), np.array(chols))
+            if len(_MODELS) < 64:
+                _MODELS[key] = model
+        self.Phi = model[0].copy()  # (3, 2, 2)
+        self.L = model[1].copy()  # (3, 2, 2), L L^T = Q_d
         self._droop = np.asarray(config.droop_per_g, dtype=float)
         self._cache: dict[int, tuple[Array, Array]] = {}
+        self._static = not any(config.sigma)
         self.reset(rng)
 
     def reset(self, rng: np.random.Generator) -> None:
@@ -165,6 +182,16 @@ class Flexure:
         require(nz.ndim == 1 and nz.size >= 1 and bool(np.all(np.isfinite(nz))), "nz",
                 nz.shape, "(K+1,) finite load factors [g]")
         k = nz.size - 1
+        if nz_rate is None:
+            nzd = _gradient(nz, self.dt)
+        else:
+            nzd = np.asarray(nz_rate, dtype=float)
+            require(nzd.shape == nz.shape, "nz_rate.shape", nzd.shape, f"{nz.shape}")
+        angle = (nz - 1.0)[:, None] * self._droop
+        rate = nzd[:, None] * self._droop
+        if self._static:
+            # No dynamic part (every sigma is zero): its state is exactly zero forever.
+            return angle, rate
         dyn = np.empty((k + 1, 3, 2))
         dyn[0] = self.x
         done = 0
@@ -173,14 +200,7 @@ class Flexure:
             dyn[done + 1: done + 1 + n] = self._propagate(dyn[done], n)
             done += n
         self.x = dyn[-1].copy()
-        if nz_rate is None:
-            nzd = np.gradient(nz, self.dt) if nz.size > 1 else np.zeros(1)
-        else:
-            nzd = np.asarray(nz_rate, dtype=float)
-            require(nzd.shape == nz.shape, "nz_rate.shape", nzd.shape, f"{nz.shape}")
-        angle = dyn[:, :, 0] + (nz - 1.0)[:, None] * self._droop
-        rate = dyn[:, :, 1] + nzd[:, None] * self._droop
-        return angle, rate
+        return dyn[:, :, 0] + angle, dyn[:, :, 1] + rate
 
     def _propagate(self, x0: Array, n: int) -> Array:
         # x_j = Phi^j x0 + sum_{i=1..j} Phi^(j-i) L w_i, j = 1..n, as one block-Toeplitz
@@ -203,6 +223,18 @@ class Flexure:
         w = self._rng.standard_normal((n, 3, 2)).transpose(1, 0, 2).reshape(3, 2 * n, 1)
         x = F @ x0[:, :, None] + T @ w  # (3, 2n, 1)
         return x.reshape(3, n, 2).transpose(1, 0, 2)
+
+
+def _gradient(f: Array, dt: float) -> Array:
+    """``numpy.gradient(f, dt)`` of a 1-D array (same formulas; zero for one sample)."""
+    n = f.shape[0]
+    if n < 2:
+        return np.zeros(n)
+    out = np.empty(n)
+    out[1:-1] = (f[2:] - f[:-2]) / (2.0 * dt)
+    out[0] = (f[1] - f[0]) / dt
+    out[-1] = (f[-1] - f[-2]) / dt
+    return out
 
 
 def _psd_sqrt(Q: Array) -> Array:

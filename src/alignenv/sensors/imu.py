@@ -27,6 +27,9 @@ Array = NDArray[np.float64]
 __all__ = ["Imu", "ImuErrors", "TriadDraw", "cone_axes", "draw_cone_half_angles"]
 
 # Reference directions p_i (azimuth zero) and q_i = e_i x p_i for nominal axes e_i = x, y, z.
+#: Largest batch whose Gauss-Markov recursion is unrolled into a matrix product.
+_GM_UNROLL_MAX = 64
+
 _E = np.eye(3)
 _P = _E[[1, 2, 0]]
 _Q = _E[[2, 0, 1]]
@@ -133,10 +136,22 @@ class _TriadChannel:
         # Stationary start: b_0 ~ N(0, sigma^2).
         self.gm = cfg.bias_instability_sigma * gm_rng.standard_normal(3)
         self.residual = np.zeros(3)
+        self._gm_cache: dict[int, tuple[Array, Array]] = {}
         self.proj = draw.axes.T * (1.0 + draw.scale_factor)  # x @ proj == (1+sf) * (u_i . x)
         self.const = draw.bias * dt
         self.noise_std = cfg.noise_density * math.sqrt(dt)
         self.sat = cfg.saturation * dt
+
+    def _gm_matrices(self, n: int) -> tuple[Array, Array]:
+        m = self._gm_cache.get(n)
+        if m is None:
+            k = np.arange(n)
+            lag = k[:, None] - k[None, :]
+            T = np.where(lag >= 0, self.gm_gain * self.phi ** np.maximum(lag, 0), 0.0)
+            m = (T, (self.phi ** (k + 1.0))[:, None])
+            if len(self._gm_cache) < 16:
+                self._gm_cache[n] = m
+        return m
 
     def measure(self, x: Array) -> Array:
         cfg = self.cfg
@@ -147,14 +162,21 @@ class _TriadChannel:
         if cfg.bias_instability_sigma > 0.0:
             w = self.gm_rng.standard_normal((n, 3))
             # b_k = phi b_{k-1} + g w_k (exact discretization of the first-order GM).
-            b, _ = lfilter([self.gm_gain], [1.0, -self.phi], w, axis=0,
-                           zi=(self.phi * self.gm)[None, :])
+            if n <= _GM_UNROLL_MAX:
+                # Unrolled for the small batches of the per-step path:
+                # b_k = sum_{i<=k} g phi^(k-i) w_i + phi^(k+1) b_{-1}, one small matrix
+                # product (cached per batch size) instead of lfilter's call overhead.
+                T, pw = self._gm_matrices(n)
+                b = T @ w + pw * self.gm
+            else:
+                b, _ = lfilter([self.gm_gain], [1.0, -self.phi], w, axis=0,
+                               zi=(self.phi * self.gm)[None, :])
             self.gm = b[-1].copy()
             y += b * self.dt
         if cfg.noise_density > 0.0:
             y += self.noise_std * self.noise_rng.standard_normal((n, 3))
         if math.isfinite(self.sat):
-            np.clip(y, -self.sat, self.sat, out=y)
+            np.minimum(np.maximum(y, -self.sat, out=y), self.sat, out=y)  # = np.clip
         if cfg.quantization > 0.0:
             q = cfg.quantization
             s = np.cumsum(y, axis=0)

@@ -180,9 +180,35 @@ def slave_truth_samples(omega_ib_m: Array, omegadot_ib_m: Array, f_m: Array, C_m
         return w @ C, f_r @ C  # rows: C_sm @ v == v @ C_ms
     th = np.asarray(flex_angle_m, dtype=float)
     require(th.shape == w.shape, "flex_angle_m.shape", th.shape, f"{w.shape}")
-    Ck = dcm_from_rotvec_batch(th) @ C  # (K, 3, 3) C_ms(t)
     w_s = w if flex_rate_m is None else w + np.asarray(flex_rate_m, dtype=float)
-    return np.einsum("kji,kj->ki", Ck, w_s), np.einsum("kji,kj->ki", Ck, f_r)
+    # C_sm(t) v = C_sm exp(-[theta x]) v; exp(-[theta x]) v by Rodrigues on the vectors
+    # (v - a theta x v + b theta x (theta x v)), no (K, 3, 3) matrices.
+    a, b, th2 = _rodrigues_coefficients(th)
+    return _rotate_back(th, a, b, th2, w_s) @ C, _rotate_back(th, a, b, th2, f_r) @ C
+
+
+def _rodrigues_coefficients(phi: Array) -> tuple[Array, Array, Array]:
+    """``sin(t)/t`` and ``(1 - cos t)/t^2`` per row (series below 1e-6 rad), and ``t^2``."""
+    th2 = (phi * phi).sum(axis=-1)
+    small = th2 < 1e-12
+    if not small.any():
+        th = np.sqrt(th2)
+        return np.sin(th) / th, (1.0 - np.cos(th)) / th2, th2
+    th = np.sqrt(th2)
+    safe = np.where(small, 1.0, th)
+    a = np.where(small, 1.0 - th2 / 6.0 + th2 * th2 / 120.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5 - th2 / 24.0 + th2 * th2 / 720.0,
+                 (1.0 - np.cos(safe)) / np.where(small, 1.0, th2))
+    return a, b, th2
+
+
+def _rotate_back(phi: Array, a: Array, b: Array, th2: Array, v: Array) -> Array:
+    """``exp([phi x])^T v`` row-wise: ``v - a phi x v + b (phi (phi . v) - v |phi|^2)``."""
+    from alignenv.nav.kinematics import cross
+
+    pv = (phi * v).sum(axis=1)
+    return v - a[:, None] * cross(phi, v) + b[:, None] * (phi * pv[:, None]
+                                                          - v * th2[:, None])
 
 
 def slave_true_increments(omega_ib_m: Array, omegadot_ib_m: Array, f_m: Array, dt_sim: float,

@@ -212,6 +212,7 @@ class _Trim:
     theta: float
     controls: dict[str, float] = field(default_factory=dict)
     snapshot: dict[str, float] = field(default_factory=dict)
+    snapshot_values: list[float] | None = None  # snapshot in node order (filled on first use)
 
 
 #: Upper bound of zero-time-step passes that settle the FCS loops after a reset.
@@ -298,6 +299,7 @@ class Aircraft:
             if line.endswith("(RW)") and line.startswith(_SNAPSHOT_PREFIXES)
             and not line.startswith(_SNAPSHOT_SKIP)
         ]
+        self._snapshot_nodes = [pm.get_node(n, False) for n in self._snapshot_names]
 
     # ------------------------------------------------------------------ reset
     def reset(self, rng: np.random.Generator, ic: InitialConditions | None = None) -> Array:
@@ -381,8 +383,11 @@ class Aircraft:
         """
         fdm = self._fdm
         fdm.reset_to_initial_conditions(0)
-        for name, value in trim.snapshot.items():
-            fdm[name] = value
+        nodes = self._snapshot_nodes
+        if trim.snapshot_values is None or len(trim.snapshot_values) != len(nodes):
+            trim.snapshot_values = [trim.snapshot[name] for name in self._snapshot_names]
+        for node, value in zip(nodes, trim.snapshot_values, strict=True):
+            node.set_double_value(value)  # type: ignore[union-attr]  # = fdm[name] = value
         propulsion = fdm.get_propulsion()
         propulsion.init_running(-1)
         propulsion.get_steady_state()
@@ -447,7 +452,7 @@ class Aircraft:
         """
         run = self._fdm.run
         get = self._get
-        rows = []
+        rows: list[list[float]] = []
         append = rows.append
         for _ in range(n_steps):
             run()

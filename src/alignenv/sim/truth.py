@@ -18,7 +18,9 @@ force divided by the mass are the truth for the inertial sensors.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -55,7 +57,10 @@ def dcm_from_euler_batch(eul: Array) -> Array:
     return C
 
 
-@dataclass
+_FIELDS = ("t", "omega_ib_b", "omegadot_ib_b", "f_b", "euler", "C_nb", "v_n", "lat", "lon",
+           "alt", "airspeed", "alpha", "beta")
+
+
 class TruthBatch:
     """SI truth for N consecutive simulation steps at the reference point (CG).
 
@@ -66,6 +71,10 @@ class TruthBatch:
     velocity [m/s]; lat, lon geodetic [rad]; alt geodetic altitude [m];
     airspeed true airspeed [m/s]; alpha, beta aerodynamic angles [rad];
     load_factor normal load factor ``-f_z / g0`` [g].
+
+    A batch made by :meth:`from_rows` keeps a copy of the rows and converts each
+    attribute on first access (the per-step pipeline reads only a few of them);
+    the values are those of the eager conversion.
     """
 
     t: Array
@@ -82,33 +91,44 @@ class TruthBatch:
     alpha: Array
     beta: Array
 
+    def __init__(self, t: Array, omega_ib_b: Array, omegadot_ib_b: Array, f_b: Array,
+                 euler: Array, C_nb: Array, v_n: Array, lat: Array, lon: Array, alt: Array,
+                 airspeed: Array, alpha: Array, beta: Array) -> None:
+        self.t, self.omega_ib_b, self.omegadot_ib_b, self.f_b = t, omega_ib_b, omegadot_ib_b, f_b
+        self.euler, self.C_nb, self.v_n = euler, C_nb, v_n
+        self.lat, self.lon, self.alt, self.airspeed = lat, lon, alt, airspeed
+        self.alpha, self.beta = alpha, beta
+
     @classmethod
     def from_rows(cls, rows: Array) -> TruthBatch:
         """Convert raw rows of :meth:`Aircraft.run` (copies; safe to keep)."""
-        rows = np.atleast_2d(rows)
-        eul = rows[:, _EUL].copy()
-        return cls(
-            t=rows[:, COL["sim-time-sec"]].copy(),
-            omega_ib_b=rows[:, _W].copy(),
-            omegadot_ib_b=rows[:, _WD].copy(),
-            f_b=rows[:, _F] * (LBF / SLUG) / rows[:, COL["mass-slugs"], None],
-            euler=eul,
-            C_nb=dcm_from_euler_batch(eul),
-            v_n=rows[:, _V] * FT,
-            lat=rows[:, COL["lat-geod-rad"]].copy(),
-            lon=rows[:, COL["long-gc-rad"]].copy(),
-            alt=rows[:, COL["geod-alt-ft"]] * FT,
-            airspeed=rows[:, COL["vtrue-fps"]] * FT,
-            alpha=rows[:, COL["alpha-rad"]].copy(),
-            beta=rows[:, COL["beta-rad"]].copy(),
-        )
+        tb = cls.__new__(cls)
+        tb.__dict__["_rows"] = np.array(np.atleast_2d(rows), dtype=float)
+        return tb
+
+    def __getattr__(self, name: str) -> Any:
+        # Only called for attributes not yet in __dict__: convert lazily from the rows.
+        conv = _CONVERT.get(name)
+        rows = self.__dict__.get("_rows")
+        if conv is None or rows is None:
+            raise AttributeError(name)
+        value = conv(rows)
+        self.__dict__[name] = value
+        return value
+
+    def __repr__(self) -> str:
+        return f"TruthBatch(N={len(self)})"
 
     def __len__(self) -> int:
-        return int(self.t.shape[0])
+        rows = self.__dict__.get("_rows")
+        return int(rows.shape[0]) if rows is not None else int(self.t.shape[0])
 
     @property
     def load_factor(self) -> Array:
-        return -self.f_b[:, 2] / 9.80665
+        lf = self.__dict__.get("_load_factor")
+        if lf is None:
+            lf = self.__dict__["_load_factor"] = -self.f_b[:, 2] / 9.80665
+        return lf
 
     def earth_rate_b(self) -> Array:
         """Earth rate omega_ie in body axes (N, 3)."""
@@ -140,6 +160,24 @@ class TruthBatch:
         v_r = self.v_n + np.einsum("nij,nj->ni", self.C_nb, v_rel_b)
         dpos_n = np.einsum("nij,j->ni", self.C_nb, r_b)
         return PointTruth(f_b=f_r, omega_ib_b=self.omega_ib_b, v_n=v_r, offset_n=dpos_n)
+
+
+_CONVERT: dict[str, Callable[[Array], Array]] = {
+    "t": lambda r: r[:, COL["sim-time-sec"]].copy(),
+    "omega_ib_b": lambda r: r[:, _W].copy(),
+    "omegadot_ib_b": lambda r: r[:, _WD].copy(),
+    "f_b": lambda r: r[:, _F] * (LBF / SLUG) / r[:, COL["mass-slugs"], None],
+    "euler": lambda r: r[:, _EUL].copy(),
+    "C_nb": lambda r: dcm_from_euler_batch(r[:, _EUL]),
+    "v_n": lambda r: r[:, _V] * FT,
+    "lat": lambda r: r[:, COL["lat-geod-rad"]].copy(),
+    "lon": lambda r: r[:, COL["long-gc-rad"]].copy(),
+    "alt": lambda r: r[:, COL["geod-alt-ft"]] * FT,
+    "airspeed": lambda r: r[:, COL["vtrue-fps"]] * FT,
+    "alpha": lambda r: r[:, COL["alpha-rad"]].copy(),
+    "beta": lambda r: r[:, COL["beta-rad"]].copy(),
+}
+assert set(_CONVERT) == set(_FIELDS)
 
 
 @dataclass

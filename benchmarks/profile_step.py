@@ -1,0 +1,134 @@
+"""Where the time of one ``TransferAlign-v0`` agent step goes (issue 8, docs/performance.md).
+
+Two views of the same random-action rollout (seeded, auto-reset):
+
+* ``--sections`` (default): wall time per agent step of each stage, measured
+  by wrapping the stage's method with a timer (no profiler overhead inside
+  the stages; the wrappers cost ~0.3 us each), next to bare ``FGFDMExec.run``
+  for the same number of steps;
+* ``--cprofile``: the top functions by own time under cProfile (which
+  inflates Python-heavy code relative to JSBSim's C++).
+
+Usage::
+
+    python benchmarks/profile_step.py [--steps 3000] [--cprofile]
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import pstats
+import time
+from collections import defaultdict
+from typing import Any
+
+import numpy as np
+
+
+def _wrap(obj: Any, name: str, key: str, acc: dict[str, float]) -> None:
+    f = getattr(obj, name, None)
+    if f is None:  # older versions of the code (profiling a baseline)
+        return
+    clock = time.perf_counter
+
+    def timed(*a: Any, **k: Any) -> Any:
+        t0 = clock()
+        try:
+            return f(*a, **k)
+        finally:
+            acc[key] += clock() - t0
+
+    setattr(obj, name, timed)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--steps", type=int, default=3000)
+    p.add_argument("--cprofile", action="store_true")
+    args = p.parse_args()
+
+    import gymnasium as gym
+
+    import alignenv  # noqa: F401
+
+    env = gym.make("alignenv/TransferAlign-v0")
+    env.reset(seed=0)
+    un = env.unwrapped
+    run = un.run
+    rng = np.random.default_rng(0)
+    acts = rng.uniform(-1, 1, (args.steps, 3)).astype(np.float32)
+
+    def rollout(n: int) -> float:
+        t0 = time.perf_counter()
+        for i in range(n):
+            _, _, term, trunc, _ = env.step(acts[i])
+            if term or trunc:
+                env.reset()
+        return time.perf_counter() - t0
+
+    rollout(min(200, args.steps))
+    if args.cprofile:
+        prof = cProfile.Profile()
+        prof.enable()
+        rollout(args.steps)
+        prof.disable()
+        pstats.Stats(prof).sort_stats("tottime").print_stats(30)
+        return
+
+    acc: dict[str, float] = defaultdict(float)
+    ac = run.flight.aircraft
+    bare = ac._fdm.run
+    _wrap(ac, "run_rows", "aircraft.run_rows (JSBSim + reads + check)", acc)
+    if not hasattr(ac, "run_rows"):
+        _wrap(ac, "run", "aircraft.run (JSBSim + reads + check)", acc)
+    _wrap(run.flight.autopilot, "controls", "autopilot.controls", acc)
+    _wrap(ac, "set_controls", "aircraft.set_controls", acc)
+    _wrap(run.flight, "step", "flight.step (total)", acc)
+    _wrap(run, "process_rows", "pipeline.process_rows (total)", acc)
+    _wrap(run, "_slave_samples", "  slave truth (lever arm, flexure)", acc)
+    _wrap(run._m_integ, "step_increments", "  increments (master)", acc)
+    _wrap(run._s_integ, "step_increments", "  increments (slave)", acc)
+    _wrap(run.filter, "add_samples", "  filter.add_samples", acc)
+    _wrap(run.filter, "_interval", "    filter._interval (update)", acc)
+    _wrap(run.reference, "update", "  lipton.update", acc)
+    _wrap(un, "_observation", "env._observation", acc)
+    _wrap(un, "_info", "env._info", acc)
+    _wrap(un, "_record", "env._record", acc)
+
+    # The IMUs are rebuilt at every reset: time them through the class.
+    from alignenv.sensors.imu import Imu
+
+    orig_measure = Imu.measure
+
+    def measure(self: Any, *a: Any) -> Any:
+        t0 = time.perf_counter()
+        try:
+            return orig_measure(self, *a)
+        finally:
+            acc["  imu.measure (master + slave)"] += time.perf_counter() - t0
+
+    Imu.measure = measure  # type: ignore[method-assign]
+    n = args.steps
+    total = rollout(n)
+    Imu.measure = orig_measure  # type: ignore[method-assign]
+    steps_per_agent = un.ap_intervals * run.flight.substeps
+    t0 = time.perf_counter()
+    for _ in range(n * steps_per_agent):
+        bare()
+    t_bare = time.perf_counter() - t0
+
+    print(f"\nper agent step ({steps_per_agent} JSBSim steps), {n} steps, microseconds:")
+    print(f"{'env.step() total':48s} {total / n * 1e6:9.1f}")
+    print(f"{'bare FGFDMExec.run x' + str(steps_per_agent) + ' (same count, after)':48s} "
+          f"{t_bare / n * 1e6:9.1f}")
+    for k, v in acc.items():
+        print(f"{k:48s} {v / n * 1e6:9.1f}")
+    known = acc["flight.step (total)"] + acc["pipeline.process_rows (total)"] + \
+        acc["env._observation"] + acc["env._info"] + acc["env._record"]
+    print(f"{'rest of env.step (action checks, reward, wrappers)':48s} "
+          f"{(total - known) / n * 1e6:9.1f}")
+
+
+if __name__ == "__main__":
+    main()
