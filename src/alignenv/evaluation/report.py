@@ -89,7 +89,10 @@ def markdown_report(title: str, meta: dict[str, Any],
              f"- env: `{meta['env_id']}` kwargs `{json.dumps(meta.get('env_kwargs') or {})}`",
              f"- episodes: {len(seeds)}, evaluation seeds {seeds[0]}..{seeds[-1]}"
              if seeds else "- episodes: 0"]
+    kinds = {e["name"]: e.get("kind") for e in meta.get("policies", [])}
     for name, ts in meta.get("train_seeds", {}).items():
+        if kinds.get(name) == "baseline":
+            continue
         parts.append(f"- `{name}` trained on seeds "
                      + ("unknown (no run.json)" if ts is None else f"{ts[0]}..{ts[1]}"))
     if meta.get("command"):
