@@ -123,22 +123,23 @@ def parse_policy(spec: str) -> PolicySpec:
     if path.suffix == ".zip" or path.exists():
         if not path.is_file():
             raise PolicyLoadError(f"model file {path} does not exist")
-        run_json = vn_path = None
+        zip_json: Path | None = None
+        vn_path: Path | None = None
         m = re.fullmatch(r"(.*)_(\d+)_steps", path.stem)  # SB3 CheckpointCallback naming
         if m is not None:
             ck = path.parent / f"{m.group(1)}_vecnormalize_{m.group(2)}_steps.pkl"
             vn_path = ck if ck.is_file() else None
         for d in (path.parent, path.parent.parent):
-            if run_json is None and (d / "run.json").is_file():
-                run_json = d / "run.json"
+            if zip_json is None and (d / "run.json").is_file():
+                zip_json = d / "run.json"
             if vn_path is None and (d / "vecnormalize.pkl").is_file():
                 vn_path = d / "vecnormalize.pkl"
-        cfg = _read_run_json(run_json) if run_json is not None else None
-        if cfg is not None and not cfg.get("normalize", vn_path is not None):
+        zcfg = _read_run_json(zip_json) if zip_json is not None else None
+        if zcfg is not None and not zcfg.get("normalize", vn_path is not None):
             vn_path = None
         return PolicySpec(spec, "sb3", path.stem if path.stem != "model" else
-                          path.parent.name or path.stem, model_path=path, run_json=run_json,
-                          vecnormalize=vn_path, run_config=cfg)
+                          path.parent.name or path.stem, model_path=path, run_json=zip_json,
+                          vecnormalize=vn_path, run_config=zcfg)
     raise PolicyLoadError(f"policy {spec!r} is neither 'baseline:NAME' nor an existing model "
                           f"file or run directory (no file {path})")
 
