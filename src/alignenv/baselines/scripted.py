@@ -27,7 +27,8 @@ Actions are clipped to [-1, 1].
 
 All policies are frozen dataclasses: their fields are the tunable
 parameters, whose defaults are tuned on ``alignenv/TransferAlign-v0`` by
-``studies/tune_baselines.py`` (results in ``docs/baselines.md``); :func:`alignenv.baselines.make_baseline` builds them by name.
+``studies/tune_baselines.py`` (results in ``docs/baselines.md``);
+:func:`alignenv.baselines.make_baseline` builds them by name.
 The interface is stable-baselines3's ``predict(obs, state=None,
 episode_start=None, deterministic=True) -> (action, state)``, for one
 observation (16,) or a batch (n, 16); ``state`` is returned unchanged.
