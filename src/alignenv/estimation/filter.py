@@ -62,7 +62,7 @@ from numpy.typing import NDArray
 from alignenv.errors import FilterDiverged, require
 from alignenv.estimation.kalman import update as kalman_update
 from alignenv.nav.kinematics import cross
-from alignenv.nav.rotations import dcm_from_rotvec, rotvec_from_dcm
+from alignenv.nav.rotations import rotvec_from_dcm
 from alignenv.sensors import FlexureConfig, ImuErrorModel, navigation, tactical
 from alignenv.sensors.flexure import gm2_discrete
 from alignenv.sensors.mounting import DEFAULT_LEVER_ARM_M
@@ -501,7 +501,7 @@ class TransferAlignmentFilter:
             raise FilterDiverged("not_positive_definite", "covariance lost positive diagonal")
         # Error-state reset of the misalignment.
         dmu = x[:3].copy()
-        self.C_ms_est = self.C_ms_est @ dcm_from_rotvec(dmu)
+        self.C_ms_est = self.C_ms_est @ _dcm_from_rotvec(dmu)
         x[:3] = 0.0
         self.x, self.P = x, P
         self.n_updates += 1
@@ -509,6 +509,26 @@ class TransferAlignmentFilter:
                                  float(res.nis), self.sigma, sum_dv_m / T,
                                  sum_dth_m / T, self.C_ms_est.copy(),
                                  P[:3, :3].copy())
+
+
+def _dcm_from_rotvec(phi: Array) -> Array:
+    """:func:`alignenv.nav.rotations.dcm_from_rotvec` (Rodrigues, same series below
+    1e-6 rad) written out on Python floats: ``I + a [phi x] + b [phi x]^2``."""
+    x, y, z = phi.tolist()
+    th2 = x * x + y * y + z * z
+    if th2 < 1e-12:
+        a = 1.0 - th2 / 6.0 + th2 * th2 / 120.0
+        b = 0.5 - th2 / 24.0 + th2 * th2 / 720.0
+    else:
+        th = math.sqrt(th2)
+        a = math.sin(th) / th
+        b = (1.0 - math.cos(th)) / th2
+    # [phi x]^2 = phi phi^T - th2 I
+    return np.array([
+        [1.0 + b * (x * x - th2), -a * z + b * x * y, a * y + b * x * z],
+        [a * z + b * x * y, 1.0 + b * (y * y - th2), -a * x + b * y * z],
+        [-a * y + b * x * z, a * x + b * y * z, 1.0 + b * (z * z - th2)],
+    ])
 
 
 def _skew(v: Array) -> Array:
