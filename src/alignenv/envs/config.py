@@ -72,7 +72,7 @@ class RewardConfig:
         Subtracted once on termination (crash, divergence, envelope breach).
     """
 
-    mode: str = "sigma"
+    mode: str = "error"
     alignment_weight: float = 1.0
     sigma_ref: float = 1e-4
     load_factor_limit: float = 5.0

@@ -96,9 +96,10 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     Rewards
     -------
     Named terms in ``info["reward_terms"]`` whose sum is the reward:
-    ``alignment`` (mode ``"sigma"``: decrease of the filter's whole-angle
-    1-sigma over its initial value; ``"error"``: decrease of the true whole-angle
-    error over the initial error; ``"log_sigma"``: decrease of ln sigma over
+    ``alignment`` (mode ``"error"``, the default: decrease of the true
+    whole-angle error over the initial error -- it trained best, see
+    docs/agents.md; ``"sigma"``: decrease of the filter's whole-angle 1-sigma
+    over its initial value; ``"log_sigma"``: decrease of ln sigma over
     ``ln(sigma_0 / sigma_ref)``; each telescopes to the episode's total
     reduction), ``load_factor``, ``altitude``, ``airspeed`` (envelope
     penalties, per second outside the limits), ``effort`` (off by default) and
@@ -172,7 +173,7 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         measurements: tuple[str, ...] = ("specific_force", "angular_rate"),
         filter_states: tuple[str, ...] | None = None,
         action_mode: str = "autopilot",
-        reward_mode: str = "sigma",
+        reward_mode: str = "error",
         reward: RewardConfig | dict[str, Any] | None = None,
         action: ActionConfig | dict[str, Any] | None = None,
         heading_jitter: float = 0.0,
