@@ -3,7 +3,7 @@
 alignenv/TransferAlign-v0:
   algo: PPO
   policy: MlpPolicy
-  n_timesteps: 120000
+  n_timesteps: 400000     # the committed default model: ~23 min on the 2-core machine
   n_envs: 2
   normalize: true          # VecNormalize on observations (rewards left as they are)
   env_kwargs:

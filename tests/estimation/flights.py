@@ -7,13 +7,10 @@ replays the recorded truth for every seed (`AlignmentRun.reset_sensors` +
 
 from __future__ import annotations
 
-import functools
 import math
 
 import numpy as np
 
-from alignenv.sim.aircraft import N_RAW, AircraftConfig
-from alignenv.sim.flight import Flight
 from alignenv.sim.maneuvers import (
     CoordinatedTurn,
     Sequence,
@@ -21,6 +18,8 @@ from alignenv.sim.maneuvers import (
     STurn,
     WingRock,
 )
+
+from .recorded import record_schedule
 
 SCHEDULES = {
     "straight": StraightAndLevel(),
@@ -32,17 +31,6 @@ SCHEDULES = {
 }
 
 
-@functools.cache
 def record(name: str, duration: float, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """(first_row, rows) of an f16 flight of *duration* s along schedule *name*."""
-    fl = Flight(AircraftConfig("f16"))
-    first = fl.reset(np.random.default_rng(seed)).copy()
-    sched = SCHEDULES[name]
-    n = int(round(duration * fl.autopilot.config.rate_hz))
-    rows = np.empty((n * fl.substeps, N_RAW))
-    t0 = fl.aircraft.time
-    for i in range(n):
-        rows[i * fl.substeps:(i + 1) * fl.substeps] = fl.step(sched(fl.aircraft.time - t0))
-    rows.setflags(write=False)
-    first.setflags(write=False)
-    return first, rows
+    return record_schedule(SCHEDULES[name], duration, seed)

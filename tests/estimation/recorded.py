@@ -1,6 +1,6 @@
 """Recorded JSBSim flights for schedules that ``flights.SCHEDULES`` does not name.
 
-Same recorder as :func:`tests.estimation.flights.record` (f16, one flight per
+The recorder behind :func:`tests.estimation.flights.record` (f16, one flight per
 schedule, replayed for every seed), keyed by the schedule object itself, so a
 test can fly any :mod:`alignenv.sim.maneuvers` schedule.
 """
