@@ -18,22 +18,22 @@ DEG = math.pi / 180.0
 HOUR = 3600.0
 
 
-def ft_to_m(x):  # type: ignore[no-untyped-def]
+def ft_to_m(x):
     """Feet to metres (works on floats and arrays)."""
     return x * FT
 
 
-def m_to_ft(x):  # type: ignore[no-untyped-def]
+def m_to_ft(x):
     """Metres to feet."""
     return x / FT
 
 
-def kt_to_mps(x):  # type: ignore[no-untyped-def]
+def kt_to_mps(x):
     """Knots to m/s."""
     return x * KT
 
 
-def mps_to_kt(x):  # type: ignore[no-untyped-def]
+def mps_to_kt(x):
     """m/s to knots."""
     return x / KT
 

@@ -256,12 +256,12 @@ class TransferAlignmentFilter:
         s_acc, m_acc = cfg.slave_model.accel, cfg.master_model.accel
         s_gyr, m_gyr = cfg.slave_model.gyro, cfg.master_model.gyro
 
-        def white(tr) -> float:  # type: ignore[no-untyped-def]
+        def white(tr) -> float:
             return tr.noise_density if tr.enabled("noise") else 0.0
 
         var_v = (white(s_acc) ** 2 + white(m_acc) ** 2) * T + cfg.sf_noise_floor**2
         var_w = (white(s_gyr) ** 2 + white(m_gyr) ** 2) * T + cfg.rate_noise_floor**2
-        def bias_var(tr_s, tr_m, bias_state: bool) -> float:  # type: ignore[no-untyped-def]
+        def bias_var(tr_s, tr_m, bias_state: bool) -> float:
             if not cfg.inflate_unmodelled:
                 return 0.0
             v = 0.0
@@ -282,7 +282,7 @@ class TransferAlignmentFilter:
         self._R0_diag = np.diag(self.R0).copy()
         self.R = self.R0.copy()
 
-        def unmodelled(tr_s, tr_m, sf_state: bool) -> float:  # type: ignore[no-untyped-def]
+        def unmodelled(tr_s, tr_m, sf_state: bool) -> float:
             if not cfg.inflate_unmodelled:
                 return 0.0
             k = 0.0

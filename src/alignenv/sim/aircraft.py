@@ -69,6 +69,14 @@ DEFAULT_FLIGHT: dict[str, tuple[float, float]] = {
 }
 
 
+def _node(pm: Any, name: str) -> Any:
+    """A cached JSBSim property node (raises if this JSBSim version lacks the property)."""
+    node = pm.get_node(name, False)
+    if node is None:  # pragma: no cover - depends on the JSBSim version
+        raise RuntimeError(f"JSBSim lacks the property {name!r}")
+    return node
+
+
 def available_aircraft() -> list[str]:
     """Aircraft shipped with the installed jsbsim package."""
     root = os.path.join(jsbsim.get_default_root_dir(), "aircraft")
@@ -269,12 +277,12 @@ class Aircraft:
             raise ValueError(f"name={self.config.name!r}: JSBSim could not load this aircraft")
         self._fdm.set_dt(self.config.dt)
         pm = self._fdm.get_property_manager()
-        self._raw_nodes = [pm.get_node(p, False) for p in RAW_FIELDS]
+        self._raw_nodes = [_node(pm, p) for p in RAW_FIELDS]
         missing = [p for p, n in zip(RAW_FIELDS, self._raw_nodes, strict=True) if n is None]
         if missing:  # pragma: no cover - depends on the JSBSim version
             raise RuntimeError(f"JSBSim lacks properties {missing}")
-        self._ctrl_nodes = [pm.get_node(p, False) for p in CONTROL_FIELDS]
-        self._mass_node = pm.get_node("inertia/mass-slugs", False)
+        self._ctrl_nodes = [_node(pm, p) for p in CONTROL_FIELDS]
+        self._mass_node = _node(pm, "inertia/mass-slugs")
         self._get = [n.get_double_value for n in self._raw_nodes]
         self._buf = np.zeros((max_batch, N_RAW))
         self._last = np.zeros(N_RAW)
@@ -299,7 +307,7 @@ class Aircraft:
             if line.endswith("(RW)") and line.startswith(_SNAPSHOT_PREFIXES)
             and not line.startswith(_SNAPSHOT_SKIP)
         ]
-        self._snapshot_nodes = [pm.get_node(n, False) for n in self._snapshot_names]
+        self._snapshot_nodes = [_node(pm, n) for n in self._snapshot_names]
 
     # ------------------------------------------------------------------ reset
     def reset(self, rng: np.random.Generator, ic: InitialConditions | None = None) -> Array:

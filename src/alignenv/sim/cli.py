@@ -32,7 +32,7 @@ MANEUVERS: dict[str, Schedule] = {
 }
 
 
-def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("fly", help="fly a scripted maneuver and print a summary",
                        description=__doc__)
     p.add_argument("--aircraft", default="f16", help="JSBSim aircraft (default f16)")
@@ -78,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _plot(tb, path: str, title: str) -> None:  # type: ignore[no-untyped-def]
+def _plot(tb, path: str, title: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -104,7 +104,7 @@ def _plot(tb, path: str, title: str) -> None:  # type: ignore[no-untyped-def]
     plt.close(fig)
 
 
-def add_run_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def add_run_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "run", help="the main job on its defaults (today: fly the default maneuver)",
         description="The main job.  Today it flies the default scripted maneuver (f16, wing "
