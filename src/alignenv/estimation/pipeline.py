@@ -152,16 +152,40 @@ class AlignmentRun:
         self.updates = []
 
     def _slave_samples(self, tb: TruthBatch, nz: Array, first: bool = False) -> tuple[Array, Array]:
+        """Slave truth per row.  With flexure, the flexure rate of row j is the forward
+        difference ``(theta_{j+1} - theta_j) / dt`` -- the rate JSBSim's rectangular step
+        convention (and so :class:`IncrementIntegrator`) applies from row j to j+1 -- so the
+        integrated slave rate matches the applied flexure rotation exactly.  The last row's
+        rate is provisional (backward difference) and is corrected in the increment
+        integrator when the next batch brings theta_{j+1}."""
         if self._rigid:
             flex_a = flex_r = None
         else:
             nz_all = nz if first else np.concatenate([[self._prev_nz], nz])
-            a, r = self.flexure.sample(nz_all)
-            flex_a, flex_r = (a, r) if first else (a[1:], r[1:])
+            a, _ = self.flexure.sample(nz_all)
+            dt = self.dt_sim
+            if first:
+                flex_a, flex_r = a, np.zeros_like(a)
+            else:
+                fwd = np.diff(a, axis=0) / dt  # rates of rows prev .. K-1
+                flex_a = a[1:]
+                flex_r = np.empty_like(flex_a)
+                flex_r[:-1] = fwd[1:]
+                flex_r[-1] = fwd[-1]  # provisional
+                self._correct_previous_rate(fwd[0])
             self.flex_angle = flex_a[-1].copy()
+            self._last_flex = (flex_a[-1].copy(), tb.omega_ib_b[-1].copy())
         return slave_truth_samples(tb.omega_ib_b, tb.omegadot_ib_b, tb.f_b,
                                    self.mounting.C_ms_true, self.mounting.lever_arm_m,
                                    flex_a, flex_r)
+
+    def _correct_previous_rate(self, rate: Array) -> None:
+        """Replace the provisional flexure rate of the previous batch's last row."""
+        angle, omega_m = self._last_flex
+        w_s, _ = slave_truth_samples(omega_m[None, :], np.zeros((1, 3)), np.zeros((1, 3)),
+                                     self.mounting.C_ms_true, self.mounting.lever_arm_m,
+                                     angle[None, :], rate[None, :])
+        self._s_integ.set_previous_rate(w_s[0])
 
     # ---------------------------------------------------------------- advance
     def advance(self, cmd: Command, n_intervals: int) -> TruthBatch:

@@ -87,6 +87,10 @@ class IncrementIntegrator:
         self._f_prev2 = np.array(f0, dtype=float)
         self._dth_prev = self._omega_prev * self.dt
 
+    def set_previous_rate(self, omega: Array) -> None:
+        """Correct the rate of the last state seen (the start of the next step)."""
+        self._omega_prev = np.array(omega, dtype=float)
+
     def step_increments(self, omega: Array, f: Array) -> tuple[Array, Array]:
         """Per-step increments for the steps that end at the N states *omega*, *f* (N, 3)."""
         n = omega.shape[0]
