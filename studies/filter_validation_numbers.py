@@ -29,10 +29,9 @@ from scipy import stats
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from tests.estimation.flights import record  # noqa: E402
+from tests.estimation.flights import lipton_scenario, record  # noqa: E402
 from tests.estimation.test_filter_validation import (  # noqa: E402
     _alpha_ms_triad,
-    _lipton_scenario,
     _replay,
 )
 
@@ -45,7 +44,7 @@ from alignenv.theory import direction_error_ms, vector_match_ms  # noqa: E402
 
 def lipton_single_vector() -> None:
     first, rows = record("straight", 20.0)
-    cfg = _lipton_scenario()
+    cfg = lipton_scenario()
     run = AlignmentRun(cfg)
     perp2, par, sig_par = [], [], []
     f_b = None

@@ -11,6 +11,9 @@ import math
 
 import numpy as np
 
+from alignenv.estimation.filter import FilterConfig
+from alignenv.estimation.pipeline import ScenarioConfig
+from alignenv.sensors import FlexureConfig, MasterInsConfig, MountingConfig, lipton1967
 from alignenv.sim.maneuvers import (
     CoordinatedTurn,
     Sequence,
@@ -34,3 +37,16 @@ SCHEDULES = {
 def record(name: str, duration: float, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """(first_row, rows) of an f16 flight of *duration* s along schedule *name*."""
     return record_schedule(SCHEDULES[name], duration, seed)
+
+
+def lipton_scenario(measurements: tuple[str, ...] = ("specific_force",)) -> ScenarioConfig:
+    """Constant errors only (the thesis' model), rigid, no lever arm, no bias states."""
+    model = lipton1967()
+    return ScenarioConfig(
+        slave=model,
+        master=MasterInsConfig(imu=model),
+        mounting=MountingConfig(lever_arm_m=(0.0, 0.0, 0.0)),
+        flexure=FlexureConfig(),
+        filter=FilterConfig(measurements=measurements, states=(), slave_model=model,
+                            master_model=model, lever_arm_m=(0.0, 0.0, 0.0)),
+    )

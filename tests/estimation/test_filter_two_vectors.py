@@ -1,7 +1,7 @@
 """Issue 5, "Two vectors": a maneuver that supplies a second, non-collinear match vector.
 
 The thesis' constant-error world (``lipton1967`` preset for slave and master,
-rigid mount, no lever arm, no bias states; as ``_lipton_scenario`` in
+rigid mount, no lever arm, no bias states; as ``flights.lipton_scenario`` in
 test_filter_validation.py), the filter run on one recorded f16 flight per
 case with fresh sensor errors and mounting per seed.  Over 200 seeds the
 whole-angle RMS of the final misalignment error must lie between 0.5 and 1.1
@@ -43,13 +43,11 @@ import math
 import numpy as np
 import pytest
 
-from alignenv.estimation.filter import FilterConfig
 from alignenv.estimation.lipton_reference import LiptonReference
-from alignenv.estimation.pipeline import AlignmentRun, ScenarioConfig
-from alignenv.sensors import FlexureConfig, MasterInsConfig, MountingConfig, lipton1967
+from alignenv.estimation.pipeline import AlignmentRun
 from alignenv.sim.maneuvers import PullUpPushOver, SpeedChange
 
-from .flights import record
+from .flights import lipton_scenario, record
 from .recorded import record_schedule
 
 N_SEEDS = 200
@@ -57,17 +55,6 @@ CHUNK = 240  # rows per process_rows call (2 s at the f16's 120 Hz)
 DURATION = 20.0  # s of flight per case
 
 
-def _scenario(measurements: tuple[str, ...]) -> ScenarioConfig:
-    """Constant errors only (the thesis' model), rigid, no lever arm, no bias states."""
-    model = lipton1967()
-    return ScenarioConfig(
-        slave=model,
-        master=MasterInsConfig(imu=model),
-        mounting=MountingConfig(lever_arm_m=(0.0, 0.0, 0.0)),
-        flexure=FlexureConfig(),
-        filter=FilterConfig(measurements=measurements, states=(), slave_model=model,
-                            master_model=model, lever_arm_m=(0.0, 0.0, 0.0)),
-    )
 
 
 def _flight(case: str) -> tuple[np.ndarray, np.ndarray]:
@@ -81,7 +68,7 @@ def _flight(case: str) -> tuple[np.ndarray, np.ndarray]:
 def _monte_carlo(case: str, measurements: tuple[str, ...], seed0: int):
     """Final error rotation vectors over N_SEEDS seeds and the references of the flight."""
     first, rows = _flight(case)
-    cfg = _scenario(measurements)
+    cfg = lipton_scenario(measurements)
     run = AlignmentRun(cfg)
     rates = "angular_rate" in measurements
     forces = "specific_force" in measurements

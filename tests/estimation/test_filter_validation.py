@@ -16,25 +16,14 @@ from alignenv.errors import FilterDiverged
 from alignenv.estimation.filter import FilterConfig
 from alignenv.estimation.pipeline import AlignmentRun, ScenarioConfig
 from alignenv.nav.rotations import rotvec_from_dcm
-from alignenv.sensors import FlexureConfig, MasterInsConfig, MountingConfig, lipton1967, tactical
+from alignenv.sensors import FlexureConfig, MasterInsConfig, tactical
 from alignenv.theory import direction_error_ms, vector_match_ms
 
-from .flights import record
+from .flights import lipton_scenario, record
 
 G0 = 9.80665
 
 
-def _lipton_scenario(measurements=("specific_force",)) -> ScenarioConfig:
-    """Constant errors only (the thesis' model), rigid, no lever arm, no bias states."""
-    model = lipton1967()
-    return ScenarioConfig(
-        slave=model,
-        master=MasterInsConfig(imu=model),
-        mounting=MountingConfig(lever_arm_m=(0.0, 0.0, 0.0)),
-        flexure=FlexureConfig(),
-        filter=FilterConfig(measurements=measurements, states=(), slave_model=model,
-                            master_model=model, lever_arm_m=(0.0, 0.0, 0.0)),
-    )
 
 
 def _replay(run: AlignmentRun, first, rows, seed: int, chunk: int = 240) -> None:
@@ -65,7 +54,7 @@ def test_lipton_single_vector(straight_20s):
     perpendicular to f is sqrt(alpha_m^2 + alpha_s^2) (3.6-7) within 10 %, and the
     component about f stays at its prior (the two-vector requirement)."""
     first, rows = straight_20s
-    cfg = _lipton_scenario()
+    cfg = lipton_scenario()
     run = AlignmentRun(cfg)
     n = 200
     perp2, par = [], []
@@ -156,7 +145,7 @@ def test_robust_to_unmodelled_flexure_and_lever_arm_error():
 
 def test_non_finite_measurements_raise_filter_diverged(straight_20s):
     first, rows = straight_20s
-    run = AlignmentRun(_lipton_scenario())
+    run = AlignmentRun(lipton_scenario())
     run.reset_sensors(np.random.default_rng(0), first)
     run.process_rows(rows[:48])
     bad = np.full((13, 3), np.nan)
