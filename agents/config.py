@@ -41,8 +41,12 @@ def validate(cfg: dict[str, Any], where: str) -> None:
             raise ConfigFileError(f"{where}: missing key {key!r}")
     if cfg["algo"] not in ALGOS:
         raise ConfigFileError(f"{where}: algo={cfg['algo']!r}; allowed: {ALGOS}")
-    if not (isinstance(cfg["n_timesteps"], int) and cfg["n_timesteps"] > 0):
-        raise ConfigFileError(f"{where}: n_timesteps={cfg['n_timesteps']!r}; allowed: int > 0")
+    nt = cfg["n_timesteps"]
+    if not (isinstance(nt, int) and not isinstance(nt, bool) and nt >= 0):
+        raise ConfigFileError(f"{where}: n_timesteps={nt!r}; allowed: int >= 0")
+    if nt == 0 and cfg.get("pretrain") is None and cfg.get("search") is None:
+        raise ConfigFileError(f"{where}: n_timesteps=0 trains nothing; allowed: int > 0, or 0 "
+                              f"with a pretrain or search block")
     if not (isinstance(cfg["n_envs"], int) and 1 <= cfg["n_envs"] <= 64):
         raise ConfigFileError(f"{where}: n_envs={cfg['n_envs']!r}; allowed: int in [1, 64]")
     for key in ("env_kwargs", "hyperparams"):

@@ -33,6 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from agents.config import ConfigFileError, apply_overrides, load_config  # noqa: E402
 from agents.pretrain import PretrainConfig  # noqa: E402
+from agents.search import SearchConfig  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -112,6 +113,8 @@ def train(args: argparse.Namespace) -> Path:
         pretrain_cfg = (PretrainConfig.from_dict(cfg["pretrain"])
                         if cfg.get("pretrain") is not None else None)
         paired = paired_baseline(cfg.get("paired_baseline"))
+        search_cfg = (SearchConfig.from_dict(cfg["search"])
+                      if cfg.get("search") is not None else None)
     except (ConfigFileError, ValueError) as exc:
         raise SystemExit(f"error: {exc}") from None
 
@@ -206,11 +209,20 @@ def train(args: argparse.Namespace) -> Path:
     t0 = time.time()
     model.learn(total_timesteps=int(cfg["n_timesteps"]), callback=callbacks,
                 progress_bar=not args.no_progress, reset_num_timesteps=not args.resume)
+    meta["timesteps"] = int(model.num_timesteps)
+    if search_cfg is not None and search_cfg.iterations > 0:
+        from agents.search import search
+
+        if int(cfg["n_timesteps"]) > 0:  # keep the policy-gradient result beside the final one
+            model.save(str(run / "model_before_search.zip"))
+        meta["search"] = search(model, venv, args.env, cfg["env_kwargs"], search_cfg,
+                                log_path=run / "search.jsonl", progress=not args.no_progress,
+                                compare_baseline=(paired or {}).get("baseline"))
+        (run / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
     model.save(str(run / "model.zip"))
     if meta["normalize"]:
         venv.save(str(run / "vecnormalize.pkl"))
     meta["wall_time_s"] = round(time.time() - t0, 1)
-    meta["timesteps"] = int(model.num_timesteps)
     (run / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
     venv.close()
     eval_env.close()

@@ -136,3 +136,99 @@ def test_behaviour_cloning_imitates_the_baseline():
     stats = fit(model, venv, demos, cfg, progress=False)
     assert label_var > 0.05  # the S-turn reverses its bank within the episodes
     assert stats["action_mse"] < 0.1 * label_var < before
+
+
+# -- direct policy search (agents/search.py) ------------------------------------------------
+
+def test_search_config_errors_name_the_field():
+    from agents.search import SearchConfig
+
+    with pytest.raises(ValueError, match=r"search.sigma=0.0; allowed: float in \(0, 1\]"):
+        SearchConfig.from_dict({"sigma": 0.0})
+    with pytest.raises(ValueError, match="unknown key"):
+        SearchConfig.from_dict({"iteration": 3})
+    with pytest.raises(ValueError, match=r"search.top=9; allowed: <= search.directions"):
+        SearchConfig.from_dict({"directions": 8, "top": 9})
+    with pytest.raises(ValueError, match="overlap the validation seeds"):
+        SearchConfig.from_dict({"seed": 79_990, "episodes": 4, "iterations": 10})
+    with pytest.raises(ValueError, match="evaluation seeds"):
+        SearchConfig.from_dict({"validation_seed": 99_990})
+    assert SearchConfig.from_dict({"step": 1}).step == 1.0
+
+
+def test_ars_step_climbs_a_quadratic_with_common_random_numbers():
+    """Augmented random search on -|theta - t|^2 plus noise shared by each +- pair (the
+    common random numbers of the search): 200 updates bring theta from 0 to within 10 %
+    of the target's distance, and the noise of the pair cancels."""
+    from agents.search import ars_step
+
+    rng = np.random.default_rng(3)
+    target = rng.standard_normal(20)
+    theta = np.zeros(20)
+    sigma = 0.05
+    for _ in range(200):
+        deltas = rng.standard_normal((8, 20))
+        common = rng.standard_normal() * 5.0  # large, but the same for every candidate
+        r_plus = -np.sum((theta + sigma * deltas - target) ** 2, axis=1) + common
+        r_minus = -np.sum((theta - sigma * deltas - target) ** 2, axis=1) + common
+        theta, _ = ars_step(theta, deltas, r_plus, r_minus, step=0.02, top=8)
+    assert np.linalg.norm(theta - target) < 0.1 * np.linalg.norm(target)
+    same = ars_step(theta, deltas, np.ones(8), np.ones(8), step=0.02, top=4)
+    assert same[1] == 0.0 and np.array_equal(same[0], theta)
+
+
+def test_numpy_actor_matches_the_saved_sb3_policy(tmp_path):
+    """The search evaluates the actor in numpy; the saved SB3 model must be the same
+    function: actions agree to float32 precision, and parameters round-trip."""
+    import gymnasium as gym
+    from agents.search import actor_of, load_into
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    import alignenv  # noqa: F401
+
+    venv = VecNormalize(make_vec_env("alignenv/TransferAlign-v0", n_envs=1, seed=0,
+                                     env_kwargs={"duration": 4.0}), norm_obs=True,
+                        norm_reward=False)
+    model = PPO("MlpPolicy", venv, seed=0, device="cpu")
+    env = gym.make("alignenv/TransferAlign-v0", duration=4.0)
+    obs, _ = env.reset(seed=5)
+    rows = [obs]
+    for _ in range(15):
+        obs, *_ = env.step(env.action_space.sample())
+        rows.append(obs)
+    venv.obs_rms.update(np.array(rows, dtype=np.float64))
+    actor, theta = actor_of(model, venv)
+    assert theta.size == actor.size == 16 * 64 + 64 + 64 * 64 + 64 + 64 * 3 + 3
+    theta = theta + 0.3 * np.random.default_rng(0).standard_normal(theta.size)
+    load_into(model, actor, theta)
+    assert np.allclose(actor_of(model, venv)[1], theta, rtol=0, atol=1e-6)
+    venv.training = False
+    for o in rows:
+        sb3, _ = model.predict(venv.normalize_obs(o[None]), deterministic=True)
+        assert np.allclose(sb3[0], actor(theta, o), rtol=0, atol=1e-5)
+    assert np.any(np.abs(actor(theta, rows[0])) < 1.0)  # not every output saturated
+
+
+def test_training_with_search_records_its_selection(tmp_path):
+    res = subprocess.run(
+        [sys.executable, str(TRAIN), "--n-timesteps", "0", "--n-envs", "1", "--out",
+         str(tmp_path), "--name", "search", "--no-progress", "--set", "env_kwargs.duration=3.0",
+         "--set", "pretrain.episodes=1", "--set", "pretrain.epochs=2",
+         "--set", "search.iterations=2", "--set", "search.directions=2",
+         "--set", "search.top=1", "--set", "search.episodes=1", "--set", "search.workers=1",
+         "--set", "search.validate_every=1", "--set", "search.validation_episodes=2"],
+        capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    run = tmp_path / "search"
+    meta = json.loads((run / "run.json").read_text())
+    s = meta["search"]
+    assert meta["timesteps"] == 0 and s["parameters"] == 5443
+    assert [v["iteration"] for v in s["validation"]] == [0, 1, 2]
+    best = max(s["validation"], key=lambda v: v["validation"]["mean_return"])
+    assert s["selected_iteration"] == best["iteration"]
+    assert s["baseline_validation"]["rms_final_misalignment"] > 0
+    lines = (run / "search.jsonl").read_text().splitlines()
+    assert sum('"train_mean_return"' in line for line in lines) == 2
+    assert (run / "model.zip").is_file() and not (run / "model_before_search.zip").exists()

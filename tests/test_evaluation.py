@@ -113,8 +113,17 @@ def test_compare_two_baselines(tmp_path: Path) -> None:
     init = [[e["initial_misalignment"] for e in p["episodes"]] for p in data["policies"]]
     assert init[0] == init[1]
     assert data["ranking"][0] == "wing_rock"
+    fin = [np.array([e["final_misalignment"] for e in p["episodes"]]) for p in data["policies"]]
+    d = fin[1] ** 2 - fin[0] ** 2
+    pw = data["paired"]["wing_rock"]
+    assert pw["reference"] == "straight_and_level" and pw["n"] == 2
+    assert pw["d_ms"] == pytest.approx(d.mean()) and pw["d_ms"] < 0
+    assert pw["d_ms_se"] == pytest.approx(abs(d[0] - d[1]) / 2)  # std(ddof=1)/sqrt(2)
+    assert pw["wins"] == int(np.sum(fin[1] < fin[0]))
+    assert data["paired"]["straight_and_level"]["d_ms"] == 0.0
     md = (out / "report.md").read_text()
     assert "`straight_and_level`" in md and "`wing_rock`" in md
+    assert f"| `wing_rock` | {pw['d_ms'] * 1e6:+.4f} +- " in md
     for name in ("misalignment_vs_time.png", "comparison.png",
                  "example_flight_straight_and_level.png", "example_flight_wing_rock.png"):
         assert (out / name).stat().st_size > 0

@@ -100,6 +100,19 @@ def markdown_report(title: str, meta: dict[str, Any],
     parts += ["", "Final true whole-angle misalignment over the episodes (Lipton §2.4.1); "
               "ratio = achieved / Lipton reference of the same flight.", "",
               markdown_table(rows, thresholds)]
+    paired = meta.get("paired")
+    if paired and len(rows) > 1:
+        ref = next(iter(paired.values()))["reference"]
+        parts += [f"Paired against `{ref}` on the same seeds: d(MS) = mean of "
+                  f"e^2 - e_{{{ref}}}^2 [mrad^2] +- one standard error (negative: the policy "
+                  f"ends lower); wins = seeds where the policy ends lower.", "",
+                  "| policy | d(MS) [mrad^2] | wins |", "|---|---|---|"]
+        for name, _ in rows[1:]:
+            p = paired[name]
+            dm = "-" if p["d_ms"] is None else f"{p['d_ms'] * 1e6:+.4f}"
+            se = "" if p["d_ms_se"] is None else f" +- {p['d_ms_se'] * 1e6:.4f}"
+            parts.append(f"| `{name}` | {dm}{se} | {p['wins']}/{p['n']} |")
+        parts.append("")
     for p in plots:
         parts.append(f"![{Path(p).stem}]({Path(p).name})")
     return "\n".join(parts) + "\n"

@@ -7,6 +7,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from alignenv.evaluation.episodes import DEFAULT_THRESHOLDS, EpisodeResult, evaluate, summarize
 from alignenv.evaluation.policies import (
     PolicyLoadError,
@@ -116,10 +118,39 @@ def single_report(data: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def paired_differences(data: dict[str, Any]) -> dict[str, dict[str, float | int | None]]:
+    """Paired comparison of every policy with the first one on the same seeds.
+
+    Per policy: ``d_ms`` = mean over seeds of ``e_policy^2 - e_first^2`` [rad^2] (the
+    difference of the mean-square final misalignments), ``d_ms_se`` its standard error
+    from the per-seed differences (``std(ddof=1) / sqrt(n)``; None for n < 2), ``n``,
+    and ``wins``, the seeds where the policy ends below the first one.  Common random
+    numbers make this far tighter than comparing two RMS values: the same seed is the
+    same misalignment and the same sensor errors for every policy.  Episodes without a
+    final value (NaN) are left out of both sides.
+    """
+    first = data["policies"][0]
+    ref = np.array([e["final_misalignment"] for e in first["episodes"]], dtype=float)
+    out: dict[str, dict[str, float | int | None]] = {}
+    for entry in data["policies"]:
+        e = np.array([x["final_misalignment"] for x in entry["episodes"]], dtype=float)
+        ok = np.isfinite(e) & np.isfinite(ref)
+        d = e[ok] ** 2 - ref[ok] ** 2
+        n = int(d.size)
+        out[entry["name"]] = {
+            "reference": first["name"], "n": n,
+            "d_ms": float(d.mean()) if n else None,
+            "d_ms_se": float(d.std(ddof=1) / np.sqrt(n)) if n > 1 else None,
+            "wins": int(np.sum(e[ok] < ref[ok]))}
+    return out
+
+
 def compare_report(data: dict[str, Any]) -> dict[str, Any]:
-    """The ``compare`` JSON: per-policy entries plus ``summary`` keyed by policy name."""
+    """The ``compare`` JSON: per-policy entries, ``summary`` keyed by policy name, the
+    ``ranking`` by RMS final misalignment and ``paired`` (:func:`paired_differences`)."""
     out = dict(data)
     out["summary"] = {e["name"]: e["summary"] for e in data["policies"]}
+    out["paired"] = paired_differences(data)
     out["ranking"] = sorted(out["summary"], key=lambda n: (
         out["summary"][n]["rms_final_misalignment"] is None,
         out["summary"][n]["rms_final_misalignment"] or 0.0))

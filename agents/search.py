@@ -1,0 +1,374 @@
+"""Direct search over the *deterministic* SB3 policy (random search with common random numbers).
+
+Why this stage exists (docs/agents.md, ``studies/exploration_noise.py``): PPO optimizes its
+*stochastic* policy.  Under PPO's exploration noise (std 0.22) the S-turn's advantage over
+a constant turn vanishes (paired d(MS) 0.054 +- 0.019 -> 0.003 +- 0.004 mrad^2 on 32
+seeds), so the policy gradient does not favour the reversals and fine-tuning drifts away
+from them, while the policy that is *evaluated* is the deterministic mean.  This stage
+optimizes the deterministic mean itself.
+
+Method: augmented random search (Mania, Guy & Recht 2018, "Simple random search provides
+a competitive approach to reinforcement learning", V1 with top-b directions) on the
+actor's parameters theta (``policy_net`` and ``action_net`` of an SB3 ``MlpPolicy``; the
+value head and ``log_std`` are untouched), with common random numbers:
+
+1. Draw ``directions`` Gaussian directions delta_k; every candidate theta +- sigma delta_k
+   flies the *same* ``episodes`` env seeds of the iteration (fresh seeds every
+   iteration, from ``seed``), so the difference r+ - r- of two candidates is the effect
+   of the parameters alone, not of the random misalignment and sensor errors.
+2. r is the mean episode return under the env's reward -- by default ``final_error``,
+   ``-(e_T / 0.3 mrad)^2`` plus the envelope penalties -- so the search maximizes
+   minus the mean square final misalignment and keeps to the envelope.
+3. Keep the ``top`` directions with the largest max(r+, r-) and step
+   ``theta += step / (top * sigma_r) * sum_k (r+_k - r-_k) delta_k``, sigma_r the
+   standard deviation of the kept returns.
+4. Every ``validate_every`` iterations the current theta flies the validation seeds
+   (``validation_seed``...; disjoint from training, demonstration, tuning and evaluation
+   seeds); the theta with the best validation return is the result.
+
+Observations are normalized with the frozen ``VecNormalize`` statistics of the run, as
+the saved model will see them.  The policy is evaluated in numpy (float64) inside worker
+processes; the saved SB3 model is the same function in float32 (``tests/test_agents.py``
+checks that both choose the same actions).
+
+Config block (all keys optional)::
+
+    search:
+      iterations: 30
+      directions: 8          # pairs of candidates per iteration
+      top: 8                 # directions kept for the step (<= directions)
+      episodes: 4            # env seeds per candidate per iteration
+      sigma: 0.02            # exploration in parameter space
+      step: 0.01             # step size
+      workers: 2             # processes
+      seed: 60000            # first training seed; iteration i uses seed + i * episodes
+      validate_every: 5
+      validation_episodes: 32
+      validation_seed: 80000
+      params: actor          # "actor": every layer of the actor; "head": action_net only
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: search key -> (type, check, allowed range as text)
+_RANGES: dict[str, tuple[type, Any, str]] = {
+    "iterations": (int, lambda v: 0 <= v <= 10_000, "int in [0, 10000]"),
+    "directions": (int, lambda v: 1 <= v <= 1_000, "int in [1, 1000]"),
+    "top": (int, lambda v: 1 <= v <= 1_000, "int in [1, 1000] and <= directions"),
+    "episodes": (int, lambda v: 1 <= v <= 1_000, "int in [1, 1000]"),
+    "sigma": (float, lambda v: 0.0 < v <= 1.0, "float in (0, 1]"),
+    "step": (float, lambda v: 0.0 < v <= 1.0, "float in (0, 1]"),
+    "workers": (int, lambda v: 1 <= v <= 64, "int in [1, 64]"),
+    "seed": (int, lambda v: 0 <= v < 2**31, "int in [0, 2**31)"),
+    "validate_every": (int, lambda v: 1 <= v <= 10_000, "int in [1, 10000]"),
+    "validation_episodes": (int, lambda v: 1 <= v <= 10_000, "int in [1, 10000]"),
+    "validation_seed": (int, lambda v: 0 <= v < 2**31, "int in [0, 2**31)"),
+    "params": (str, lambda v: v in ("actor", "head"), "'actor' or 'head'"),
+}
+
+#: Seeds reserved elsewhere: evaluation (alignenv evaluate) starts here.
+EVALUATION_SEED = 100_000
+
+
+@dataclass(frozen=True)
+class SearchConfig:
+    """Validated ``search`` block of a training config (see the module docs)."""
+
+    iterations: int = 30
+    directions: int = 8
+    top: int = 8
+    episodes: int = 4
+    sigma: float = 0.02
+    step: float = 0.01
+    workers: int = 2
+    seed: int = 60_000
+    validate_every: int = 5
+    validation_episodes: int = 32
+    validation_seed: int = 80_000
+    params: str = "actor"
+
+    @classmethod
+    def from_dict(cls, d: Any) -> SearchConfig:
+        if not isinstance(d, dict):
+            raise ValueError(f"search must be a mapping; got {d!r}")
+        unknown = set(d) - set(_RANGES)
+        if unknown:
+            raise ValueError(f"search: unknown key(s) {sorted(unknown)}; allowed: "
+                             f"{sorted(_RANGES)}")
+        kw: dict[str, Any] = {}
+        for key, (typ, ok, allowed) in _RANGES.items():
+            if key not in d:
+                continue
+            v = d[key]
+            if typ is float and isinstance(v, int) and not isinstance(v, bool):
+                v = float(v)
+            if not isinstance(v, typ) or isinstance(v, bool) or not ok(v):
+                raise ValueError(f"search.{key}={v!r}; allowed: {allowed}")
+            kw[key] = v
+        cfg = cls(**kw)
+        if cfg.top > cfg.directions:
+            raise ValueError(f"search.top={cfg.top!r}; allowed: <= search.directions "
+                             f"({cfg.directions})")
+        train_end = cfg.seed + cfg.iterations * cfg.episodes
+        val = (cfg.validation_seed, cfg.validation_seed + cfg.validation_episodes)
+        if train_end > val[0] and cfg.seed < val[1]:
+            raise ValueError(f"search: training seeds {cfg.seed}..{train_end - 1} overlap the "
+                             f"validation seeds {val[0]}..{val[1] - 1}; allowed: disjoint ranges")
+        if max(train_end, val[1]) > EVALUATION_SEED:
+            raise ValueError(f"search: seeds reach {max(train_end, val[1]) - 1}; allowed: below "
+                             f"the evaluation seeds ({EVALUATION_SEED}..)")
+        return cfg
+
+
+# -- the actor as a numpy function ---------------------------------------------------------
+
+@dataclass
+class Actor:
+    """The deterministic action of an SB3 ``MlpPolicy``: normalize, tanh MLP, linear, clip."""
+
+    shapes: list[tuple[tuple[int, int], tuple[int]]]  # (W, b) shapes, input to output
+    obs_mean: np.ndarray | None
+    obs_var: np.ndarray | None
+    clip_obs: float
+    epsilon: float
+    low: np.ndarray
+    high: np.ndarray
+
+    @property
+    def size(self) -> int:
+        return sum(w[0] * w[1] + b[0] for w, b in self.shapes)
+
+    def layers(self, theta: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        out, i = [], 0
+        for (wo, wi), (bo,) in self.shapes:
+            w = theta[i:i + wo * wi].reshape(wo, wi)
+            i += wo * wi
+            out.append((w, theta[i:i + bo]))
+            i += bo
+        return out
+
+    def __call__(self, theta: np.ndarray, obs: np.ndarray) -> np.ndarray:
+        x = np.asarray(obs, dtype=np.float64)
+        if self.obs_mean is not None and self.obs_var is not None:
+            # VecNormalize.normalize_obs with the frozen statistics
+            x = np.clip((x - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon),
+                        -self.clip_obs, self.clip_obs)
+        layers = self.layers(theta)
+        for w, b in layers[:-1]:
+            x = np.tanh(w @ x + b)
+        w, b = layers[-1]
+        return np.clip(w @ x + b, self.low, self.high)
+
+
+def actor_of(model: Any, venv: Any) -> tuple[Actor, np.ndarray]:
+    """The numpy :class:`Actor` of ``model.policy`` and its flat parameters."""
+    import torch
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    policy = model.policy
+    if policy.activation_fn is not torch.nn.Tanh:
+        raise ValueError("search: the policy's activation_fn must be Tanh (MlpPolicy default)")
+    linears = [m for m in policy.mlp_extractor.policy_net if isinstance(m, torch.nn.Linear)]
+    linears.append(policy.action_net)
+    shapes, flat = [], []
+    for lin in linears:
+        w = lin.weight.detach().cpu().numpy().astype(np.float64)
+        b = lin.bias.detach().cpu().numpy().astype(np.float64)
+        shapes.append((w.shape, b.shape))
+        flat += [w.ravel(), b]
+    mean = var = None
+    clip_obs, eps = 10.0, 1e-8
+    if isinstance(venv, VecNormalize) and venv.norm_obs:
+        mean = np.asarray(venv.obs_rms.mean, dtype=np.float64).copy()
+        var = np.asarray(venv.obs_rms.var, dtype=np.float64).copy()
+        clip_obs, eps = float(venv.clip_obs), float(venv.epsilon)
+    space = policy.action_space
+    actor = Actor(shapes, mean, var, clip_obs, eps,
+                  np.asarray(space.low, dtype=np.float64), np.asarray(space.high, dtype=np.float64))
+    return actor, np.concatenate(flat)
+
+
+def load_into(model: Any, actor: Actor, theta: np.ndarray) -> None:
+    """Write *theta* into ``model.policy`` (the inverse of :func:`actor_of`)."""
+    import torch
+
+    policy = model.policy
+    linears = [m for m in policy.mlp_extractor.policy_net if isinstance(m, torch.nn.Linear)]
+    linears.append(policy.action_net)
+    with torch.no_grad():
+        for lin, (w, b) in zip(linears, actor.layers(theta), strict=True):
+            lin.weight.copy_(torch.as_tensor(w, dtype=lin.weight.dtype))
+            lin.bias.copy_(torch.as_tensor(b, dtype=lin.bias.dtype))
+
+
+# -- rollouts in worker processes ----------------------------------------------------------
+
+_WORKER: dict[str, Any] = {}
+
+
+def _init_worker(env_id: str, env_kwargs: dict[str, Any], actor: Actor) -> None:
+    import gymnasium as gym
+
+    import alignenv  # noqa: F401  (registers the ids)
+
+    _WORKER["env"] = gym.make(env_id, **env_kwargs)
+    _WORKER["actor"] = actor
+
+
+def _rollout(theta: np.ndarray | None, seed: int, baseline: str | None = None
+             ) -> tuple[float, float, bool]:
+    """(return, final misalignment [rad], terminated) of one episode on *seed*."""
+    env, actor = _WORKER["env"], _WORKER["actor"]
+    policy = None
+    if baseline is not None:
+        from alignenv.baselines import make_baseline
+
+        policy = make_baseline(baseline, env=env)
+    obs, _ = env.reset(seed=seed)
+    total, done, term, info = 0.0, False, False, {}
+    while not done:
+        a = (policy.predict(obs)[0] if policy is not None else actor(theta, obs))
+        obs, r, term, trunc, info = env.step(np.asarray(a, dtype=np.float32))
+        total += float(r)
+        done = term or trunc
+    return total, float(info.get("misalignment", math.nan)), bool(term)
+
+
+def _batch(jobs: list[tuple[np.ndarray | None, int, str | None]]
+           ) -> list[tuple[float, float, bool]]:
+    return [_rollout(*j) for j in jobs]
+
+
+class Evaluator:
+    """Flies candidate parameter vectors on given seeds in ``workers`` processes."""
+
+    def __init__(self, env_id: str, env_kwargs: dict[str, Any], actor: Actor, workers: int):
+        self.workers = workers
+        if workers > 1:
+            self.pool: ProcessPoolExecutor | None = ProcessPoolExecutor(
+                workers, initializer=_init_worker, initargs=(env_id, env_kwargs, actor))
+        else:
+            self.pool = None
+            _init_worker(env_id, env_kwargs, actor)
+
+    def run(self, jobs: list[tuple[np.ndarray | None, int, str | None]]
+            ) -> list[tuple[float, float, bool]]:
+        if self.pool is None:
+            return _batch(jobs)
+        chunks = [jobs[i::self.workers] for i in range(self.workers)]
+        results = list(self.pool.map(_batch, chunks))
+        out: list[Any] = [None] * len(jobs)
+        for i, res in enumerate(results):
+            out[i::self.workers] = res
+        return out
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown()
+
+
+def ars_step(theta: np.ndarray, deltas: np.ndarray, r_plus: np.ndarray, r_minus: np.ndarray,
+             step: float, top: int) -> tuple[np.ndarray, float]:
+    """One update of augmented random search (V1-t; step 3 of the module docs).
+
+    *deltas* (k, n) are the directions, *r_plus*/*r_minus* (k,) the mean returns of
+    ``theta +- sigma delta``.  Keeps the *top* directions with the largest
+    ``max(r+, r-)`` and returns the new theta and the standard deviation of the kept
+    returns (theta unchanged if they are all equal).
+    """
+    r_plus, r_minus = np.asarray(r_plus, dtype=float), np.asarray(r_minus, dtype=float)
+    keep = np.argsort(-np.maximum(r_plus, r_minus), kind="stable")[:top]
+    sigma_r = float(np.std(np.concatenate([r_plus[keep], r_minus[keep]])))
+    if sigma_r == 0.0:
+        return theta, 0.0
+    diff = r_plus[keep] - r_minus[keep]
+    return theta + step / (len(keep) * sigma_r) * (diff @ deltas[keep]), sigma_r
+
+
+def _summary(res: list[tuple[float, float, bool]]) -> dict[str, float]:
+    r = np.array([x[0] for x in res])
+    e = np.array([x[1] for x in res])
+    return {"mean_return": float(r.mean()), "rms_final_misalignment": float(np.sqrt(np.mean(e**2))),
+            "terminated": int(sum(x[2] for x in res))}
+
+
+def search(model: Any, venv: Any, env_id: str, env_kwargs: dict[str, Any], cfg: SearchConfig,
+           log_path: Path | None = None, progress: bool = True,
+           compare_baseline: str | None = None) -> dict[str, Any]:
+    """Run the search on ``model.policy`` (updated in place to the selected parameters).
+
+    Returns what ``run.json["search"]`` records: the configuration, the validation
+    history and the selected iteration.  With *compare_baseline* the baseline flies the
+    validation seeds once, for the log.
+    """
+    actor, theta = actor_of(model, venv)
+    (wo, wi), (bo,) = actor.shapes[-1]
+    free = slice(0 if cfg.params == "actor" else theta.size - wo * wi - bo, theta.size)
+    rng = np.random.default_rng(cfg.seed)
+    ev = Evaluator(env_id, env_kwargs, actor, cfg.workers)
+    val_seeds = list(range(cfg.validation_seed, cfg.validation_seed + cfg.validation_episodes))
+    history: list[dict[str, Any]] = []
+    t0 = time.time()
+
+    def log(entry: dict[str, Any]) -> None:
+        history.append(entry)
+        if log_path is not None:
+            with open(log_path, "a") as fh:
+                fh.write(json.dumps(entry) + "\n")
+
+    def validate(it: int, th: np.ndarray) -> dict[str, Any]:
+        s = _summary(ev.run([(th, s, None) for s in val_seeds]))
+        log({"iteration": it, "validation": s, "wall_time_s": round(time.time() - t0, 1)})
+        return s
+
+    try:
+        base = None
+        if compare_baseline is not None:
+            base = _summary(ev.run([(None, s, compare_baseline) for s in val_seeds]))
+            log({"iteration": None, "baseline": compare_baseline, "validation": base})
+        best = validate(0, theta)
+        best_theta, best_it = theta.copy(), 0
+        it_range: Any = range(1, cfg.iterations + 1)
+        bar = None
+        if progress:
+            from tqdm.auto import tqdm
+
+            bar = tqdm(it_range, desc="policy search", unit="iter")
+            it_range = bar
+        for it in it_range:
+            seeds = [cfg.seed + (it - 1) * cfg.episodes + j for j in range(cfg.episodes)]
+            deltas = np.zeros((cfg.directions, theta.size))
+            deltas[:, free] = rng.standard_normal((cfg.directions, int(free.stop - free.start)))
+            jobs = [(theta + sign * cfg.sigma * d, s, None)
+                    for d in deltas for sign in (1.0, -1.0) for s in seeds]
+            res = ev.run(jobs)
+            r = np.array([x[0] for x in res]).reshape(cfg.directions, 2, cfg.episodes).mean(-1)
+            theta, sigma_r = ars_step(theta, deltas, r[:, 0], r[:, 1], cfg.step, cfg.top)
+            entry = {"iteration": it, "train_mean_return": float(r.mean()),
+                     "train_spread": sigma_r, "seeds": [seeds[0], seeds[-1]]}
+            log(entry)
+            if it % cfg.validate_every == 0 or it == cfg.iterations:
+                s = validate(it, theta)
+                if s["mean_return"] > best["mean_return"]:
+                    best, best_theta, best_it = s, theta.copy(), it
+                if bar is not None:
+                    bar.set_postfix(val_rms_mrad=f"{1e3 * s['rms_final_misalignment']:.3f}",
+                                    best_it=best_it)
+    finally:
+        ev.close()
+    load_into(model, actor, best_theta)
+    return {"config": asdict(cfg), "parameters": int(free.stop - free.start),
+            "baseline_validation": base, "selected_iteration": best_it,
+            "selected_validation": best,
+            "validation": [h for h in history if "validation" in h and h["iteration"] is not None],
+            "wall_time_s": round(time.time() - t0, 1)}
