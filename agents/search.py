@@ -304,12 +304,13 @@ def _summary(res: list[tuple[float, float, bool]]) -> dict[str, float]:
 
 def search(model: Any, venv: Any, env_id: str, env_kwargs: dict[str, Any], cfg: SearchConfig,
            log_path: Path | None = None, progress: bool = True,
-           compare_baseline: str | None = None) -> dict[str, Any]:
+           compare_baseline: str | None = None, tb_dir: Path | None = None) -> dict[str, Any]:
     """Run the search on ``model.policy`` (updated in place to the selected parameters).
 
     Returns what ``run.json["search"]`` records: the configuration, the validation
     history and the selected iteration.  With *compare_baseline* the baseline flies the
-    validation seeds once, for the log.
+    validation seeds once, for the log.  *log_path* receives one JSON line per iteration
+    and validation; *tb_dir* TensorBoard scalars (``search/*``, step = iteration).
     """
     actor, theta = actor_of(model, venv)
     (wo, wi), (bo,) = actor.shapes[-1]
@@ -319,12 +320,27 @@ def search(model: Any, venv: Any, env_id: str, env_kwargs: dict[str, Any], cfg: 
     val_seeds = list(range(cfg.validation_seed, cfg.validation_seed + cfg.validation_episodes))
     history: list[dict[str, Any]] = []
     t0 = time.time()
+    writer = None
+    if tb_dir is not None:
+        from torch.utils.tensorboard import SummaryWriter
+
+        writer = SummaryWriter(str(Path(tb_dir) / "search"))
 
     def log(entry: dict[str, Any]) -> None:
         history.append(entry)
         if log_path is not None:
             with open(log_path, "a") as fh:
                 fh.write(json.dumps(entry) + "\n")
+        it = entry["iteration"]
+        if writer is None or it is None:
+            return
+        if "validation" in entry:
+            v = entry["validation"]
+            writer.add_scalar("search/validation_rms_final_misalignment_mrad",
+                              1e3 * v["rms_final_misalignment"], it)
+            writer.add_scalar("search/validation_mean_return", v["mean_return"], it)
+        else:
+            writer.add_scalar("search/train_mean_return", entry["train_mean_return"], it)
 
     def validate(it: int, th: np.ndarray) -> dict[str, Any]:
         s = _summary(ev.run([(th, s, None) for s in val_seeds]))
@@ -366,6 +382,8 @@ def search(model: Any, venv: Any, env_id: str, env_kwargs: dict[str, Any], cfg: 
                                     best_it=best_it)
     finally:
         ev.close()
+        if writer is not None:
+            writer.close()
     load_into(model, actor, best_theta)
     return {"config": asdict(cfg), "parameters": int(free.stop - free.start),
             "baseline_validation": base, "selected_iteration": best_it,

@@ -217,7 +217,8 @@ def train(args: argparse.Namespace) -> Path:
             model.save(str(run / "model_before_search.zip"))
         meta["search"] = search(model, venv, args.env, cfg["env_kwargs"], search_cfg,
                                 log_path=run / "search.jsonl", progress=not args.no_progress,
-                                compare_baseline=(paired or {}).get("baseline"))
+                                compare_baseline=(paired or {}).get("baseline"),
+                                tb_dir=run / "tb")
         (run / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
     model.save(str(run / "model.zip"))
     if meta["normalize"]:
