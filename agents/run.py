@@ -2,7 +2,12 @@
 the greedy information policy and the committed default model, on the same held-out seeds,
 and write one report (JSON, Markdown, PNG) with the Lipton reference of every flight.
 
-    python agents/run.py [--timesteps 20000] [--episodes 10] [--out reports/main]
+    python agents/run.py [--iterations 6] [--timesteps 0] [--episodes 10] [--out reports/main]
+
+The short agent is the default config of ``configs/ppo.yaml`` with a smaller budget:
+behaviour cloning of the S-turn, ``--timesteps`` PPO steps (default none) and
+``--iterations`` iterations of the deterministic policy search (``agents/search.py``;
+the committed default model had 80).
 
 The report lands in ``--out`` (default ``reports/main``): ``report.md``,
 ``report.json`` and the plots; the freshly trained run in ``runs/``.
@@ -27,8 +32,10 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--env", default="alignenv/TransferAlign-v0")
-    p.add_argument("--timesteps", type=int, default=20000,
-                   help="training budget of the short agent (agent steps; default 20000)")
+    p.add_argument("--timesteps", type=int, default=0,
+                   help="PPO steps of the short agent (agent steps; default 0)")
+    p.add_argument("--iterations", type=int, default=6,
+                   help="policy-search iterations of the short agent (default 6)")
     p.add_argument("--episodes", type=int, default=10, help="evaluation episodes per policy")
     p.add_argument("--seed", type=int, default=100_000, help="first evaluation seed")
     p.add_argument("--out", default="reports/main")
@@ -36,11 +43,11 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
 
     name = f"main_{time.strftime('%Y%m%d-%H%M%S')}"
-    print(f"[1/2] training a short PPO agent ({args.timesteps} steps) -> {args.runs}/{name}",
-          flush=True)
+    print(f"[1/2] training a short agent (S-turn cloning, {args.timesteps} PPO steps, "
+          f"{args.iterations} search iterations) -> {args.runs}/{name}", flush=True)
     subprocess.run([sys.executable, str(ROOT / "agents" / "train.py"), "--env", args.env,
-                    "--n-timesteps", str(args.timesteps), "--out", args.runs, "--name", name],
-                   check=True)
+                    "--n-timesteps", str(args.timesteps), "--out", args.runs, "--name", name,
+                    "--set", f"search.iterations={args.iterations}"], check=True)
     policies = [str(Path(args.runs) / name)]
     if (DEFAULT_MODEL / "model.zip").is_file():
         policies.append(str(DEFAULT_MODEL))

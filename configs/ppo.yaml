@@ -3,7 +3,11 @@
 alignenv/TransferAlign-v0:
   algo: PPO
   policy: MlpPolicy
-  n_timesteps: 250000     # the committed default model (run.json has the wall time)
+  # The committed default model: S-turn cloning, then the deterministic policy search
+  # below; no PPO steps, because PPO fine-tuning never beat the cloned start on
+  # validation seeds (docs/agents.md).  --n-timesteps N puts N PPO steps (with the
+  # hyperparams below) between the cloning and the search.
+  n_timesteps: 0
   n_envs: 2
   normalize: true          # VecNormalize on observations (rewards left as they are)
   env_kwargs:
@@ -12,8 +16,18 @@ alignenv/TransferAlign-v0:
   pretrain:                # behaviour cloning of the S-turn before PPO (agents/pretrain.py)
     baseline: s_turn
     episodes: 32
-    epochs: 100
+    epochs: 300
     noise: 0.3
+  search:                  # augmented random search on the actor (agents/search.py)
+    iterations: 80
+    directions: 8
+    top: 8
+    episodes: 4            # seeds 60000.. (4 per iteration, shared by all candidates)
+    sigma: 0.02
+    step: 0.01
+    workers: 2
+    validate_every: 5
+    validation_episodes: 32  # seeds 80000-80031 select the iteration
   eval_freq: 20000         # agent steps (summed over envs) between evaluations
   eval_episodes: 4
   checkpoint_freq: 50000

@@ -22,7 +22,8 @@ def _train(tmp: Path, *extra: str) -> subprocess.CompletedProcess:
          "--set", "hyperparams.batch_size=64", "--set", "env_kwargs.duration=4.0",
          "--set", "eval_freq=128", "--set", "eval_episodes=1",
          "--set", "pretrain.baseline=s_turn", "--set", "pretrain.episodes=2",
-         "--set", "pretrain.epochs=2", "--set", "paired_baseline=s_turn", *extra],
+         "--set", "pretrain.epochs=2", "--set", "paired_baseline=s_turn",
+         "--set", "search.iterations=0", *extra],
         capture_output=True, text=True, timeout=300)
 
 
@@ -92,6 +93,13 @@ def test_missing_and_corrupt_config_give_clear_errors(tmp_path):
 def test_resume_from_missing_checkpoint_is_clear(tmp_path):
     res = _train(tmp_path, "--resume", str(tmp_path / "missing.zip"))
     assert res.returncode != 0 and "not found" in res.stderr
+
+
+def test_zero_timesteps_needs_another_stage(tmp_path):
+    res = _train(tmp_path, "--n-timesteps", "0", "--set", "pretrain=null", "--set", "search=null")
+    assert res.returncode != 0 and "n_timesteps=0 trains nothing" in res.stderr
+    res = _train(tmp_path, "--set", "search.sigma=2")
+    assert res.returncode != 0 and "search.sigma=2.0; allowed: float in (0, 1]" in res.stderr
 
 
 def test_bad_paired_baseline_is_refused(tmp_path):
