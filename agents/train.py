@@ -103,6 +103,7 @@ def make_run_dir(out: str, name: str | None, env_id: str, algo: str, seed: int) 
 
 
 def train(args: argparse.Namespace) -> Path:
+    t_start = time.time()
     try:
         cfg = load_config(args.config, args.env)
         if args.n_timesteps is not None:
@@ -223,7 +224,8 @@ def train(args: argparse.Namespace) -> Path:
     model.save(str(run / "model.zip"))
     if meta["normalize"]:
         venv.save(str(run / "vecnormalize.pkl"))
-    meta["wall_time_s"] = round(time.time() - t0, 1)
+    meta["wall_time_s"] = round(time.time() - t0, 1)  # PPO and search
+    meta["total_wall_time_s"] = round(time.time() - t_start, 1)  # everything, setup included
     (run / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
     venv.close()
     eval_env.close()

@@ -1,10 +1,16 @@
 algo: PPO
 policy: MlpPolicy
-n_timesteps: 250000
+n_timesteps: 0
 n_envs: 2
 normalize: true
 env_kwargs:
   reward_mode: final_error
+paired_baseline: s_turn
+pretrain:
+  baseline: s_turn
+  episodes: 32
+  epochs: 300
+  noise: 0.3
 eval_freq: 20000
 eval_episodes: 4
 checkpoint_freq: 50000
@@ -16,16 +22,12 @@ hyperparams:
   gae_lambda: 1.0
   learning_rate: 3.0e-05
   clip_range: 0.1
+  target_kl: 0.02
   ent_coef: 0.0
   policy_kwargs:
     net_arch:
     - 64
     - 64
     log_std_init: -1.5
-  target_kl: 0.02
-pretrain:
-  baseline: s_turn
-  episodes: 32
-  epochs: 100
-  noise: 0.3
-paired_baseline: s_turn
+search:
+  iterations: 80
