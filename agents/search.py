@@ -390,3 +390,35 @@ def search(model: Any, venv: Any, env_id: str, env_kwargs: dict[str, Any], cfg: 
             "selected_validation": best,
             "validation": [h for h in history if "validation" in h and h["iteration"] is not None],
             "wall_time_s": round(time.time() - t0, 1)}
+
+
+def plot_history(jsonl: Path, path: Path) -> Path:
+    """Plot a run's ``search.jsonl``: validation RMS per iteration, the baseline's level,
+    and the training candidates' mean return (PNG at *path*)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [json.loads(line) for line in Path(jsonl).read_text().splitlines() if line.strip()]
+    val = [(r["iteration"], 1e3 * r["validation"]["rms_final_misalignment"])
+           for r in rows if "validation" in r and r["iteration"] is not None]
+    base = [r for r in rows if r.get("baseline")]
+    train = [(r["iteration"], r["train_mean_return"]) for r in rows if "train_mean_return" in r]
+    fig, (ax, bx) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    ax.plot(*zip(*val, strict=True), "o-", label="policy (validation seeds)")
+    if base:
+        ax.axhline(1e3 * base[0]["validation"]["rms_final_misalignment"], color="k", ls="--",
+                   label=f"{base[0]['baseline']} (same seeds)")
+    ax.set_ylabel("RMS final misalignment [mrad]")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    if train:
+        bx.plot(*zip(*train, strict=True), ".", color="gray")
+    bx.set_xlabel("search iteration")
+    bx.set_ylabel("mean return of the\ncandidates (training seeds)")
+    bx.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)

@@ -220,6 +220,9 @@ def train(args: argparse.Namespace) -> Path:
                                 log_path=run / "search.jsonl", progress=not args.no_progress,
                                 compare_baseline=(paired or {}).get("baseline"),
                                 tb_dir=run / "tb")
+        from agents.search import plot_history
+
+        plot_history(run / "search.jsonl", run / "search.png")
         (run / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
     model.save(str(run / "model.zip"))
     if meta["normalize"]:

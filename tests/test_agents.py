@@ -241,3 +241,4 @@ def test_training_with_search_records_its_selection(tmp_path):
     assert sum('"train_mean_return"' in line for line in lines) == 2
     assert (run / "model.zip").is_file() and not (run / "model_before_search.zip").exists()
     assert any((run / "tb" / "search").glob("events.out.tfevents*"))
+    assert (run / "search.png").stat().st_size > 0
