@@ -53,6 +53,7 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -189,8 +190,11 @@ def actor_of(model: Any, venv: Any) -> tuple[Actor, np.ndarray]:
     mean = var = None
     clip_obs, eps = 10.0, 1e-8
     if isinstance(venv, VecNormalize) and venv.norm_obs:
-        mean = np.asarray(venv.obs_rms.mean, dtype=np.float64).copy()
-        var = np.asarray(venv.obs_rms.var, dtype=np.float64).copy()
+        rms = venv.obs_rms
+        if isinstance(rms, dict):
+            raise ValueError("search: dict observations are not supported (Box only)")
+        mean = np.asarray(rms.mean, dtype=np.float64).copy()
+        var = np.asarray(rms.var, dtype=np.float64).copy()
         clip_obs, eps = float(venv.clip_obs), float(venv.epsilon)
     space = policy.action_space
     actor = Actor(shapes, mean, var, clip_obs, eps,
@@ -244,8 +248,10 @@ def _rollout(theta: np.ndarray | None, seed: int, baseline: str | None = None
     return total, float(info.get("misalignment", math.nan)), bool(term)
 
 
-def _batch(jobs: list[tuple[np.ndarray | None, int, str | None]]
-           ) -> list[tuple[float, float, bool]]:
+Job = tuple[np.ndarray | None, int, str | None]  # (parameters or None, seed, baseline)
+
+
+def _batch(jobs: Sequence[Job]) -> list[tuple[float, float, bool]]:
     return [_rollout(*j) for j in jobs]
 
 
@@ -261,8 +267,7 @@ class Evaluator:
             self.pool = None
             _init_worker(env_id, env_kwargs, actor)
 
-    def run(self, jobs: list[tuple[np.ndarray | None, int, str | None]]
-            ) -> list[tuple[float, float, bool]]:
+    def run(self, jobs: Sequence[Job]) -> list[tuple[float, float, bool]]:
         if self.pool is None:
             return _batch(jobs)
         chunks = [jobs[i::self.workers] for i in range(self.workers)]
