@@ -82,7 +82,27 @@ def main() -> None:
     _wrap(ac, "run_rows", "aircraft.run_rows (JSBSim + reads + check)", acc)
     if not hasattr(ac, "run_rows"):
         _wrap(ac, "run", "aircraft.run (JSBSim + reads + check)", acc)
-    _wrap(run.flight.autopilot, "controls", "autopilot.controls", acc)
+    ap = run.flight.autopilot
+    if hasattr(ap, "law"):  # Flight.step sets up the command's law once, then calls it
+        make_law, clock = ap.law, time.perf_counter
+
+        def law(cmd: Any) -> Any:
+            t0 = clock()
+            f = make_law(cmd)
+            acc["autopilot.controls"] += clock() - t0
+
+            def timed(row: Any) -> Any:
+                t1 = clock()
+                try:
+                    return f(row)
+                finally:
+                    acc["autopilot.controls"] += clock() - t1
+
+            return timed
+
+        ap.law = law
+    else:
+        _wrap(ap, "controls", "autopilot.controls", acc)
     _wrap(ac, "set_controls", "aircraft.set_controls", acc)
     _wrap(run.flight, "step", "flight.step (total)", acc)
     _wrap(run, "process_rows", "pipeline.process_rows (total)", acc)

@@ -9,6 +9,8 @@ seeded episodes stay bit-identical; the comparisons below are exact
 from __future__ import annotations
 
 import math
+from dataclasses import replace
+from typing import Any
 
 import numpy as np
 import pytest
@@ -25,6 +27,9 @@ from alignenv.sensors.mounting import (
     rodrigues_coefficients,
     rotate_back_pair,
 )
+from alignenv.sim.aircraft import COL, N_RAW, AircraftConfig
+from alignenv.sim.autopilot import Autopilot, AutopilotConfig, Command, _LoopState
+from alignenv.units import FT, G0
 
 
 def _cross_ref(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -178,3 +183,123 @@ def test_rotations_on_floats_equal_the_array_formulas() -> None:
             assert np.array_equal(C, ref)
         assert rotations.whole_angle(C) == _whole_angle_ref(C)
         np.testing.assert_allclose(rotations.rotvec_from_dcm(C), phi, rtol=1e-6, atol=1e-15)
+
+
+# ------------------------------------------------------------------ round 3
+def _bits(values: object) -> bytes:
+    return np.asarray(values, dtype=float).tobytes()  # -0.0 != 0.0, NaN == NaN
+
+
+def _controls_ref(ap: Autopilot, s: _LoopState, cmd: Command,
+                  row: Any) -> tuple[float, float, float, float]:
+    """``Autopilot.controls`` before round 3 (attribute reads, ``min``/``max`` limits)."""
+    g, c, dt = ap.gains, ap.config, ap.dt
+    phi, theta = row[COL["phi-rad"]], row[COL["theta-rad"]]
+    p, q, r = row[COL["pi-rad_sec"]], row[COL["qi-rad_sec"]], row[COL["ri-rad_sec"]]
+    vt = row[COL["vtrue-fps"]] * FT
+    beta = row[COL["beta-rad"]]
+    h = row[COL["geod-alt-ft"]] * FT
+    hdot = -row[COL["v-down-fps"]] * FT
+    n = -row[COL["fbz-total-lbs"]] / row[COL["mass-slugs"]] \
+        * (4.4482216152605 / 14.593902937206364) / G0
+    bank = min(c.max_bank, max(-c.max_bank, cmd.bank))
+    p_cmd = g.k_phi * ((bank - phi + math.pi) % (2.0 * math.pi) - math.pi) + cmd.bank_rate
+    p_cmd = min(c.max_roll_rate, max(-c.max_roll_rate, p_cmd))
+    aileron = ap.trim["fcs/aileron-cmd-norm"] + g.k_p_ff * p_cmd + g.k_p * (p_cmd - p)
+    if cmd.load_factor is None:
+        cphi = max(math.cos(phi), 0.2)
+        a_v = g.k_h * (s.h_ref - h) - g.k_hdot * hdot
+        a_v = min(g.max_level_accel, max(-g.max_level_accel, a_v))
+        if cmd.load_factor_offset != 0.0:
+            s.h_ref = h
+            a_v = 0.0
+        n_c = math.cos(theta) / cphi + a_v / G0 + cmd.load_factor_offset
+    else:
+        n_c = cmd.load_factor
+    n_c = min(c.max_load_factor, max(c.min_load_factor, n_c))
+    e_n = n_c - n
+    s.int_n = min(5.0, max(-5.0, s.int_n + e_n * dt))
+    elevator = ap.trim["fcs/elevator-cmd-norm"] - (g.k_n * e_n + g.ki_n * s.int_n) + g.k_q * q
+    r_turn = G0 * math.sin(phi) * math.cos(theta) / max(vt, 1.0)
+    rudder = ap.trim["fcs/rudder-cmd-norm"] + g.k_beta * beta + g.k_r * (r - r_turn) \
+        + g.k_r_ff * r_turn
+    if cmd.throttle is not None:
+        throttle = cmd.throttle
+    else:
+        v_c = (s.v_ref if cmd.airspeed is None else cmd.airspeed) + cmd.airspeed_offset
+        e_v = v_c - vt
+        s.int_v = min(50.0, max(-50.0, s.int_v + e_v * dt))
+        throttle = ap.trim["fcs/throttle-cmd-norm"] + g.k_v * e_v + g.ki_v * s.int_v
+    return aileron, elevator, rudder, throttle
+
+
+_TRIM = {"fcs/aileron-cmd-norm": 0.01, "fcs/elevator-cmd-norm": -0.07,
+         "fcs/rudder-cmd-norm": -0.002, "fcs/throttle-cmd-norm": 0.6}
+_COMMANDS = [Command(), Command(bank=0.5), Command(bank=2.0, bank_rate=0.3),
+             Command(load_factor=2.0), Command(load_factor=-5.0), Command(load_factor=20.0),
+             Command(airspeed=200.0), Command(throttle=0.7), Command(airspeed_offset=-10.0),
+             Command(load_factor_offset=1.0), Command(load_factor_offset=-0.5, bank=-1.0),
+             Command(bank=-3.0, airspeed=50.0, airspeed_offset=3.0), Command(bank=-0.0)]
+
+
+def _rows(rng: np.random.Generator, n: int) -> np.ndarray:
+    """Rows around a cruise state, widely scattered, with NaN, infinities and signed zeros."""
+    base = np.zeros(N_RAW)
+    base[COL["geod-alt-ft"]], base[COL["vtrue-fps"]] = 16400.0, 720.0
+    base[COL["fbz-total-lbs"]], base[COL["mass-slugs"]] = -20000.0, 620.0
+    rows = base + rng.standard_normal((n, N_RAW)) * np.maximum(np.abs(base), 1.0) \
+        * 10.0 ** rng.uniform(-3, 0.5, (n, N_RAW))
+    special = np.array([np.nan, np.inf, -np.inf, 0.0, -0.0, 1.0, 0.2])
+    mask = rng.random((n, N_RAW)) < 0.03
+    rows[mask] = rng.choice(special, mask.sum())
+    return rows
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # NaN/inf rows as numpy scalars
+@pytest.mark.parametrize("name", ["f16", "c172p"])
+def test_autopilot_law_equals_the_plain_controls(name: str) -> None:
+    rng = np.random.default_rng(11)
+    cfg = AutopilotConfig.for_aircraft(name)
+    ap = Autopilot(name, dict(_TRIM), 120.0, cfg)
+    rows = _rows(rng, 3000)
+    ap.reset(rows[0])
+    ref_state = replace(ap._s)
+    def outcome(f: object, *args: object) -> object:
+        try:
+            return _bits(f(*args))  # type: ignore[operator]
+        except (ValueError, ZeroDivisionError) as exc:  # cos(inf), x / 0: same point, state
+            return str(exc)
+
+    for i, row in enumerate(rows):
+        cmd = _COMMANDS[i % len(_COMMANDS)]
+        arg = row.tolist() if i % 2 else row  # lists (Flight) and arrays (the API)
+        want = outcome(_controls_ref, ap, ref_state, cmd, arg)
+        got = outcome(ap.law(cmd), arg) if i % 3 else outcome(ap.controls, cmd, arg)
+        assert got == want, (i, cmd)
+        assert _bits([ap._s.int_n, ap._s.int_v, ap._s.h_ref]) == \
+            _bits([ref_state.int_n, ref_state.int_v, ref_state.h_ref])
+    # One law over several intervals (what Flight.step does) advances the integrators alike.
+    for cmd in _COMMANDS:
+        law = ap.law(cmd)
+        for row in _rows(rng, 8):
+            row = row.tolist()
+            assert outcome(law, row) == outcome(_controls_ref, ap, ref_state, cmd, row)
+
+
+def test_set_controls_limits_equal_min_max() -> None:
+    from alignenv.sim.aircraft import Aircraft
+
+    ac = Aircraft(AircraftConfig("f16"))
+    got: list[float] = []
+    ac._ctrl_setters = (got.append,) * 4  # type: ignore[assignment]
+    r = ac._rudder_limit
+    values = [np.nan, np.inf, -np.inf, 0.0, -0.0, 1.0, -1.0, 0.5, 1.5, -1.5, r, -r, 2 * r,
+              1e-300, -1e-300]
+    rng = np.random.default_rng(12)
+    for _ in range(300):
+        a, e, u, t = rng.choice(values, 4)
+        ac.set_controls(a, e, u, t)
+        want = [min(1.0, max(-1.0, a)), min(1.0, max(-1.0, e)), min(r, max(-r, u)),
+                min(1.0, max(0.0, t))]
+        assert _bits(got) == _bits(want)
+        got.clear()

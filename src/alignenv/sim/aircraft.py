@@ -282,6 +282,7 @@ class Aircraft:
         if missing:  # pragma: no cover - depends on the JSBSim version
             raise RuntimeError(f"JSBSim lacks properties {missing}")
         self._ctrl_nodes = [_node(pm, p) for p in CONTROL_FIELDS]
+        self._ctrl_setters = tuple(n.set_double_value for n in self._ctrl_nodes)
         self._mass_node = _node(pm, "inertia/mass-slugs")
         self._seed_node = _node(pm, "simulation/randomseed")
         self._get = [n.get_double_value for n in self._raw_nodes]
@@ -429,12 +430,19 @@ class Aircraft:
         """Set normalized controls (JSBSim conventions; aileron/elevator in [-1, 1], throttle
         in [0, 1], rudder in [-r, r] with r from :data:`RUDDER_COMMAND_LIMIT`).  Values are
         clipped to those ranges."""
-        n = self._ctrl_nodes
+        # Called once per autopilot interval: bound setters, and the limits as conditional
+        # expressions (``x if x > lo else lo``, then ``... if ... < hi else hi``, is
+        # exactly ``min(hi, max(lo, x))``, NaN and signed zeros included).
+        s0, s1, s2, s3 = self._ctrl_setters
         r = self._rudder_limit
-        n[0].set_double_value(min(1.0, max(-1.0, aileron)))
-        n[1].set_double_value(min(1.0, max(-1.0, elevator)))
-        n[2].set_double_value(min(r, max(-r, rudder)))
-        n[3].set_double_value(min(1.0, max(0.0, throttle)))
+        aileron = aileron if aileron > -1.0 else -1.0
+        s0(aileron if aileron < 1.0 else 1.0)
+        elevator = elevator if elevator > -1.0 else -1.0
+        s1(elevator if elevator < 1.0 else 1.0)
+        rudder = rudder if rudder > -r else -r
+        s2(rudder if rudder < r else r)
+        throttle = throttle if throttle > 0.0 else 0.0
+        s3(throttle if throttle < 1.0 else 1.0)
 
     def run(self, n_steps: int) -> Array:
         """Advance *n_steps* simulation steps and return their raw rows ``(n_steps, N_RAW)``.

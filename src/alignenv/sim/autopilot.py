@@ -21,6 +21,7 @@ Gains are per aircraft (:data:`GAINS`, tuned by step responses, see
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -182,54 +183,102 @@ class Autopilot:
         """Aileron, elevator, rudder, throttle for command *cmd* at state *row*.
 
         *row* is a raw JSBSim row (array, or the list of :meth:`Aircraft.run_rows`).
+        Advances the loops' integrators (one autopilot interval).
+        """
+        return self.law(cmd)(row)
+
+    def law(self, cmd: Command) -> Callable[[Sequence[float]], tuple[float, float, float, float]]:
+        """The control law for a held command: ``law(cmd)(row)`` is :meth:`controls`.
+
+        :class:`Flight` holds one command over several autopilot intervals; what
+        depends only on the command, the gains, the limits and the trim is worked
+        out here once, and the returned function (which advances the loops'
+        integrators at every call) does the per-interval arithmetic on Python
+        floats.  The expressions are those of the control laws in the module
+        docstring, term for term in the same order, so the result is the same to
+        the bit whichever way it is called.  Limits are conditional expressions:
+        ``y = x if x > lo else lo; y if y < hi else hi`` is exactly
+        ``min(hi, max(lo, x))`` (NaN and signed zeros included: ``max(a, b)`` is
+        ``b if b > a else a``, ``min(a, b)`` is ``b if b < a else a``) without two
+        builtin calls.
+        Valid until the next :meth:`reset`.
         """
         g, c, s, dt = self.gains, self.config, self._s, self.dt
-        phi = row[_PHI]
-        theta = row[_THETA]
-        p, q, r = row[_P], row[_Q], row[_R]
-        vt = row[_VT] * FT
-        beta = row[_BETA]
-        h = row[_ALT] * FT
-        hdot = -row[_VD] * FT
-        n = -row[_FZ] / row[_MASS] * (4.4482216152605 / 14.593902937206364) / G0
-
-        # Roll.
+        trim = self.trim
+        trim_a, trim_e = trim["fcs/aileron-cmd-norm"], trim["fcs/elevator-cmd-norm"]
+        trim_r = trim["fcs/rudder-cmd-norm"]
+        k_phi, k_p_ff, k_p = g.k_phi, g.k_p_ff, g.k_p
+        k_n, ki_n, k_q = g.k_n, g.ki_n, g.k_q
+        k_beta, k_r, k_r_ff = g.k_beta, g.k_r, g.k_r_ff
+        k_h, k_hdot, max_acc = g.k_h, g.k_hdot, g.max_level_accel
+        k_v, ki_v = g.k_v, g.ki_v
+        max_rr, min_n, max_n = c.max_roll_rate, c.min_load_factor, c.max_load_factor
         bank = min(c.max_bank, max(-c.max_bank, cmd.bank))
-        p_cmd = g.k_phi * _wrap(bank - phi) + cmd.bank_rate
-        p_cmd = min(c.max_roll_rate, max(-c.max_roll_rate, p_cmd))
-        aileron = self.trim["fcs/aileron-cmd-norm"] + g.k_p_ff * p_cmd + g.k_p * (p_cmd - p)
-
-        # Pitch.
-        if cmd.load_factor is None:
-            cphi = max(math.cos(phi), 0.2)
-            a_v = g.k_h * (s.h_ref - h) - g.k_hdot * hdot
-            a_v = min(g.max_level_accel, max(-g.max_level_accel, a_v))
-            if cmd.load_factor_offset != 0.0:
-                s.h_ref = h  # the offset flies the path; the hold re-captures afterwards
-                a_v = 0.0
-            n_c = math.cos(theta) / cphi + a_v / G0 + cmd.load_factor_offset
-        else:
-            n_c = cmd.load_factor
-        n_c = min(c.max_load_factor, max(c.min_load_factor, n_c))
-        e_n = n_c - n
-        s.int_n = min(5.0, max(-5.0, s.int_n + e_n * dt))
-        elevator = self.trim["fcs/elevator-cmd-norm"] - (g.k_n * e_n + g.ki_n * s.int_n) \
-            + g.k_q * q
-
-        # Yaw: coordinated turn (zero sideslip, yaw rate of a level turn).
-        r_turn = G0 * math.sin(phi) * math.cos(theta) / max(vt, 1.0)
-        rudder = self.trim["fcs/rudder-cmd-norm"] + g.k_beta * beta + g.k_r * (r - r_turn) \
-            + g.k_r_ff * r_turn
-
-        # Speed.
-        if cmd.throttle is not None:
-            throttle = cmd.throttle
-        else:
+        bank_rate = cmd.bank_rate
+        level = cmd.load_factor is None
+        n_cmd = cmd.load_factor
+        n_offset = cmd.load_factor_offset
+        follow = n_offset != 0.0
+        throttle_cmd = cmd.throttle
+        if throttle_cmd is None:
+            trim_t = trim["fcs/throttle-cmd-norm"]
             v_c = (s.v_ref if cmd.airspeed is None else cmd.airspeed) + cmd.airspeed_offset
-            e_v = v_c - vt
-            s.int_v = min(50.0, max(-50.0, s.int_v + e_v * dt))
-            throttle = self.trim["fcs/throttle-cmd-norm"] + g.k_v * e_v + g.ki_v * s.int_v
-        return aileron, elevator, rudder, throttle
+        cos, sin, pi, two_pi = math.cos, math.sin, math.pi, 2.0 * math.pi
+        lbf_slug = 4.4482216152605 / 14.593902937206364
+
+        def law(row: Sequence[float]) -> tuple[float, float, float, float]:
+            phi = row[_PHI]
+            theta = row[_THETA]
+            p, q, r = row[_P], row[_Q], row[_R]
+            vt = row[_VT] * FT
+            beta = row[_BETA]
+            h = row[_ALT] * FT
+            n = -row[_FZ] / row[_MASS] * lbf_slug / G0
+
+            # Roll (``(x + pi) % (2 pi) - pi`` is _wrap).
+            p_cmd = k_phi * ((bank - phi + pi) % two_pi - pi) + bank_rate
+            p_cmd = p_cmd if p_cmd > -max_rr else -max_rr
+            p_cmd = p_cmd if p_cmd < max_rr else max_rr
+            aileron = trim_a + k_p_ff * p_cmd + k_p * (p_cmd - p)
+
+            # Pitch.
+            if level:
+                hdot = -row[_VD] * FT
+                cphi = cos(phi)
+                cphi = 0.2 if 0.2 > cphi else cphi  # = max(cphi, 0.2)
+                a_v = k_h * (s.h_ref - h) - k_hdot * hdot
+                a_v = a_v if a_v > -max_acc else -max_acc
+                a_v = a_v if a_v < max_acc else max_acc
+                if follow:
+                    s.h_ref = h  # the offset flies the path; the hold re-captures afterwards
+                    a_v = 0.0
+                n_c = cos(theta) / cphi + a_v / G0 + n_offset
+            else:
+                n_c = n_cmd
+            n_c = n_c if n_c > min_n else min_n
+            n_c = n_c if n_c < max_n else max_n
+            e_n = n_c - n
+            int_n = s.int_n + e_n * dt
+            int_n = int_n if int_n > -5.0 else -5.0
+            s.int_n = int_n = int_n if int_n < 5.0 else 5.0
+            elevator = trim_e - (k_n * e_n + ki_n * int_n) + k_q * q
+
+            # Yaw: coordinated turn (zero sideslip, yaw rate of a level turn).
+            r_turn = G0 * sin(phi) * cos(theta) / (1.0 if 1.0 > vt else vt)  # max(vt, 1.0)
+            rudder = trim_r + k_beta * beta + k_r * (r - r_turn) + k_r_ff * r_turn
+
+            # Speed.
+            if throttle_cmd is not None:
+                throttle = throttle_cmd
+            else:
+                e_v = v_c - vt
+                int_v = s.int_v + e_v * dt
+                int_v = int_v if int_v > -50.0 else -50.0
+                s.int_v = int_v = int_v if int_v < 50.0 else 50.0
+                throttle = trim_t + k_v * e_v + ki_v * int_v
+            return aileron, elevator, rudder, throttle
+
+        return law
 
 
 _PHI, _THETA = COL["phi-rad"], COL["theta-rad"]

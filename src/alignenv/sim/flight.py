@@ -46,15 +46,19 @@ class Flight:
         if self._rows.shape[0] < n:
             self._rows = np.zeros((n, N_RAW))
         out = self._rows[:n]
-        ac, ap = self.aircraft, self.autopilot
-        # Python lists per step (no numpy per sub-step); one array copy per call.
+        ac = self.aircraft
+        # Python lists per step (no numpy per sub-step); one array copy per call.  The
+        # command is held: its control law is set up once (Autopilot.law, = controls).
         rows: list[list[float]] = []
         last: object = ac.last
-        for _ in range(n_intervals):
-            ac.set_controls(*ap.controls(cmd, last))  # type: ignore[arg-type]
-            block = ac.run_rows(m)
-            rows += block
-            last = block[-1]
+        if n_intervals > 0:
+            law = self.autopilot.law(cmd)
+            set_controls, run_rows = ac.set_controls, ac.run_rows
+            for _ in range(n_intervals):
+                set_controls(*law(last))  # type: ignore[arg-type]
+                block = run_rows(m)
+                rows += block
+                last = block[-1]
         out[:] = rows
         return out
 
