@@ -9,6 +9,7 @@ seeded episodes stay bit-identical; the comparisons below are exact
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import replace
 from typing import Any
 
@@ -303,3 +304,77 @@ def test_set_controls_limits_equal_min_max() -> None:
                 min(1.0, max(0.0, t))]
         assert _bits(got) == _bits(want)
         got.clear()
+
+
+def _special_floats(rng: np.random.Generator, n: int) -> list[float]:
+    """float64 values around every edge of a float32 cast and of the bounds +-1, +-10."""
+    f32 = np.finfo(np.float32)
+    edges = [np.nan, np.inf, -np.inf, 0.0, -0.0, 1.0, -1.0, 10.0, -10.0, float(f32.max),
+             -float(f32.max), float(f32.max) * (1 + 2.0 ** -25), 1e39, -1e39, 1e-46, -1e-46,
+             float(f32.tiny), float(f32.smallest_subnormal) / 2, 1e308, -1e308]
+    x = list(rng.standard_normal(n) * 10.0 ** rng.uniform(-3, 1.5, n))
+    # float64 values halfway (and next to halfway) between two float32 neighbours
+    lo = rng.uniform(-12, 12, n).astype(np.float32)
+    hi = np.nextafter(lo, np.float32(np.inf))
+    mid = (lo.astype(float) + hi.astype(float)) / 2
+    x += list(mid) + list(np.nextafter(mid, np.inf)) + list(np.nextafter(mid, -np.inf))
+    x += edges * 3
+    rng.shuffle(x)
+    return [float(v) for v in x]
+
+
+def test_bounded_float32_is_cast_nan_to_num_clip() -> None:
+    from alignenv.envs.transfer_align import OBS_BOUND, _bounded_float32
+
+    rng = np.random.default_rng(13)
+    vals = _special_floats(rng, 3000)
+    for k in (16, 19, len(vals)):
+        for start in range(0, len(vals) - k + 1, k):
+            v = vals[start:start + k]
+            o = np.zeros(k, dtype=np.float32)
+            with np.errstate(all="ignore"):  # overflow in the cast (1e39 -> inf)
+                for i, x in enumerate(v):  # item assignment, as the observation was filled
+                    o[i] = x
+                if not np.isfinite(o).all():
+                    np.nan_to_num(o, copy=False, nan=0.0, posinf=OBS_BOUND, neginf=-OBS_BOUND)
+            np.minimum(np.maximum(o, -OBS_BOUND, out=o), OBS_BOUND, out=o)
+            got = _bounded_float32(v)
+            assert got.dtype == np.float32 and got.tobytes() == o.tobytes()
+    # the slice assignment of a float64 array (the log-sigma block) casts alike
+    arr = np.array(vals[:999])
+    o = np.zeros(999, dtype=np.float32)
+    with np.errstate(all="ignore"):
+        o[:] = arr
+        assert np.array(arr.tolist(), dtype=np.float32).tobytes() == o.tobytes()
+
+
+def test_clip_unit_is_np_clip() -> None:
+    from alignenv.envs.transfer_align import _clip_unit
+
+    rng = np.random.default_rng(14)
+    vals = [v for v in _special_floats(rng, 2000) if math.isfinite(v)]
+    want = np.minimum(np.maximum(np.array(vals), -1.0), 1.0)
+    assert np.array(_clip_unit(vals)).tobytes() == want.tobytes()
+
+
+@pytest.mark.parametrize("lim", [5.0, 0.0, -0.0, 150.0, 1e-300])
+def test_reward_mean_excess_is_np_mean(lim: float) -> None:
+    from alignenv.envs.rewards import _mean_excess, _mean_shortfall
+
+    rng = np.random.default_rng(15)
+    for n in (0, 1, 3, 7, 8, 9, 24, 25, 64, 200):
+        for scale in (0.5, 1.0, 1.02, 3.0):
+            for signs in (False, True):
+                x = np.abs(rng.standard_normal(n)) * scale * (lim if lim else 1.0)
+                if signs:
+                    x = np.where(rng.random(n) < 0.5, -x, x)
+                if n > 2 and scale == 1.02:
+                    x[1] = lim  # exactly at the limit
+                    x[2] = np.nan if signs else x[2]
+                for y in (x, np.abs(x), -x, x * 0.0, -(x * 0.0)):
+                    with np.errstate(all="ignore"), warnings.catch_warnings():
+                        warnings.simplefilter("ignore", RuntimeWarning)
+                        want = float(np.mean(np.maximum(y - lim, 0.0)))
+                        want_s = float(np.mean(np.maximum(lim - y, 0.0)))
+                        got, got_s = _mean_excess(y, lim), _mean_shortfall(y, lim)
+                    assert _bits(got) == _bits(want) and _bits(got_s) == _bits(want_s)

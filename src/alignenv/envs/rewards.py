@@ -52,14 +52,34 @@ def reward_terms(cfg: RewardConfig, state: RewardState, sigma: float, error: flo
         align = w * math.log(state.sigma / max(sigma, 1e-15)) / norm
     state.sigma, state.error = sigma, error
     n = np.abs(tb.load_factor)
-    lf = -cfg.load_factor_weight * float(np.mean(np.maximum(n - cfg.load_factor_limit, 0.0))) * dt
+    lf = -cfg.load_factor_weight * _mean_excess(n, cfg.load_factor_limit) * dt
     dh = np.abs(tb.alt - h0)
-    alt = -cfg.altitude_weight * float(np.mean(np.maximum(dh - cfg.altitude_band, 0.0))) \
-        / cfg.altitude_band * dt
+    alt = -cfg.altitude_weight * _mean_excess(dh, cfg.altitude_band) / cfg.altitude_band * dt
     v = tb.airspeed
-    spd = -cfg.airspeed_weight * float(np.mean(np.maximum(cfg.min_airspeed - v, 0.0))) \
+    spd = -cfg.airspeed_weight * _mean_shortfall(v, cfg.min_airspeed) \
         / max(cfg.min_airspeed, 1.0) * dt
-    effort = -cfg.effort_weight * float(action @ action) * dt
+    w_e = cfg.effort_weight
+    # a @ a is finite and >= 0 (the env clips the action), so with a zero weight the term
+    # is -w * 0.0 * dt: the same value, sign of zero included, without the product.
+    effort = -w_e * (float(action @ action) if w_e != 0.0 else 0.0) * dt
     term = -cfg.termination_penalty if terminated else 0.0
     return {"alignment": float(align), "load_factor": lf, "altitude": alt, "airspeed": spd,
             "effort": effort, "termination": term}
+
+
+# The envelope penalties are zero in almost every step.  ``np.mean(np.maximum(x - lim, 0))``
+# is then the mean of +0.0 entries, +0.0: that holds whenever every x < lim (strictly: then
+# x - lim < 0 exactly, so no -0.0 can appear; a NaN fails the test), which one reduction
+# decides.  Otherwise (and for an empty x) the plain expression.
+def _mean_excess(x: np.ndarray, lim: float) -> float:
+    """``float(np.mean(np.maximum(x - lim, 0.0)))`` for a 1-D float array *x*."""
+    if x.shape[0] and np.maximum.reduce(x) < lim:
+        return 0.0
+    return float(np.mean(np.maximum(x - lim, 0.0)))
+
+
+def _mean_shortfall(x: np.ndarray, lim: float) -> float:
+    """``float(np.mean(np.maximum(lim - x, 0.0)))`` for a 1-D float array *x*."""
+    if x.shape[0] and lim < np.minimum.reduce(x):
+        return 0.0
+    return float(np.mean(np.maximum(lim - x, 0.0)))

@@ -39,6 +39,39 @@ OBS_FIELDS: tuple[tuple[str, int], ...] = (
     ("load_factor", 1), ("log_sigma_axes", 3), ("time_fraction", 1),
 )
 OBS_BOUND = 10.0
+_PHI, _THETA, _PSI = COL["phi-rad"], COL["theta-rad"], COL["psi-rad"]
+_P, _Q, _R = COL["pi-rad_sec"], COL["qi-rad_sec"], COL["ri-rad_sec"]
+_VT, _ALT, _FZ, _MASS = COL["vtrue-fps"], COL["geod-alt-ft"], COL["fbz-total-lbs"], \
+    COL["mass-slugs"]
+
+
+def _clip_unit(vals: list[float]) -> list[float]:
+    """``np.minimum(np.maximum(x, -1.0), 1.0)`` of finite floats, on Python floats:
+    ``x if x > -1 else -1``, then ``... if ... < 1 else 1`` (signed zeros kept alike)."""
+    out = []
+    for x in vals:
+        x = x if x > -1.0 else -1.0
+        out.append(x if x < 1.0 else 1.0)
+    return out
+
+
+def _bounded_float32(vals: list[float], bound: float = OBS_BOUND) -> NDArray[np.float32]:
+    """The float64 *vals* as float32, NaN -> 0, clipped to [-bound, bound].
+
+    Equal to casting first, then ``np.nan_to_num(nan=0, posinf=bound, neginf=-bound)``
+    and ``np.clip`` on the float32 array (what the observation did before): the cast is
+    monotonic and *bound* is a float32, so clipping and casting commute, and a float64
+    beyond the float32 range (inf after the cast, then *bound*) is clipped to *bound*
+    here.  One array construction instead of a dozen numpy calls on 16 values.
+    """
+    out = []
+    for x in vals:
+        if x != x:
+            out.append(0.0)
+        else:
+            x = x if x > -bound else -bound
+            out.append(x if x < bound else bound)
+    return np.array(out, dtype=np.float32)
 
 
 def _flexure(value: str | FlexureConfig) -> FlexureConfig:
@@ -262,7 +295,6 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.obs_size = sum(n for _, n in OBS_FIELDS) + (3 if include_estimate else 0)
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (self.obs_size,),
                                             dtype=np.float32)
-        self._obs = np.zeros(self.obs_size, dtype=np.float32)
         self._prior = np.asarray(sig)
         self._history: dict[str, list[float]] = {}
         self._renderer: Any = None
@@ -322,10 +354,13 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         a = np.asarray(action, dtype=float).reshape(-1)
         if a.shape != self.action_space.shape:
             raise ValueError(f"action has shape {a.shape}; expected {self.action_space.shape}")
-        if not np.isfinite(a).all():
-            raise ValueError(f"action={a.tolist()} is not finite")
-        a = np.minimum(np.maximum(a, -1.0), 1.0)  # = np.clip, without its wrapper
-        self._actions.append(a.copy())
+        # The check and the clip on Python floats (3-4 values: cheaper than four numpy
+        # calls; see _clip_unit).
+        vals = a.tolist()
+        if not all(map(math.isfinite, vals)):
+            raise ValueError(f"action={vals} is not finite")
+        a = np.array(_clip_unit(vals))  # a new array, never modified: kept as it is
+        self._actions.append(a)
         reason: str | None = None
         try:
             if self.options.action.mode == "autopilot":
@@ -373,36 +408,28 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     # ------------------------------------------------------------ observation
     def _observation(self) -> NDArray[np.float32]:
-        row = self.run.flight.aircraft.last
-        o = self._obs
-        phi, theta, psi = row[COL["phi-rad"]], row[COL["theta-rad"]], row[COL["psi-rad"]]
+        # The values in float64 on Python floats (the same IEEE operations as on numpy
+        # scalars), then one bounded cast to float32 (_bounded_float32).
+        row = self.run.flight.aircraft.last.tolist()
+        phi, theta, psi = row[_PHI], row[_THETA], row[_PSI]
         dpsi = psi - self._psi0
-        o[0], o[1] = math.sin(phi), math.cos(phi)
-        o[2], o[3] = math.sin(theta), math.cos(theta)
-        o[4], o[5] = math.sin(dpsi), math.cos(dpsi)
-        o[6] = row[COL["pi-rad_sec"]]
-        o[7] = row[COL["qi-rad_sec"]]
-        o[8] = row[COL["ri-rad_sec"]]
-        o[9] = (row[COL["vtrue-fps"]] * FT - self._v0) / 50.0
-        o[10] = (row[COL["geod-alt-ft"]] * FT - self._h0) / 500.0
-        nz = -row[COL["fbz-total-lbs"]] / row[COL["mass-slugs"]] * (LBF / SLUG) / 9.80665
-        o[11] = (nz - 1.0) / 3.0
+        nz = -row[_FZ] / row[_MASS] * (LBF / SLUG) / 9.80665
         sig = np.maximum(self.run.filter.sigma_axes, 1e-12)
-        o[12:15] = np.log(sig / self._prior) / math.log(1000.0)
-        o[15] = self._steps / self.max_steps
+        vals = [math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta),
+                math.sin(dpsi), math.cos(dpsi), row[_P], row[_Q], row[_R],
+                (row[_VT] * FT - self._v0) / 50.0, (row[_ALT] * FT - self._h0) / 500.0,
+                (nz - 1.0) / 3.0, *(np.log(sig / self._prior) / math.log(1000.0)).tolist(),
+                self._steps / self.max_steps]
         if self.options.episode.include_estimate:
-            o[16:19] = self.run.filter.misalignment_estimate / self._prior
-        if not np.isfinite(o).all():
-            np.nan_to_num(o, copy=False, nan=0.0, posinf=OBS_BOUND, neginf=-OBS_BOUND)
-        np.minimum(np.maximum(o, -OBS_BOUND, out=o), OBS_BOUND, out=o)  # = np.clip
-        return o.copy()
+            vals += (self.run.filter.misalignment_estimate / self._prior).tolist()
+        return _bounded_float32(vals)
 
     def _info(self, terms: dict[str, float], err: float | None = None,
               sigma: float | None = None, lipton: float | None = None) -> dict[str, Any]:
         run = self.run
         info: dict[str, Any] = {
             "misalignment": float(run.misalignment_error) if err is None else err,
-            "misalignment_axes": run.misalignment_error_axes.astype(float),
+            "misalignment_axes": run.misalignment_error_axes,  # a new float64 array
             "misalignment_sigma": float(run.filter.sigma) if sigma is None else sigma,
             "lipton_reference": (float(self.reference.value().whole_angle) if lipton is None
                                  else lipton),
