@@ -378,3 +378,30 @@ def test_reward_mean_excess_is_np_mean(lim: float) -> None:
                         want_s = float(np.mean(np.maximum(lim - y, 0.0)))
                         got, got_s = _mean_excess(y, lim), _mean_shortfall(y, lim)
                     assert _bits(got) == _bits(want) and _bits(got_s) == _bits(want_s)
+
+
+def test_seed_words_as_uint32_array_give_the_same_streams() -> None:
+    """pipeline._streams and Imu.reset seed from a uint32 array of the four drawn words."""
+    from alignenv.estimation.pipeline import _streams
+
+    rng = np.random.default_rng(16)
+    cases = [[0, 0, 0, 0], [2**32 - 1] * 4, [0, 1, 0, 2**31]]
+    cases += [rng.integers(0, 2**32, size=4).tolist() for _ in range(200)]
+    for words in cases:
+        a = np.random.SeedSequence(words)
+        b = np.random.SeedSequence(np.array(words, dtype=np.uint32))
+        assert np.array_equal(a.pool, b.pool)
+        for ca, cb in zip(a.spawn(6), b.spawn(6), strict=True):
+            assert np.array_equal(ca.generate_state(4, np.uint64),
+                                  cb.generate_state(4, np.uint64))
+            ga, gb = np.random.default_rng(ca), np.random.default_rng(cb)
+            assert ga.bit_generator.state == gb.bit_generator.state
+            assert ga.standard_normal(5).tobytes() == gb.standard_normal(5).tobytes()
+    # the helper itself against the list form, from the same parent stream
+    for seed in range(20):
+        r1, r2 = np.random.default_rng(seed), np.random.default_rng(seed)
+        ref = [np.random.default_rng(s) for s in
+               np.random.SeedSequence(r1.integers(0, 2**32, size=4).tolist()).spawn(6)]
+        got = _streams(r2)
+        assert [g.bit_generator.state for g in got] == [g.bit_generator.state for g in ref]
+        assert r1.bit_generator.state == r2.bit_generator.state

@@ -337,15 +337,17 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._v0 = float(self._start.airspeed[0])
         self._psi0 = float(self._start.euler[0, 2])
         self._lat0, self._lon0 = float(self._start.lat[0]), float(self._start.lon[0])
-        self._rstate = RewardState(sigma=self.run.filter.sigma,
-                                   error=self.run.misalignment_error,
-                                   sigma0=self.run.filter.sigma,
-                                   error0=max(self.run.misalignment_error, 1e-9))
+        # Each filter-derived value once (the properties are pure), as in step().
+        sigma, err = self.run.filter.sigma, self.run.misalignment_error
+        self._rstate = RewardState(sigma=sigma, error=err, sigma0=sigma, error0=max(err, 1e-9))
         self._terminated_reason: str | None = None
         self._history = {k: [] for k in ("t", "misalignment", "sigma", "lipton", "north",
                                          "east", "bank", "load_factor")}
-        self._record()
-        return self._observation(), self._info({name: 0.0 for name in reward_terms_names()})
+        err, sigma = float(err), float(sigma)
+        lipton = float(self.reference.value().whole_angle)
+        self._record(err, sigma, lipton)
+        return self._observation(), self._info({name: 0.0 for name in reward_terms_names()},
+                                               err, sigma, lipton)
 
     # ------------------------------------------------------------------- step
     def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:

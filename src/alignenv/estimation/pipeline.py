@@ -56,6 +56,18 @@ def _generator(seed: np.random.SeedSequence) -> np.random.Generator:
     return np.random.Generator(np.random.PCG64(seed))
 
 
+def _streams(rng: np.random.Generator) -> list[np.random.Generator]:
+    """The six independent child streams of an episode, from four words drawn from *rng*.
+
+    The words go into the SeedSequence as a uint32 array: the same entropy words as the
+    list of Python ints ``rng.integers(0, 2**32, size=4).tolist()`` (each is below 2**32,
+    one word), so the same pool and the same streams, without numpy's per-int coercion
+    in the SeedSequence and again in each spawned child (about 15 us per reset).
+    """
+    ss = np.random.SeedSequence(rng.integers(0, 2**32, size=4).astype(np.uint32))
+    return [_generator(s) for s in ss.spawn(6)]
+
+
 @dataclass(frozen=True)
 class ScenarioConfig:
     """Everything that defines the world of an alignment (truth side).
@@ -122,8 +134,7 @@ class AlignmentRun:
     def reset(self, rng: np.random.Generator, ic: InitialConditions | None = None,
               misalignment: Array | None = None) -> None:
         """New episode: draw all truth errors from *rng*, trim, start the filter."""
-        streams = [_generator(s) for s in
-                   np.random.SeedSequence(rng.integers(0, 2**32, size=4).tolist()).spawn(6)]
+        streams = _streams(rng)
         row = self.flight.reset(streams[4], ic)
         self._start(streams, row, misalignment)
 
@@ -135,8 +146,7 @@ class AlignmentRun:
         Monte Carlo studies fly once and replay the truth for every seed: the
         flight does not depend on the sensors.
         """
-        streams = [_generator(s) for s in
-                   np.random.SeedSequence(rng.integers(0, 2**32, size=4).tolist()).spawn(6)]
+        streams = _streams(rng)
         self._start(streams, np.asarray(first_row, dtype=float), misalignment)
 
     def _start(self, streams: list[np.random.Generator], row: Array,

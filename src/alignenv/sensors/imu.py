@@ -224,7 +224,11 @@ class Imu:
     def reset(self, rng: np.random.Generator) -> None:
         """Draw a new episode: constants, initial Gauss-Markov states, zero quantizer residual."""
         require(isinstance(rng, np.random.Generator), "rng", rng, "a numpy.random.Generator")
-        ss = np.random.SeedSequence(rng.integers(0, 2**32, size=4, dtype=np.uint64).tolist())
+        # The four words as a uint32 array: the entropy words of the list of Python ints
+        # (each below 2**32), so the same streams, without the per-int coercion that numpy
+        # repeats in every spawned child (see estimation.pipeline._streams).
+        ss = np.random.SeedSequence(
+            rng.integers(0, 2**32, size=4, dtype=np.uint64).astype(np.uint32))
         const, g_noise, g_gm, a_noise, a_gm = (_Gen(_PCG(c)) for c in ss.spawn(5))
         gd = self._draw(self.model.gyro, const)
         ad = self._draw(self.model.accel, const)
