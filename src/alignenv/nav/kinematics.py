@@ -20,10 +20,12 @@ def cross(a: Array, b: Array) -> Array:
     """
     if (isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.dtype == np.float64
             and b.dtype == np.float64 and a.ndim and b.ndim):
-        # The rolled components by ``take`` (four gathers, two products, one difference:
-        # the same per-element arithmetic as below, a third of the numpy calls).
-        return a.take(_I1, axis=-1) * b.take(_I2, axis=-1) \
-            - a.take(_I2, axis=-1) * b.take(_I1, axis=-1)
+        # Both rolled products in one gather per operand: columns 0-2 of p hold
+        # (a1 b2, a2 b0, a0 b1), columns 3-5 (a2 b1, a0 b2, a1 b0); their difference is the
+        # per-element arithmetic below (two gathers, one product, one difference: four
+        # numpy calls where the rolled form took seven).
+        p = a.take(_IA, axis=-1) * b.take(_IB, axis=-1)
+        return p[..., :3] - p[..., 3:]
     sa, sb = np.shape(a), np.shape(b)
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
@@ -34,8 +36,8 @@ def cross(a: Array, b: Array) -> Array:
     return out
 
 
-_I1 = np.array([1, 2, 0])
-_I2 = np.array([2, 0, 1])
+_IA = np.array([1, 2, 0, 2, 0, 1])
+_IB = np.array([2, 0, 1, 1, 2, 0])
 
 
 #: [r x] per lever arm (x cross r == x @ [r x] for rows x), built once per point.
