@@ -235,7 +235,7 @@ class Autopilot:
             h = row[_ALT] * FT
             n = -row[_FZ] / row[_MASS] * lbf_slug / G0
 
-            # Roll (``(x + pi) % (2 pi) - pi`` is _wrap).
+            # Roll (the bank error wrapped to [-pi, pi): (x + pi) % (2 pi) - pi).
             p_cmd = k_phi * ((bank - phi + pi) % two_pi - pi) + bank_rate
             p_cmd = p_cmd if p_cmd > -max_rr else -max_rr
             p_cmd = p_cmd if p_cmd < max_rr else max_rr
@@ -285,7 +285,3 @@ _PHI, _THETA = COL["phi-rad"], COL["theta-rad"]
 _P, _Q, _R = COL["pi-rad_sec"], COL["qi-rad_sec"], COL["ri-rad_sec"]
 _VT, _BETA, _ALT, _VD = COL["vtrue-fps"], COL["beta-rad"], COL["geod-alt-ft"], COL["v-down-fps"]
 _FZ, _MASS = COL["fbz-total-lbs"], COL["mass-slugs"]
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
