@@ -9,6 +9,9 @@ seeded episodes stay bit-identical; the comparisons below are exact
 from __future__ import annotations
 
 import math
+import warnings
+from dataclasses import replace
+from typing import Any
 
 import numpy as np
 import pytest
@@ -25,6 +28,9 @@ from alignenv.sensors.mounting import (
     rodrigues_coefficients,
     rotate_back_pair,
 )
+from alignenv.sim.aircraft import COL, N_RAW, AircraftConfig
+from alignenv.sim.autopilot import Autopilot, AutopilotConfig, Command, _LoopState
+from alignenv.units import FT, G0
 
 
 def _cross_ref(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -178,3 +184,224 @@ def test_rotations_on_floats_equal_the_array_formulas() -> None:
             assert np.array_equal(C, ref)
         assert rotations.whole_angle(C) == _whole_angle_ref(C)
         np.testing.assert_allclose(rotations.rotvec_from_dcm(C), phi, rtol=1e-6, atol=1e-15)
+
+
+# ------------------------------------------------------------------ round 3
+def _bits(values: object) -> bytes:
+    return np.asarray(values, dtype=float).tobytes()  # -0.0 != 0.0, NaN == NaN
+
+
+def _controls_ref(ap: Autopilot, s: _LoopState, cmd: Command,
+                  row: Any) -> tuple[float, float, float, float]:
+    """``Autopilot.controls`` before round 3 (attribute reads, ``min``/``max`` limits)."""
+    g, c, dt = ap.gains, ap.config, ap.dt
+    phi, theta = row[COL["phi-rad"]], row[COL["theta-rad"]]
+    p, q, r = row[COL["pi-rad_sec"]], row[COL["qi-rad_sec"]], row[COL["ri-rad_sec"]]
+    vt = row[COL["vtrue-fps"]] * FT
+    beta = row[COL["beta-rad"]]
+    h = row[COL["geod-alt-ft"]] * FT
+    hdot = -row[COL["v-down-fps"]] * FT
+    n = -row[COL["fbz-total-lbs"]] / row[COL["mass-slugs"]] \
+        * (4.4482216152605 / 14.593902937206364) / G0
+    bank = min(c.max_bank, max(-c.max_bank, cmd.bank))
+    p_cmd = g.k_phi * ((bank - phi + math.pi) % (2.0 * math.pi) - math.pi) + cmd.bank_rate
+    p_cmd = min(c.max_roll_rate, max(-c.max_roll_rate, p_cmd))
+    aileron = ap.trim["fcs/aileron-cmd-norm"] + g.k_p_ff * p_cmd + g.k_p * (p_cmd - p)
+    if cmd.load_factor is None:
+        cphi = max(math.cos(phi), 0.2)
+        a_v = g.k_h * (s.h_ref - h) - g.k_hdot * hdot
+        a_v = min(g.max_level_accel, max(-g.max_level_accel, a_v))
+        if cmd.load_factor_offset != 0.0:
+            s.h_ref = h
+            a_v = 0.0
+        n_c = math.cos(theta) / cphi + a_v / G0 + cmd.load_factor_offset
+    else:
+        n_c = cmd.load_factor
+    n_c = min(c.max_load_factor, max(c.min_load_factor, n_c))
+    e_n = n_c - n
+    s.int_n = min(5.0, max(-5.0, s.int_n + e_n * dt))
+    elevator = ap.trim["fcs/elevator-cmd-norm"] - (g.k_n * e_n + g.ki_n * s.int_n) + g.k_q * q
+    r_turn = G0 * math.sin(phi) * math.cos(theta) / max(vt, 1.0)
+    rudder = ap.trim["fcs/rudder-cmd-norm"] + g.k_beta * beta + g.k_r * (r - r_turn) \
+        + g.k_r_ff * r_turn
+    if cmd.throttle is not None:
+        throttle = cmd.throttle
+    else:
+        v_c = (s.v_ref if cmd.airspeed is None else cmd.airspeed) + cmd.airspeed_offset
+        e_v = v_c - vt
+        s.int_v = min(50.0, max(-50.0, s.int_v + e_v * dt))
+        throttle = ap.trim["fcs/throttle-cmd-norm"] + g.k_v * e_v + g.ki_v * s.int_v
+    return aileron, elevator, rudder, throttle
+
+
+_TRIM = {"fcs/aileron-cmd-norm": 0.01, "fcs/elevator-cmd-norm": -0.07,
+         "fcs/rudder-cmd-norm": -0.002, "fcs/throttle-cmd-norm": 0.6}
+_COMMANDS = [Command(), Command(bank=0.5), Command(bank=2.0, bank_rate=0.3),
+             Command(load_factor=2.0), Command(load_factor=-5.0), Command(load_factor=20.0),
+             Command(airspeed=200.0), Command(throttle=0.7), Command(airspeed_offset=-10.0),
+             Command(load_factor_offset=1.0), Command(load_factor_offset=-0.5, bank=-1.0),
+             Command(bank=-3.0, airspeed=50.0, airspeed_offset=3.0), Command(bank=-0.0)]
+
+
+def _rows(rng: np.random.Generator, n: int) -> np.ndarray:
+    """Rows around a cruise state, widely scattered, with NaN, infinities and signed zeros."""
+    base = np.zeros(N_RAW)
+    base[COL["geod-alt-ft"]], base[COL["vtrue-fps"]] = 16400.0, 720.0
+    base[COL["fbz-total-lbs"]], base[COL["mass-slugs"]] = -20000.0, 620.0
+    rows = base + rng.standard_normal((n, N_RAW)) * np.maximum(np.abs(base), 1.0) \
+        * 10.0 ** rng.uniform(-3, 0.5, (n, N_RAW))
+    special = np.array([np.nan, np.inf, -np.inf, 0.0, -0.0, 1.0, 0.2])
+    mask = rng.random((n, N_RAW)) < 0.03
+    rows[mask] = rng.choice(special, mask.sum())
+    return rows
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # NaN/inf rows as numpy scalars
+@pytest.mark.parametrize("name", ["f16", "c172p"])
+def test_autopilot_law_equals_the_plain_controls(name: str) -> None:
+    rng = np.random.default_rng(11)
+    cfg = AutopilotConfig.for_aircraft(name)
+    ap = Autopilot(name, dict(_TRIM), 120.0, cfg)
+    rows = _rows(rng, 3000)
+    ap.reset(rows[0])
+    ref_state = replace(ap._s)
+    def outcome(f: object, *args: object) -> object:
+        try:
+            return _bits(f(*args))  # type: ignore[operator]
+        except (ValueError, ZeroDivisionError) as exc:  # cos(inf), x / 0: same point, state
+            return str(exc)
+
+    for i, row in enumerate(rows):
+        cmd = _COMMANDS[i % len(_COMMANDS)]
+        arg = row.tolist() if i % 2 else row  # lists (Flight) and arrays (the API)
+        want = outcome(_controls_ref, ap, ref_state, cmd, arg)
+        got = outcome(ap.law(cmd), arg) if i % 3 else outcome(ap.controls, cmd, arg)
+        assert got == want, (i, cmd)
+        assert _bits([ap._s.int_n, ap._s.int_v, ap._s.h_ref]) == \
+            _bits([ref_state.int_n, ref_state.int_v, ref_state.h_ref])
+    # One law over several intervals (what Flight.step does) advances the integrators alike.
+    for cmd in _COMMANDS:
+        law = ap.law(cmd)
+        for row in _rows(rng, 8):
+            row = row.tolist()
+            assert outcome(law, row) == outcome(_controls_ref, ap, ref_state, cmd, row)
+
+
+def test_set_controls_limits_equal_min_max() -> None:
+    from alignenv.sim.aircraft import Aircraft
+
+    ac = Aircraft(AircraftConfig("f16"))
+    got: list[float] = []
+    ac._ctrl_setters = (got.append,) * 4  # type: ignore[assignment]
+    r = ac._rudder_limit
+    values = [np.nan, np.inf, -np.inf, 0.0, -0.0, 1.0, -1.0, 0.5, 1.5, -1.5, r, -r, 2 * r,
+              1e-300, -1e-300]
+    rng = np.random.default_rng(12)
+    for _ in range(300):
+        a, e, u, t = rng.choice(values, 4)
+        ac.set_controls(a, e, u, t)
+        want = [min(1.0, max(-1.0, a)), min(1.0, max(-1.0, e)), min(r, max(-r, u)),
+                min(1.0, max(0.0, t))]
+        assert _bits(got) == _bits(want)
+        got.clear()
+
+
+def _special_floats(rng: np.random.Generator, n: int) -> list[float]:
+    """float64 values around every edge of a float32 cast and of the bounds +-1, +-10."""
+    f32 = np.finfo(np.float32)
+    edges = [np.nan, np.inf, -np.inf, 0.0, -0.0, 1.0, -1.0, 10.0, -10.0, float(f32.max),
+             -float(f32.max), float(f32.max) * (1 + 2.0 ** -25), 1e39, -1e39, 1e-46, -1e-46,
+             float(f32.tiny), float(f32.smallest_subnormal) / 2, 1e308, -1e308]
+    x = list(rng.standard_normal(n) * 10.0 ** rng.uniform(-3, 1.5, n))
+    # float64 values halfway (and next to halfway) between two float32 neighbours
+    lo = rng.uniform(-12, 12, n).astype(np.float32)
+    hi = np.nextafter(lo, np.float32(np.inf))
+    mid = (lo.astype(float) + hi.astype(float)) / 2
+    x += list(mid) + list(np.nextafter(mid, np.inf)) + list(np.nextafter(mid, -np.inf))
+    x += edges * 3
+    rng.shuffle(x)
+    return [float(v) for v in x]
+
+
+def test_bounded_float32_is_cast_nan_to_num_clip() -> None:
+    from alignenv.envs.transfer_align import OBS_BOUND, _bounded_float32
+
+    rng = np.random.default_rng(13)
+    vals = _special_floats(rng, 3000)
+    for k in (16, 19, len(vals)):
+        for start in range(0, len(vals) - k + 1, k):
+            v = vals[start:start + k]
+            o = np.zeros(k, dtype=np.float32)
+            with np.errstate(all="ignore"):  # overflow in the cast (1e39 -> inf)
+                for i, x in enumerate(v):  # item assignment, as the observation was filled
+                    o[i] = x
+                if not np.isfinite(o).all():
+                    np.nan_to_num(o, copy=False, nan=0.0, posinf=OBS_BOUND, neginf=-OBS_BOUND)
+            np.minimum(np.maximum(o, -OBS_BOUND, out=o), OBS_BOUND, out=o)
+            got = _bounded_float32(v)
+            assert got.dtype == np.float32 and got.tobytes() == o.tobytes()
+    # the slice assignment of a float64 array (the log-sigma block) casts alike
+    arr = np.array(vals[:999])
+    o = np.zeros(999, dtype=np.float32)
+    with np.errstate(all="ignore"):
+        o[:] = arr
+        assert np.array(arr.tolist(), dtype=np.float32).tobytes() == o.tobytes()
+
+
+def test_clip_unit_is_np_clip() -> None:
+    from alignenv.envs.transfer_align import _clip_unit
+
+    rng = np.random.default_rng(14)
+    vals = [v for v in _special_floats(rng, 2000) if math.isfinite(v)]
+    want = np.minimum(np.maximum(np.array(vals), -1.0), 1.0)
+    assert np.array(_clip_unit(vals)).tobytes() == want.tobytes()
+
+
+@pytest.mark.parametrize("lim", [5.0, 0.0, -0.0, 150.0, 1e-300])
+def test_reward_mean_excess_is_np_mean(lim: float) -> None:
+    from alignenv.envs.rewards import _mean_excess, _mean_shortfall
+
+    rng = np.random.default_rng(15)
+    for n in (0, 1, 3, 7, 8, 9, 24, 25, 64, 200):
+        for scale in (0.5, 1.0, 1.02, 3.0):
+            for signs in (False, True):
+                x = np.abs(rng.standard_normal(n)) * scale * (lim if lim else 1.0)
+                if signs:
+                    x = np.where(rng.random(n) < 0.5, -x, x)
+                if n > 2 and scale == 1.02:
+                    x[1] = lim  # exactly at the limit
+                    x[2] = np.nan if signs else x[2]
+                for y in (x, np.abs(x), -x, x * 0.0, -(x * 0.0)):
+                    with np.errstate(all="ignore"), warnings.catch_warnings():
+                        warnings.simplefilter("ignore", RuntimeWarning)
+                        want = float(np.mean(np.maximum(y - lim, 0.0)))
+                        want_s = float(np.mean(np.maximum(lim - y, 0.0)))
+                        got, got_s = _mean_excess(y, lim), _mean_shortfall(y, lim)
+                    assert _bits(got) == _bits(want) and _bits(got_s) == _bits(want_s)
+
+
+def test_seed_words_as_uint32_array_give_the_same_streams() -> None:
+    """pipeline._streams and Imu.reset seed from a uint32 array of the four drawn words."""
+    from alignenv.estimation.pipeline import _streams
+
+    rng = np.random.default_rng(16)
+    cases = [[0, 0, 0, 0], [2**32 - 1] * 4, [0, 1, 0, 2**31]]
+    cases += [rng.integers(0, 2**32, size=4).tolist() for _ in range(200)]
+    for words in cases:
+        a = np.random.SeedSequence(words)
+        b = np.random.SeedSequence(np.array(words, dtype=np.uint32))
+        assert np.array_equal(a.pool, b.pool)
+        for ca, cb in zip(a.spawn(6), b.spawn(6), strict=True):
+            assert np.array_equal(ca.generate_state(4, np.uint64),
+                                  cb.generate_state(4, np.uint64))
+            ga, gb = np.random.default_rng(ca), np.random.default_rng(cb)
+            assert ga.bit_generator.state == gb.bit_generator.state
+            assert ga.standard_normal(5).tobytes() == gb.standard_normal(5).tobytes()
+    # the helper itself against the list form, from the same parent stream
+    for seed in range(20):
+        r1, r2 = np.random.default_rng(seed), np.random.default_rng(seed)
+        ref = [np.random.default_rng(s) for s in
+               np.random.SeedSequence(r1.integers(0, 2**32, size=4).tolist()).spawn(6)]
+        got = _streams(r2)
+        assert [g.bit_generator.state for g in got] == [g.bit_generator.state for g in ref]
+        assert r1.bit_generator.state == r2.bit_generator.state
