@@ -55,7 +55,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"[2/2] evaluating {len(policies)} policies on {args.episodes} episodes "
           f"(seeds {args.seed}..{args.seed + args.episodes - 1}) -> {args.out}", flush=True)
     subprocess.run([sys.executable, "-m", "alignenv", "compare", "--policies", *policies,
-                    "--env", args.env, "--episodes", str(args.episodes), "--seed",
+                    "--env", args.env, "--env-kwargs", "{}",  # the registered defaults
+                    "--episodes", str(args.episodes), "--seed",
                     str(args.seed), "--out", args.out], check=True)
     print(f"report written to {args.out}/ (report.md, report.json, *.png)")
     return 0

@@ -208,8 +208,9 @@ def train(args: argparse.Namespace) -> Path:
                      best_model_save_path=str(run / "eval"), deterministic=True),
     ])
     t0 = time.time()
-    model.learn(total_timesteps=int(cfg["n_timesteps"]), callback=callbacks,
-                progress_bar=not args.no_progress, reset_num_timesteps=not args.resume)
+    if int(cfg["n_timesteps"]) > 0:  # 0: cloning and/or search only
+        model.learn(total_timesteps=int(cfg["n_timesteps"]), callback=callbacks,
+                    progress_bar=not args.no_progress, reset_num_timesteps=not args.resume)
     meta["timesteps"] = int(model.num_timesteps)
     if search_cfg is not None and search_cfg.iterations > 0:
         from agents.search import search
