@@ -145,6 +145,16 @@ def train(args: argparse.Namespace) -> Path:
             "normalize": bool(cfg.get("normalize", False)), "seed": args.seed,
             "train_seeds": [args.seed, args.seed + n_envs - 1],
             "resumed_from": args.resume}
+    ranges: dict[str, list[int]] = {"training": list(meta["train_seeds"]),
+                                    "eval_callback": [50_000 + args.seed] * 2}
+    if pretrain_cfg is not None and not args.resume:
+        ranges["pretrain"] = [pretrain_cfg.seed, pretrain_cfg.seed + pretrain_cfg.episodes - 1]
+    if search_cfg is not None and search_cfg.iterations > 0:
+        ranges["search"] = [search_cfg.seed,
+                            search_cfg.seed + search_cfg.iterations * search_cfg.episodes - 1]
+        ranges["validation"] = [search_cfg.validation_seed,
+                                search_cfg.validation_seed + search_cfg.validation_episodes - 1]
+    meta["seed_ranges"] = ranges  # every seed the model sees; evaluation refuses them all
     (run / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
 
     wrapper: dict[str, Any] = {}

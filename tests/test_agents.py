@@ -233,6 +233,9 @@ def test_training_with_search_records_its_selection(tmp_path):
     meta = json.loads((run / "run.json").read_text())
     s = meta["search"]
     assert meta["timesteps"] == 0 and s["parameters"] == 5443
+    assert meta["seed_ranges"] == {"training": [0, 0], "eval_callback": [50000, 50000],
+                                   "pretrain": [70000, 70000], "search": [60000, 60001],
+                                   "validation": [80000, 80001]}
     assert [v["iteration"] for v in s["validation"]] == [0, 1, 2]
     best = max(s["validation"], key=lambda v: v["validation"]["mean_return"])
     assert s["selected_iteration"] == best["iteration"]

@@ -196,6 +196,20 @@ def test_seed_overlap_is_refused(run_dir: Path, capsys: pytest.CaptureFixture[st
     assert "overlap the training seeds" in capsys.readouterr().err
 
 
+def test_every_seed_range_the_model_saw_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
+    """models/default saw demonstration, search and validation seeds besides its training
+    envs' seeds: evaluating on any of them is refused, naming the range."""
+    model = str(Path(__file__).resolve().parent.parent / "models" / "default")
+    for seed, label in ((70_010, "pretrain seeds 70000..70031"),
+                        (60_100, "search seeds 60000..60319"),
+                        (80_000, "validation seeds 80000..80031"), (0, "training seeds 0..1")):
+        with pytest.raises(PolicyLoadError, match=f"overlap the {label}"):
+            run_policies([model], episodes=2, seed=seed, progress=False)
+    spec = parse_policy(model)
+    assert set(spec.seen_seeds) == {"training", "eval_callback", "pretrain", "search",
+                                    "validation"}
+
+
 def test_missing_and_corrupt_files(run_dir: Path, tmp_path: Path,
                                    capsys: pytest.CaptureFixture[str]) -> None:
     missing = tmp_path / "nothing.zip"

@@ -58,6 +58,18 @@ class PolicySpec:
         first, last = self.run_config["train_seeds"]
         return int(first), int(last)
 
+    @property
+    def seen_seeds(self) -> dict[str, tuple[int, int]]:
+        """Every seed range the model saw while it was made (``run.json["seed_ranges"]``:
+        training envs, demonstrations, search, validation), else the training seeds."""
+        out: dict[str, tuple[int, int]] = {}
+        ranges = (self.run_config or {}).get("seed_ranges") or {}
+        for label, (first, last) in ranges.items():
+            out[str(label)] = (int(first), int(last))
+        if self.train_seeds is not None:
+            out.setdefault("training", self.train_seeds)
+        return out
+
 
 def _read_run_json(path: Path) -> dict[str, Any]:
     try:
@@ -71,6 +83,12 @@ def _read_run_json(path: Path) -> dict[str, Any]:
                               f"{type(cfg).__name__}")
     if "algo" in cfg and str(cfg["algo"]).upper() not in ALGOS:
         raise PolicyLoadError(f"run config {path}: algo={cfg['algo']!r} is not one of {ALGOS}")
+    sr = cfg.get("seed_ranges")
+    if sr is not None and not (isinstance(sr, dict) and all(
+            isinstance(r, list | tuple) and len(r) == 2 and all(isinstance(v, int) for v in r)
+            and r[0] <= r[1] for r in sr.values())):
+        raise PolicyLoadError(f"run config {path}: seed_ranges={sr!r} must map names to "
+                              f"[first, last] integers with first <= last")
     ts = cfg.get("train_seeds")
     if ts is not None and not (isinstance(ts, list | tuple) and len(ts) == 2
                                and all(isinstance(v, int) for v in ts) and ts[0] <= ts[1]):
@@ -224,13 +242,13 @@ def build_policy(spec: PolicySpec, env: Any) -> Any:
 
 
 def check_seed_overlap(spec: PolicySpec, seeds: list[int]) -> None:
-    """Refuse evaluation seeds inside the model's training seed range."""
-    ts = spec.train_seeds
-    if ts is None or not seeds:
+    """Refuse evaluation seeds inside any seed range the model saw while it was made."""
+    if not seeds:
         return
     lo, hi = min(seeds), max(seeds)
-    if lo <= ts[1] and hi >= ts[0]:
-        raise PolicyLoadError(
-            f"evaluation seeds {lo}..{hi} overlap the training seeds {ts[0]}..{ts[1]} of "
-            f"{spec.spec} (from {spec.run_json}); choose --seed above {ts[1]}"
-            + (f" or at most {ts[0] - len(seeds)}" if ts[0] - len(seeds) >= 0 else ""))
+    for label, (first, last) in spec.seen_seeds.items():
+        if lo <= last and hi >= first:
+            raise PolicyLoadError(
+                f"evaluation seeds {lo}..{hi} overlap the {label} seeds {first}..{last} of "
+                f"{spec.spec} (from {spec.run_json}); choose seeds outside every range it saw: "
+                + ", ".join(f"{k} {a}..{b}" for k, (a, b) in spec.seen_seeds.items()))

@@ -93,8 +93,12 @@ def markdown_report(title: str, meta: dict[str, Any],
     for name, ts in meta.get("train_seeds", {}).items():
         if kinds.get(name) == "baseline":
             continue
+        seen = {e["name"]: e.get("seen_seeds") or {} for e in meta.get("policies", [])}
+        other = {k: v for k, v in seen.get(name, {}).items() if k != "training"}
         parts.append(f"- `{name}` trained on seeds "
-                     + ("unknown (no run.json)" if ts is None else f"{ts[0]}..{ts[1]}"))
+                     + ("unknown (no run.json)" if ts is None else f"{ts[0]}..{ts[1]}")
+                     + ("; also saw " + ", ".join(f"{k} {a}..{b}" for k, (a, b) in other.items())
+                        if other else ""))
     if meta.get("command"):
         parts.append(f"- command: `{meta['command']}`")
     parts += ["", "Final true whole-angle misalignment over the episodes (Lipton §2.4.1); "

@@ -97,6 +97,7 @@ def run_policies(policies: Sequence[str], env_id: str | None = None,
         results[name] = (eps, summ)
         entries.append({"name": name, "policy": spec.spec, "kind": spec.kind,
                         "params": spec.params, "train_seeds": spec.train_seeds,
+                        "seen_seeds": {k: list(v) for k, v in spec.seen_seeds.items()},
                         "run_config": str(spec.run_json) if spec.run_json else None,
                         "episodes": [e.to_dict() for e in eps], "summary": summ})
     from alignenv import __version__
