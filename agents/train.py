@@ -116,6 +116,11 @@ def train(args: argparse.Namespace) -> Path:
         paired = paired_baseline(cfg.get("paired_baseline"))
         search_cfg = (SearchConfig.from_dict(cfg["search"])
                       if cfg.get("search") is not None else None)
+        if search_cfg is not None and search_cfg.iterations > 0 and (
+                cfg["algo"] != "PPO" or cfg["policy"] != "MlpPolicy"):
+            raise ValueError(f"search: algo={cfg['algo']!r}, policy={cfg['policy']!r}; allowed: "
+                             f"algo PPO with policy MlpPolicy (the search acts on its actor "
+                             f"network), or search.iterations=0")
     except (ConfigFileError, ValueError) as exc:
         raise SystemExit(f"error: {exc}") from None
 

@@ -98,6 +98,8 @@ def test_resume_from_missing_checkpoint_is_clear(tmp_path):
 def test_zero_timesteps_needs_another_stage(tmp_path):
     res = _train(tmp_path, "--n-timesteps", "0", "--set", "pretrain=null", "--set", "search=null")
     assert res.returncode != 0 and "n_timesteps=0 trains nothing" in res.stderr
+    res = _train(tmp_path, "--set", "algo=SAC", "--set", "search.iterations=3")
+    assert res.returncode != 0 and "allowed: algo PPO with policy MlpPolicy" in res.stderr
     res = _train(tmp_path, "--set", "search.sigma=2")
     assert res.returncode != 0 and "search.sigma=2.0; allowed: float in (0, 1]" in res.stderr
 
