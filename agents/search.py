@@ -282,6 +282,15 @@ class Evaluator:
             self.pool.shutdown()
 
 
+def searched_slice(actor: Actor, params: str) -> slice:
+    """The part of the flat parameter vector the search perturbs: all of it
+    (``"actor"``) or the last layer, ``action_net`` (``"head"``)."""
+    if params == "actor":
+        return slice(0, actor.size)
+    (wo, wi), (bo,) = actor.shapes[-1]
+    return slice(actor.size - wo * wi - bo, actor.size)
+
+
 def ars_step(theta: np.ndarray, deltas: np.ndarray, r_plus: np.ndarray, r_minus: np.ndarray,
              step: float, top: int) -> tuple[np.ndarray, float]:
     """One update of augmented random search (V1-t; step 3 of the module docs).
@@ -318,8 +327,7 @@ def search(model: Any, venv: Any, env_id: str, env_kwargs: dict[str, Any], cfg: 
     and validation; *tb_dir* TensorBoard scalars (``search/*``, step = iteration).
     """
     actor, theta = actor_of(model, venv)
-    (wo, wi), (bo,) = actor.shapes[-1]
-    free = slice(0 if cfg.params == "actor" else theta.size - wo * wi - bo, theta.size)
+    free = searched_slice(actor, cfg.params)
     rng = np.random.default_rng(cfg.seed)
     ev = Evaluator(env_id, env_kwargs, actor, cfg.workers)
     val_seeds = list(range(cfg.validation_seed, cfg.validation_seed + cfg.validation_episodes))
@@ -348,9 +356,9 @@ def search(model: Any, venv: Any, env_id: str, env_kwargs: dict[str, Any], cfg: 
             writer.add_scalar("search/train_mean_return", entry["train_mean_return"], it)
 
     def validate(it: int, th: np.ndarray) -> dict[str, Any]:
-        s = _summary(ev.run([(th, s, None) for s in val_seeds]))
-        log({"iteration": it, "validation": s, "wall_time_s": round(time.time() - t0, 1)})
-        return s
+        summary = _summary(ev.run([(th, seed, None) for seed in val_seeds]))
+        log({"iteration": it, "validation": summary, "wall_time_s": round(time.time() - t0, 1)})
+        return summary
 
     try:
         base = None

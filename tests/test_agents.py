@@ -219,6 +219,13 @@ def test_numpy_actor_matches_the_saved_sb3_policy(tmp_path):
         sb3, _ = model.predict(venv.normalize_obs(o[None]), deterministic=True)
         assert np.allclose(sb3[0], actor(theta, o), rtol=0, atol=1e-5)
     assert np.any(np.abs(actor(theta, rows[0])) < 1.0)  # not every output saturated
+    from agents.search import searched_slice
+
+    head = searched_slice(actor, "head")
+    assert (head.start, head.stop) == (actor.size - 64 * 3 - 3, actor.size)
+    w, b = actor.layers(theta)[-1]
+    assert np.array_equal(theta[head], np.concatenate([w.ravel(), b]))
+    assert searched_slice(actor, "actor") == slice(0, actor.size)
 
 
 def test_training_with_search_records_its_selection(tmp_path):
