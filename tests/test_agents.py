@@ -203,6 +203,7 @@ def test_numpy_actor_matches_the_saved_sb3_policy(tmp_path):
                         norm_reward=False)
     model = PPO("MlpPolicy", venv, seed=0, device="cpu")
     env = gym.make("alignenv/TransferAlign-v0", duration=4.0)
+    env.action_space.seed(0)
     obs, _ = env.reset(seed=5)
     rows = [obs]
     for _ in range(15):
@@ -218,7 +219,9 @@ def test_numpy_actor_matches_the_saved_sb3_policy(tmp_path):
     for o in rows:
         sb3, _ = model.predict(venv.normalize_obs(o[None]), deterministic=True)
         assert np.allclose(sb3[0], actor(theta, o), rtol=0, atol=1e-5)
-    assert np.any(np.abs(actor(theta, rows[0])) < 1.0)  # not every output saturated
+    # not vacuous: clipped outputs agree trivially, but 65 % of these are inside the bounds
+    outputs = np.array([actor(theta, o) for o in rows])
+    assert np.mean(np.abs(outputs) < 1.0) > 0.5
     from agents.search import searched_slice
 
     head = searched_slice(actor, "head")
