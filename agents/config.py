@@ -75,3 +75,24 @@ def apply_overrides(cfg: dict[str, Any], overrides: list[str]) -> dict[str, Any]
         node[parts[-1]] = value
     validate(out, "overrides")
     return out
+
+
+def checked_fields(block: str, d: dict[str, Any],
+                   ranges: dict[str, tuple[type, Any, str]]) -> dict[str, Any]:
+    """The entries of config block *block* (mapping *d*) named in *ranges*, checked.
+
+    *ranges* maps a key to ``(type, check, allowed range as text)``; ints are accepted
+    for floats, bools for neither.  A bad value raises ``ValueError`` naming
+    ``block.key``, the value and the allowed range.  Keys absent from *d* are left out.
+    """
+    kw: dict[str, Any] = {}
+    for key, (typ, ok, allowed) in ranges.items():
+        if key not in d:
+            continue
+        v = d[key]
+        if typ is float and isinstance(v, int) and not isinstance(v, bool):
+            v = float(v)
+        if not isinstance(v, typ) or isinstance(v, bool) or not ok(v):
+            raise ValueError(f"{block}.{key}={v!r}; allowed: {allowed}")
+        kw[key] = v
+    return kw

@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.config import checked_fields
 from alignenv.baselines import SCRIPTED, make_baseline
 
 #: pretrain key -> (type, check, allowed range as text)
@@ -79,16 +80,7 @@ class PretrainConfig:
         params = d.get("params") or {}
         if not isinstance(params, dict):
             raise ValueError(f"pretrain.params must be a mapping; got {params!r}")
-        kw: dict[str, Any] = {}
-        for key, (typ, ok, allowed) in _RANGES.items():
-            if key not in d:
-                continue
-            v = d[key]
-            if typ is float and isinstance(v, int) and not isinstance(v, bool):
-                v = float(v)
-            if not isinstance(v, typ) or isinstance(v, bool) or not ok(v):
-                raise ValueError(f"pretrain.{key}={v!r}; allowed: {allowed}")
-            kw[key] = v
+        kw = checked_fields("pretrain", d, _RANGES)
         return cls(baseline=name, params=dict(params), **kw)
 
 

@@ -61,6 +61,8 @@ from typing import Any
 
 import numpy as np
 
+from agents.config import checked_fields
+
 #: search key -> (type, check, allowed range as text)
 _RANGES: dict[str, tuple[type, Any, str]] = {
     "iterations": (int, lambda v: 0 <= v <= 10_000, "int in [0, 10000]"),
@@ -106,16 +108,7 @@ class SearchConfig:
         if unknown:
             raise ValueError(f"search: unknown key(s) {sorted(unknown)}; allowed: "
                              f"{sorted(_RANGES)}")
-        kw: dict[str, Any] = {}
-        for key, (typ, ok, allowed) in _RANGES.items():
-            if key not in d:
-                continue
-            v = d[key]
-            if typ is float and isinstance(v, int) and not isinstance(v, bool):
-                v = float(v)
-            if not isinstance(v, typ) or isinstance(v, bool) or not ok(v):
-                raise ValueError(f"search.{key}={v!r}; allowed: {allowed}")
-            kw[key] = v
+        kw = checked_fields("search", d, _RANGES)
         cfg = cls(**kw)
         if cfg.top > cfg.directions:
             raise ValueError(f"search.top={cfg.top!r}; allowed: <= search.directions "
