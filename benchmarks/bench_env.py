@@ -20,6 +20,13 @@ both sides alike:
 (e) memory growth (resident set size, ``VmRSS`` of ``/proc/self/status``)
     over 2,000 short episodes (``duration=1`` s) after 100 warm-up episodes.
 
+When numba is importable (the optional ``fast`` extra), (b)-(d) are also measured
+for a second env built with the compiled kernels (``alignenv.kernels.select("numba")``
+before ``gym.make``, the in-process form of ``ALIGNENV_KERNELS=numba``), side by side
+in the same repeats (the two envs alternate which goes first): ``overhead_ratio_numba``
+next to ``overhead_ratio`` (the default numpy path).  ``--no-numba`` skips it; without
+numba the keys are ``null``.
+
 (a)-(d) are repeated ``--repeats`` times (default 5); min and median are
 reported.  (e) is one run (a growth, not a rate).  Prints a table and writes
 JSON (``--out``, default ``benchmarks/results.json``).
@@ -183,13 +190,33 @@ def reset_cost(env: Any, n: int, seed: int) -> float:
     return statistics.median(times) * 1e3
 
 
-def ppo_throughput(total_steps: int, n_steps: int, seed: int) -> float:
+def make_env(kernel: str = "numpy", **kwargs: Any) -> Any:
+    """``gym.make(ENV_ID)`` with the filter built on the numpy path or the numba kernels."""
     import gymnasium as gym
+
+    from alignenv import kernels
+
+    prev = kernels.select(kernel)
+    try:
+        return gym.make(ENV_ID, **kwargs)
+    finally:
+        kernels.select(prev)
+
+
+def numba_version() -> str | None:
+    try:
+        import numba
+    except ImportError:
+        return None
+    return str(numba.__version__)
+
+
+def ppo_throughput(total_steps: int, n_steps: int, seed: int, kernel: str = "numpy") -> float:
     import torch
     from stable_baselines3 import PPO
 
     torch.set_num_threads(1)
-    env = gym.make(ENV_ID)
+    env = make_env(kernel)
     model = PPO("MlpPolicy", env, n_steps=n_steps, batch_size=min(64, n_steps), seed=seed,
                 device="cpu", verbose=0)
     t0 = time.perf_counter()
@@ -245,6 +272,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--ppo-steps", type=int, default=None)
     p.add_argument("--episodes", type=int, default=None, help="episodes of the memory run")
     p.add_argument("--skip-ppo", action="store_true")
+    p.add_argument("--no-numba", action="store_true",
+                   help="do not measure the compiled kernels even if numba is installed")
     p.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "results.json"))
     args = p.parse_args(argv)
     q = args.quick
@@ -268,23 +297,43 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     actions = rng.uniform(-1.0, 1.0, (steps,) + env.action_space.shape).astype(np.float32)
     env_steps(env, actions[: min(50, steps)])  # warm-up
     raw.fly(240)
+    nb_version = None if args.no_numba else numba_version()
+    env_k = None
+    if nb_version is not None:
+        t0 = time.perf_counter()
+        env_k = make_env("numba")  # imports (and on a first run compiles) the kernels
+        env_k.reset(seed=0)
+        env_steps(env_k, actions[: min(50, steps)])
+        numba_first_s = time.perf_counter() - t0
 
     raw_ms, env_ms, ratios, reset_ms, env_loop_ms, ppo = [], [], [], [], [], []
+    env_ms_k, ratios_k, reset_ms_k, env_loop_ms_k, ppo_k = [], [], [], [], []
     n_sim = steps * sim_steps_per_agent
     for rep in range(repeats):
-        env.reset(seed=rep)
         t_raw = raw.fly(n_sim)
-        t_step, t_reset, _ = env_steps(env, actions)
         raw_ms.append(t_raw / steps * 1e3)  # per agent step's worth of simulation
-        env_ms.append(t_step / steps * 1e3)
-        env_loop_ms.append((t_step + t_reset) / steps * 1e3)
-        ratios.append(t_step / t_raw)
-        reset_ms.append(reset_cost(env, n_resets, seed=100 + rep))
+        order = [(env, env_ms, env_loop_ms, ratios, reset_ms)]
+        if env_k is not None:
+            order.append((env_k, env_ms_k, env_loop_ms_k, ratios_k, reset_ms_k))
+            if rep % 2:
+                order.reverse()
+        for e, e_ms, e_loop, e_ratio, e_reset in order:
+            e.reset(seed=rep)
+            t_step, t_reset, _ = env_steps(e, actions)
+            e_ms.append(t_step / steps * 1e3)
+            e_loop.append((t_step + t_reset) / steps * 1e3)
+            e_ratio.append(t_step / t_raw)
+            e_reset.append(reset_cost(e, n_resets, seed=100 + rep))
     if not args.skip_ppo:
         for rep in range(repeats):
-            ppo.append(ppo_throughput(ppo_steps, ppo_n, seed=rep))
+            kinds = ["numpy"] + (["numba"] if env_k is not None else [])
+            for kind in (kinds if rep % 2 == 0 else kinds[::-1]):
+                (ppo if kind == "numpy" else ppo_k).append(
+                    ppo_throughput(ppo_steps, ppo_n, seed=rep, kernel=kind))
     mem = memory_growth(episodes, warmup=5 if q else 100)
     env.close()
+    if env_k is not None:
+        env_k.close()
 
     sim_seconds_per_agent = sim_steps_per_agent * raw.dt
     result: dict[str, Any] = {
@@ -308,6 +357,19 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "ppo_total_steps": ppo_steps,
         "memory": mem,
         "memory_growth_mb": mem["growth_mb"],
+        # The same env with the optional numba kernels (alignenv.kernels), side by side;
+        # null when numba is not installed or with --no-numba.
+        "numba": nb_version,
+        "numba_first_env_s": round(numba_first_s, 3) if env_k is not None else None,
+        "overhead_ratio_numba": statistics.median(ratios_k) if ratios_k else None,
+        "overhead_ratio_numba_min": min(ratios_k) if ratios_k else None,
+        "overhead_ratio_numba_runs": ratios_k or None,
+        "env_step_ms_numba": summarize(env_ms_k) if env_ms_k else None,
+        "env_step_incl_autoreset_ms_numba": summarize(env_loop_ms_k) if env_ms_k else None,
+        "reset_ms_numba": statistics.median(reset_ms_k) if reset_ms_k else None,
+        "reset_ms_numba_runs": summarize(reset_ms_k) if reset_ms_k else None,
+        "ppo_steps_per_s_numba": statistics.median(ppo_k) if ppo_k else None,
+        "ppo_steps_per_s_numba_runs": summarize(ppo_k) if ppo_k else None,
         "machine": machine(),
     }
     print_table(result)
@@ -328,12 +390,22 @@ def print_table(r: dict[str, Any]) -> None:
     ]
     if r["ppo_steps_per_s_runs"]:
         rows.append(("SB3 PPO, env steps/s", r["ppo_steps_per_s_runs"]))
+    if r.get("overhead_ratio_numba_runs"):
+        rows += [
+            ("numba kernels: env.step(), ms", r["env_step_ms_numba"]),
+            ("numba kernels: overhead ratio", summarize(r["overhead_ratio_numba_runs"])),
+            ("numba kernels: env.reset(), ms", r["reset_ms_numba_runs"]),
+        ]
+        if r["ppo_steps_per_s_numba_runs"]:
+            rows.append(("numba kernels: SB3 PPO, env steps/s", r["ppo_steps_per_s_numba_runs"]))
     print(f"\n{'measurement':48s} {'min':>10s} {'median':>10s}   (n={r['repeats']})")
     for name, s in rows:
         print(f"{name:48s} {s['min']:10.3f} {s['median']:10.3f}")
     m = r["memory"]
     print(f"{'memory growth, MB over ' + str(m['episodes']) + ' episodes (RSS)':48s} "
           f"{m['growth_mb']:10.2f}")
+    if r.get("numba") is None:
+        print("numba kernels: not measured (numba not installed, or --no-numba)")
     mc = r["machine"]
     print(f"machine: {mc['cpu']}, {mc['cores']} cores, python {mc['python']}, numpy "
           f"{mc['numpy']}, jsbsim {mc['jsbsim']}, gymnasium {mc['gymnasium']}")

@@ -28,3 +28,9 @@ def test_bench_env_quick_writes_json(tmp_path: Path) -> None:
         assert key in r["machine"], key
     assert r["overhead_ratio"] > 0 and r["reset_ms"] > 0 and r["ppo_steps_per_s"] > 0
     assert r["memory"]["method"].startswith("RSS")
+    # The optional numba kernels: measured when numba is installed, null otherwise.
+    assert "overhead_ratio_numba" in r and "numba" in r
+    if r["numba"] is None:
+        assert r["overhead_ratio_numba"] is None
+    else:
+        assert r["overhead_ratio_numba"] > 0 and r["ppo_steps_per_s_numba"] > 0
