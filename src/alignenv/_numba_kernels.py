@@ -379,3 +379,36 @@ def update_diag(x, P, z, H, Rd, min_rel_eig):  # pragma: no cover - compiled
             P_new[j, i] = P_new[i, j]
     status = OK if floor_ok(P_new, min_rel_eig) else FLOOR_NEEDED
     return x_new, P_new, y, S, nis, status
+
+
+@njit(cache=True)
+def error_state_reset(C, x):  # pragma: no cover - compiled
+    """``C @ exp([x[:3] x])`` (Rodrigues, the series of ``rodrigues_coefficients`` below
+    1e-6 rad) with x[:3] zeroed in place; the filter's ``C_ms_est @ _dcm_from_rotvec``."""
+    p0, p1, p2 = x[0], x[1], x[2]
+    th2 = p0 * p0 + p1 * p1 + p2 * p2
+    if th2 < 1e-12:
+        a = 1.0 - th2 / 6.0 + th2 * th2 / 120.0
+        b = 0.5 - th2 / 24.0 + th2 * th2 / 720.0
+    else:
+        th = math.sqrt(th2)
+        a = math.sin(th) / th
+        b = (1.0 - math.cos(th)) / th2
+    D = np.empty((3, 3))
+    D[0, 0] = 1.0 + b * (p0 * p0 - th2)
+    D[0, 1] = -a * p2 + b * p0 * p1
+    D[0, 2] = a * p1 + b * p0 * p2
+    D[1, 0] = a * p2 + b * p0 * p1
+    D[1, 1] = 1.0 + b * (p1 * p1 - th2)
+    D[1, 2] = -a * p0 + b * p1 * p2
+    D[2, 0] = -a * p1 + b * p0 * p2
+    D[2, 1] = a * p0 + b * p1 * p2
+    D[2, 2] = 1.0 + b * (p2 * p2 - th2)
+    out = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = C[i, 0] * D[0, j] + C[i, 1] * D[1, j] + C[i, 2] * D[2, j]
+    x[0] = 0.0
+    x[1] = 0.0
+    x[2] = 0.0
+    return out

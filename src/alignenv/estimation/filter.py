@@ -580,8 +580,7 @@ class TransferAlignmentFilter:
         P = Pn
         if P.diagonal().min() <= 0.0:
             raise FilterDiverged("not_positive_definite", "covariance lost positive diagonal")
-        self.C_ms_est = self.C_ms_est @ _dcm_from_rotvec(x[:3])
-        x[:3] = 0.0
+        self.C_ms_est = kern.error_state_reset(self.C_ms_est, x)  # x[:3] zeroed
         self.x, self.P = x, P
         self.n_updates += 1
         sigma = math.sqrt(max(float(P[0, 0] + P[1, 1] + P[2, 2]), 0.0))
