@@ -322,3 +322,36 @@ def test_seeded_episodes_agree_with_kernels_on_and_off():
         assert a["n"] == b["n"] and a["term"] == b["term"]
         for key in ("misalignment", "sigma"):
             assert abs(a[key] - b[key]) <= EPISODE_RTOL * abs(b[key]), (key, a, b)
+
+
+# ----------------------------------------------------------------- sensors
+@pytest.mark.parametrize("name", ["navigation", "tactical", "psins_tactical", "consumer",
+                                  "lipton1967", "perfect"])
+def test_imu_pair_matches_numpy(name, nk):
+    """The compiled arithmetic of the paired triads against Imu._measure_pair: the same
+    draws (same streams, same order), the Gauss-Markov bias by its recursion instead of
+    the unrolled matrix product (a different rounding of the same sum, ~n eps of the
+    bias), so relative 1e-12 of each output's scale; saturation and NaN as np.clip."""
+    from alignenv.sensors import Imu, preset
+
+    model = preset(name)
+    ref = Imu(model, np.random.default_rng(3))
+    got = Imu(model, np.random.default_rng(3))
+    if not ref._paired:
+        pytest.skip(f"{name}: triads not paired (the per-triad numpy path in both modes)")
+    got._kern = nk
+    rng = np.random.default_rng(4)
+    for n in (1, 2, 3, 12, 24, 64, 5, 24):
+        dth = rng.standard_normal((n, 3)) * 0.01
+        dv = rng.standard_normal((n, 3)) * 0.1
+        if n == 5:  # beyond saturation, inf and NaN
+            dth[0, 0], dth[1, 1], dv[2, 2], dv[3, 0] = 1e3, -np.inf, np.nan, -1e4
+        a_ref, b_ref = ref.measure(dth, dv)
+        a_got, b_got = got.measure(dth, dv)
+        for g, r in ((a_got, a_ref), (b_got, b_ref)):
+            assert np.array_equal(np.isnan(g), np.isnan(r))
+            fin = np.isfinite(r)
+            assert np.array_equal(g[~fin], r[~fin], equal_nan=True)
+            _close(g[fin], r[fin])
+        _close(got.gyro_bias_instability, ref.gyro_bias_instability)
+        _close(got.accel_bias_instability, ref.accel_bias_instability)

@@ -412,3 +412,40 @@ def error_state_reset(C, x):  # pragma: no cover - compiled
     x[1] = 0.0
     x[2] = 0.0
     return out
+
+
+@njit(cache=True)
+def imu_pair(dth, dv, proj2, const2, w, gain, phi, gm, dt, e, std2, clip, sat2):  # pragma: no cover
+    """The arithmetic of ``Imu._measure_pair`` (sensors/imu.py) after its draws: the
+    triads' projection and constant, the first-order Gauss-Markov bias by its recursion
+    ``b_k = phi b_{k-1} + gain w_k`` (the numpy path unrolls it into a matrix product),
+    the white noise, the saturation.  dth, dv (n, 3); proj2 (2, 3, 3); const2 (2, 1, 3);
+    w, e (2, n, 3) the draws; gain, phi (2,); gm (2, 3) the Gauss-Markov states,
+    overwritten with the last rows; std2, sat2 (2, 1, 1).  Returns y (2, n, 3)."""
+    n = dth.shape[0]
+    y = np.empty((2, n, 3))
+    for t in range(2):
+        x = dth if t == 0 else dv
+        g = gain[t]
+        p = phi[t]
+        s = std2[t, 0, 0]
+        sat = sat2[t, 0, 0]
+        b0, b1, b2 = gm[t, 0], gm[t, 1], gm[t, 2]
+        for k in range(n):
+            b0 = p * b0 + g * w[t, k, 0]
+            b1 = p * b1 + g * w[t, k, 1]
+            b2 = p * b2 + g * w[t, k, 2]
+            bb = (b0, b1, b2)
+            for j in range(3):
+                v = (x[k, 0] * proj2[t, 0, j] + x[k, 1] * proj2[t, 1, j]
+                     + x[k, 2] * proj2[t, 2, j]) + const2[t, 0, j]
+                v += bb[j] * dt
+                v += s * e[t, k, j]
+                if clip and not math.isnan(v):  # np.maximum/np.minimum keep a NaN
+                    v = v if v > -sat else -sat
+                    v = v if v < sat else sat
+                y[t, k, j] = v
+        gm[t, 0] = b0
+        gm[t, 1] = b1
+        gm[t, 2] = b2
+    return y

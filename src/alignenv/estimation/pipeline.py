@@ -159,6 +159,8 @@ class AlignmentRun:
         self.slave_imu = Imu(cfg.slave, streams[1], cfg.imu_rate_hz)
         self.master = MasterIns(cfg.master, streams[2])
         self.flexure = Flexure(cfg.flexure, streams[3], self.dt_sim)
+        # The kernels (alignenv.kernels) chosen when this run was built, for the IMUs too.
+        self.slave_imu._kern = self.master.imu._kern = self.filter._kern
         self._rigid = cfg.flexure.is_rigid
         tb = TruthBatch.from_rows(row[None, :])
         self.truth = tb

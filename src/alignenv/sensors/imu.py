@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.signal import lfilter
 
+from alignenv import kernels
 from alignenv.errors import require
 
 from .model import ImuErrorModel, TriadErrors
@@ -219,6 +220,8 @@ class Imu:
         self.model = model
         self.rate_hz = float(rate_hz)
         self.dt = 1.0 / self.rate_hz
+        # Compiled arithmetic of the paired triads (ALIGNENV_KERNELS=numba) or None (numpy).
+        self._kern = kernels.load() if kernels.ACTIVE == "numba" else None
         self.reset(rng)
 
     def reset(self, rng: np.random.Generator) -> None:
@@ -255,6 +258,8 @@ class Imu:
             self._nsat2 = -self._sat2
             self._clip2 = math.isfinite(g.sat)
             self._gm_pair_cache: dict[int, tuple[Array, Array]] = {}
+            self._gain2 = np.array([g.gm_gain, a.gm_gain])
+            self._phi2 = np.array([g.phi, a.phi])
 
     @staticmethod
     def _draw(cfg: TriadErrors, rng: np.random.Generator) -> TriadDraw:
@@ -298,6 +303,19 @@ class Imu:
         the same streams, the same operations per element, in the same order)."""
         g, a = self._gyro, self._accel
         n = dth.shape[0]
+        if self._kern is not None:  # ALIGNENV_KERNELS=numba: the same draws, compiled arithmetic
+            w = np.empty((2, n, 3))
+            g.gm_rng.standard_normal(out=w[0])
+            a.gm_rng.standard_normal(out=w[1])
+            e = np.empty((2, n, 3))
+            g.noise_rng.standard_normal(out=e[0])
+            a.noise_rng.standard_normal(out=e[1])
+            gm = np.array([g.gm, a.gm])
+            y = self._kern.imu_pair(dth, dv, self._proj2, self._const2, w, self._gain2,
+                                    self._phi2, gm, self.dt, e, self._std2, self._clip2,
+                                    self._sat2)
+            g.gm, a.gm = gm[0], gm[1]
+            return y[0], y[1]
         x = np.empty((2, n, 3))
         x[0] = dth
         x[1] = dv
