@@ -355,3 +355,30 @@ def test_imu_pair_matches_numpy(name, nk):
             _close(g[fin], r[fin])
         _close(got.gyro_bias_instability, ref.gyro_bias_instability)
         _close(got.accel_bias_instability, ref.accel_bias_instability)
+
+
+@pytest.mark.parametrize("scale", [0.0, 1e-9, 1e-7, 1e-3, 0.3])
+def test_slave_truth_matches_numpy(scale, nk):
+    """The compiled slave truth (lever-arm specific force, Rodrigues coefficients of the
+    flexure angles, both vectors rotated back and into slave axes) against the numpy
+    functions AlignmentRun._slave_samples calls; angles around the 1e-6 rad switch to the
+    series included.  Relative 1e-12 (summation order)."""
+    from alignenv.nav.kinematics import lever_arm_specific_force
+    from alignenv.sensors.mounting import rodrigues_coefficients, rotate_back_pair
+
+    rng = np.random.default_rng(int(scale * 1e9) % 1000)
+    K = 24
+    phi = rng.standard_normal((K, 3)) * scale
+    flex_r = rng.standard_normal((K, 3)) * scale
+    w = rng.standard_normal((K, 3)) * 0.3
+    wdot = rng.standard_normal((K, 3))
+    f = rng.standard_normal((K, 3)) * 3.0 + np.array([0.0, 0.0, -9.8])
+    r = rng.uniform(-3, 3, 3)
+    C = np.linalg.qr(rng.standard_normal((3, 3)))[0]
+    f_r = lever_arm_specific_force(f, w, wdot, r)
+    coef = rodrigues_coefficients(phi)
+    w_ref, f_ref = rotate_back_pair(phi, coef, w + flex_r, f_r, C)
+    w_s, f_s, last = nk.slave_truth(phi, flex_r, w, wdot, f, r, C)
+    _close(w_s, w_ref)
+    _close(f_s, f_ref)
+    _close(last, [float(c[-1, 0]) for c in coef])

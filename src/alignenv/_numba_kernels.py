@@ -449,3 +449,54 @@ def imu_pair(dth, dv, proj2, const2, w, gain, phi, gm, dt, e, std2, clip, sat2):
         gm[t, 1] = b1
         gm[t, 2] = b2
     return y
+
+
+@njit(cache=True)
+def slave_truth(phi, flex_r, w, wdot, f, r, C):  # pragma: no cover - compiled
+    """The slave truth of ``AlignmentRun._slave_samples`` (flexure branch) per row:
+    ``f_r = f + wdot x r + w (w . r) - r |w|^2`` (``lever_arm_specific_force``), the
+    Rodrigues coefficients of the flexure angles *phi* (``rodrigues_coefficients``, the
+    series below 1e-6 rad) and ``(exp([phi x])^T v) @ C`` for ``v = w + flex_r`` and
+    ``v = f_r`` (``rotate_back_pair``).  All (K, 3) but r (3,) and C (3, 3).  Returns
+    (w_s, f_s, (a, b, th2) of the last row)."""
+    K = phi.shape[0]
+    rx, ry, rz = r[0], r[1], r[2]
+    w_s = np.empty((K, 3))
+    f_s = np.empty((K, 3))
+    last = np.zeros(3)
+    rot = np.empty(3)
+    for k in range(K):
+        w0, w1, w2 = w[k, 0], w[k, 1], w[k, 2]
+        ww = w0 * w0 + w1 * w1 + w2 * w2
+        wr = w0 * rx + w1 * ry + w2 * rz
+        c0, c1, c2 = cross3(wdot[k, 0], wdot[k, 1], wdot[k, 2], rx, ry, rz)
+        fr = (f[k, 0] + c0 + wr * w0 - ww * rx,
+              f[k, 1] + c1 + wr * w1 - ww * ry,
+              f[k, 2] + c2 + wr * w2 - ww * rz)
+        p0, p1, p2 = phi[k, 0], phi[k, 1], phi[k, 2]
+        th2 = p0 * p0 + p1 * p1 + p2 * p2
+        if th2 < 1e-12:
+            a = 1.0 - th2 / 6.0 + th2 * th2 / 120.0
+            b = 0.5 - th2 / 24.0 + th2 * th2 / 720.0
+        else:
+            th = math.sqrt(th2)
+            a = math.sin(th) / th
+            b = (1.0 - math.cos(th)) / th2
+        if k == K - 1:
+            last[0] = a
+            last[1] = b
+            last[2] = th2
+        for q in range(2):
+            if q == 0:
+                v0, v1, v2 = w0 + flex_r[k, 0], w1 + flex_r[k, 1], w2 + flex_r[k, 2]
+            else:
+                v0, v1, v2 = fr
+            pv = p0 * v0 + p1 * v1 + p2 * v2
+            x0, x1, x2 = cross3(p0, p1, p2, v0, v1, v2)
+            rot[0] = v0 - a * x0 + b * (p0 * pv - v0 * th2)
+            rot[1] = v1 - a * x1 + b * (p1 * pv - v1 * th2)
+            rot[2] = v2 - a * x2 + b * (p2 * pv - v2 * th2)
+            out = w_s if q == 0 else f_s
+            for j in range(3):
+                out[k, j] = rot[0] * C[0, j] + rot[1] * C[1, j] + rot[2] * C[2, j]
+    return w_s, f_s, last

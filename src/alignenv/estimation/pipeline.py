@@ -204,6 +204,15 @@ class AlignmentRun:
         # last row for the correction of its provisional rate by the next batch.
         w = tb.omega_ib_b
         C = self.mounting.C_ms_true
+        kern = self.filter._kern
+        if kern is not None:  # ALIGNENV_KERNELS=numba: the rows below in one compiled loop
+            w_s, f_s, last = kern.slave_truth(flex_a, flex_r, w, tb.omegadot_ib_b, tb.f_b,
+                                              self.mounting.lever_arm_m, C)
+            if not first:
+                self._correct_previous_rate(fwd[0])
+            self.flex_angle = flex_a[-1].copy()
+            self._last_flex = (flex_a[-1].tolist(), w[-1].tolist(), tuple(last.tolist()))
+            return w_s, f_s
         f_r = lever_arm_specific_force(tb.f_b, w, tb.omegadot_ib_b, self.mounting.lever_arm_m)
         coef = rodrigues_coefficients(flex_a)
         if not first:
