@@ -382,3 +382,35 @@ def test_slave_truth_matches_numpy(scale, nk):
     _close(w_s, w_ref)
     _close(f_s, f_ref)
     _close(last, [float(c[-1, 0]) for c in coef])
+
+
+@pytest.mark.parametrize("substeps", [1, 3])
+def test_paired_increments_match_numpy(substeps, nk):
+    """The compiled paired increment integrators against paired_increments over batches
+    of several sizes (the state carried across calls), relative 1e-12 (summation order
+    of the sub-step sums); the carried state bit for bit (copied values)."""
+    from alignenv.nav.kinematics import (
+        IncrementIntegrator,
+        paired_increments,
+        paired_increments_compiled,
+    )
+
+    rng = np.random.default_rng(substeps)
+    dt = 1.0 / 120.0
+    ref = [IncrementIntegrator(dt, substeps) for _ in range(2)]
+    got = [IncrementIntegrator(dt, substeps) for _ in range(2)]
+    w0, f0 = rng.standard_normal(3), rng.standard_normal(3)
+    for integ in ref + got:
+        integ.reset(w0, f0)
+    for n in (1, 2, 24, 7, 3, 48):
+        n *= substeps
+        args = [rng.standard_normal((n, 3)) * s for s in (0.3, 9.0, 0.3, 9.0)]
+        (a_r, b_r), (c_r, d_r) = paired_increments(ref[0], ref[1], *args)
+        (a_g, b_g), (c_g, d_g) = paired_increments_compiled(nk, got[0], got[1], *args)
+        for g, r in ((a_g, a_r), (b_g, b_r), (c_g, c_r), (d_g, d_r)):
+            _close(g, r)
+        for ir, ig in zip(ref, got, strict=True):
+            for sr, sg in zip(ir._state(), ig._state(), strict=True):
+                _close(sg, sr)
+        ref[0].set_previous_rate(args[0][-1] * 1.01)
+        got[0].set_previous_rate(args[0][-1] * 1.01)

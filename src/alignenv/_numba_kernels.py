@@ -500,3 +500,44 @@ def slave_truth(phi, flex_r, w, wdot, f, r, C):  # pragma: no cover - compiled
             for j in range(3):
                 out[k, j] = rot[0] * C[0, j] + rot[1] * C[1, j] + rot[2] * C[2, j]
     return w_s, f_s, last
+
+
+@njit(cache=True)
+def paired_increments(omega_a, f_a, omega_b, f_b, dt, m, st):  # pragma: no cover - compiled
+    """``alignenv.nav.kinematics.paired_increments`` of two integrators with the same dt
+    and substeps *m*: st (2, 4, 3) their states (omega_prev, f_prev2, f_prev, dth_prev),
+    overwritten with the new ones.  Returns dth, dv (2, N / m, 3)."""
+    n = omega_a.shape[0]
+    nout = n // m
+    dth_o = np.zeros((2, nout, 3))
+    dv_o = np.zeros((2, nout, 3))
+    for t in range(2):
+        om = omega_a if t == 0 else omega_b
+        f = f_a if t == 0 else f_b
+        w0, w1, w2 = st[t, 0, 0], st[t, 0, 1], st[t, 0, 2]  # rate at the step's start
+        fb0, fb1, fb2 = st[t, 1, 0], st[t, 1, 1], st[t, 1, 2]  # f before the step's start
+        fs0, fs1, fs2 = st[t, 2, 0], st[t, 2, 1], st[t, 2, 2]  # f at the step's start
+        e0, e1, e2 = st[t, 3, 0], st[t, 3, 1], st[t, 3, 2]  # previous dth
+        for j in range(n):
+            d0, d1, d2 = w0 * dt, w1 * dt, w2 * dt
+            c0, c1, c2 = cross3(e0, e1, e2, fb0, fb1, fb2)
+            F0 = 1.5 * fs0 - 0.5 * (fb0 - c0)
+            F1 = 1.5 * fs1 - 0.5 * (fb1 - c1)
+            F2 = 1.5 * fs2 - 0.5 * (fb2 - c2)
+            g0, g1, g2 = cross3(d0, d1, d2, F0, F1, F2)
+            q = j // m
+            dth_o[t, q, 0] += d0
+            dth_o[t, q, 1] += d1
+            dth_o[t, q, 2] += d2
+            dv_o[t, q, 0] += (F0 - 0.5 * g0) * dt
+            dv_o[t, q, 1] += (F1 - 0.5 * g1) * dt
+            dv_o[t, q, 2] += (F2 - 0.5 * g2) * dt
+            e0, e1, e2 = d0, d1, d2
+            fb0, fb1, fb2 = fs0, fs1, fs2
+            fs0, fs1, fs2 = f[j, 0], f[j, 1], f[j, 2]
+            w0, w1, w2 = om[j, 0], om[j, 1], om[j, 2]
+        st[t, 0, 0], st[t, 0, 1], st[t, 0, 2] = w0, w1, w2
+        st[t, 1, 0], st[t, 1, 1], st[t, 1, 2] = fb0, fb1, fb2
+        st[t, 2, 0], st[t, 2, 1], st[t, 2, 2] = fs0, fs1, fs2
+        st[t, 3, 0], st[t, 3, 1], st[t, 3, 2] = e0, e1, e2
+    return dth_o, dv_o

@@ -27,6 +27,7 @@ from alignenv.nav.kinematics import (
     IncrementIntegrator,
     lever_arm_specific_force,
     paired_increments,
+    paired_increments_compiled,
 )
 from alignenv.nav.rotations import dcm_from_rotvec, rotvec_from_dcm, whole_angle
 from alignenv.sensors import (
@@ -248,8 +249,13 @@ class AlignmentRun:
         nz = tb.load_factor
         w_s, f_s = self._slave_samples(tb, nz)
         self._prev_nz = float(nz[-1])
-        (dth_mt, dv_mt), (dth_st, dv_st) = paired_increments(
-            self._m_integ, self._s_integ, tb.omega_ib_b, tb.f_b, w_s, f_s)
+        if self.filter._kern is not None:  # ALIGNENV_KERNELS=numba
+            (dth_mt, dv_mt), (dth_st, dv_st) = paired_increments_compiled(
+                self.filter._kern, self._m_integ, self._s_integ, tb.omega_ib_b, tb.f_b,
+                w_s, f_s)
+        else:
+            (dth_mt, dv_mt), (dth_st, dv_st) = paired_increments(
+                self._m_integ, self._s_integ, tb.omega_ib_b, tb.f_b, w_s, f_s)
         dth_m, dv_m = self.master.measure(dth_mt, dv_mt)
         dth_s, dv_s = self.slave_imu.measure(dth_st, dv_st)
         self.updates = self.filter.add_samples(dth_m, dv_m, dth_s, dv_s)
