@@ -111,6 +111,9 @@ def main() -> None:
 
     if hasattr(pipeline_mod, "paired_increments"):  # master + slave in one stacked pass
         _wrap(pipeline_mod, "paired_increments", "  increments (master + slave)", acc)
+        if hasattr(pipeline_mod, "paired_increments_compiled"):  # ALIGNENV_KERNELS=numba
+            _wrap(pipeline_mod, "paired_increments_compiled", "  increments (master + slave)",
+                  acc)
     else:  # older versions of the code (profiling a baseline)
         _wrap(run._m_integ, "step_increments", "  increments (master)", acc)
         _wrap(run._s_integ, "step_increments", "  increments (slave)", acc)
@@ -143,7 +146,12 @@ def main() -> None:
         bare()
     t_bare = time.perf_counter() - t0
 
-    print(f"\nper agent step ({steps_per_agent} JSBSim steps), {n} steps, microseconds:")
+    try:
+        from alignenv.kernels import ACTIVE as kernels_active
+    except ImportError:  # older trees
+        kernels_active = "numpy"
+    print(f"\nper agent step ({steps_per_agent} JSBSim steps), {n} steps, microseconds "
+          f"(kernels: {kernels_active}):")
     print(f"{'env.step() total':48s} {total / n * 1e6:9.1f}")
     print(f"{'bare FGFDMExec.run x' + str(steps_per_agent) + ' (same count, after)':48s} "
           f"{t_bare / n * 1e6:9.1f}")
