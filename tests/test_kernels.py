@@ -13,8 +13,9 @@ above what is observed, far below any physical effect.
 Whole seeded episodes with kernels on and off run in subprocesses (the switch is
 read at import) and compare the final misalignment error and sigma at 1e-10
 relative: the filter is contractive, so rounding differences do not grow (observed
-<= 1.2e-14 for the error, a small difference of estimate and truth, and <= 3.4e-16
-for sigma, over ~250-300 steps per episode).
+with every kernel on: <= 4.2e-13 for the error, a small difference of estimate and
+truth (~0.2-0.5 mrad out of a ~17 mrad mounting rotation, so the last-bit differences of
+the DCMs are amplified ~100x), and <= 3.4e-16 for sigma, over 245-300 steps per episode).
 
 Without numba these tests skip (``pytest.importorskip``), except the checks of the
 switch itself.
