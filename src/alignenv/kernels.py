@@ -5,8 +5,8 @@ The default is the pure-numpy code, bit for bit.  The compiled path is opt-in:
     pip install "alignenv[fast]"          # numba
     ALIGNENV_KERNELS=numba python ...     # read once, when alignenv.kernels is imported
 
-Allowed values of ``ALIGNENV_KERNELS``: unset or ``"numpy"`` (default, the
-reference implementation) and ``"numba"``.  Any other value raises
+Allowed values of ``ALIGNENV_KERNELS``: unset (or empty) or ``"numpy"`` (default,
+the reference implementation) and ``"numba"``.  Any other value raises
 :class:`~alignenv.errors.ConfigError`; ``"numba"`` without numba installed raises
 :class:`KernelsUnavailableError` (an :class:`ImportError`).  :data:`ACTIVE` holds the
 choice; objects read it when they are built (a :class:`TransferAlignmentFilter`
