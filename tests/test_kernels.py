@@ -67,6 +67,10 @@ def numba_selected():
     kernels.select(prev)
 
 
+def nk_module():
+    return kernels.load()
+
+
 def _run(env: dict[str, str], code: str) -> subprocess.CompletedProcess:
     e = dict(os.environ)
     e.pop(kernels.ENV_VAR, None)
@@ -111,6 +115,23 @@ def test_select_switches_new_filters_only(numba_selected):
     kernels.select("numpy")
     assert TransferAlignmentFilter()._kern is None
     assert f._kern is not None
+
+
+def test_filter_and_run_with_kernels_copy_and_pickle(numba_selected):
+    """The choice is a flag (the kernel module itself does not pickle): a deepcopy or a
+    pickle of a filter or an IMU keeps using the kernels (the greedy baseline deep-copies
+    the filter)."""
+    import copy
+    import pickle
+
+    from alignenv.sensors import Imu, preset
+
+    f = TransferAlignmentFilter()
+    imu = Imu(preset("tactical"), np.random.default_rng(0))
+    for g in (copy.deepcopy(f), pickle.loads(pickle.dumps(f))):
+        assert g._use_kernels and g._kern is kernels.load()
+    for i in (copy.deepcopy(imu), pickle.loads(pickle.dumps(imu))):
+        assert i._use_kernels
 
 
 # ----------------------------------------------------------------- kernels
@@ -245,7 +266,7 @@ def test_filter_intervals_match_numpy(name, numba_selected):
     fk = TransferAlignmentFilter(cfg)
     kernels.select("numpy")
     fn = TransferAlignmentFilter(cfg)
-    assert fk._kern is not None and fn._kern is None
+    assert fk._kern is nk_module() and fn._kern is None
     rng = np.random.default_rng(7)
     n_up = 0
     sf, rate = "specific_force" in cfg.measurements, "angular_rate" in cfg.measurements
@@ -340,7 +361,7 @@ def test_imu_pair_matches_numpy(name, nk):
     got = Imu(model, np.random.default_rng(3))
     if not ref._paired:
         pytest.skip(f"{name}: triads not paired (the per-triad numpy path in both modes)")
-    got._kern = nk
+    got._use_kernels = True
     rng = np.random.default_rng(4)
     for n in (1, 2, 3, 12, 24, 64, 5, 24):
         dth = rng.standard_normal((n, 3)) * 0.01

@@ -55,6 +55,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from types import ModuleType
 
 import numpy as np
 from numpy.typing import NDArray
@@ -202,9 +203,11 @@ class TransferAlignmentFilter:
         self.T = self.M * self.dt
         self.r = np.asarray(cfg.lever_arm_m, dtype=float)
         self._skew_r = skew(self.r)  # X @ [r x] == cross(X, r) row-wise
-        # Compiled kernels (alignenv.kernels, opt-in with ALIGNENV_KERNELS=numba) or None:
-        # the numpy code below is the default and the reference.
-        self._kern = kernels.load() if kernels.ACTIVE == "numba" else None
+        # Compiled kernels (alignenv.kernels, opt-in with ALIGNENV_KERNELS=numba), chosen at
+        # construction: the numpy code below is the default and the reference.
+        self._use_kernels = kernels.ACTIVE == "numba"
+        if self._use_kernels:
+            kernels.load()
         self._build_model()
         self.reset()
 
@@ -328,6 +331,12 @@ class TransferAlignmentFilter:
         self._k_A = np.zeros((3, 3))
 
     @property
+    def _kern(self) -> ModuleType | None:
+        """The compiled kernels (:func:`alignenv.kernels.load`) when this filter uses them,
+        else None (a property, not an attribute: a module does not pickle or deepcopy)."""
+        return kernels.load() if self._use_kernels else None
+
+    @property
     def R(self) -> Array:
         """Measurement noise covariance of the last update (diagonal), (n_z, n_z)."""
         return np.diag(self._Rd)
@@ -449,7 +458,7 @@ class TransferAlignmentFilter:
         return dv, S
 
     def _interval(self, m: Array, s: Array) -> None:
-        if self._kern is not None:
+        if self._use_kernels:
             self._interval_kernel(m, s)
             return
         cfg, b, M, T = self.config, self.blocks, self.M, self.T

@@ -161,7 +161,7 @@ class AlignmentRun:
         self.master = MasterIns(cfg.master, streams[2])
         self.flexure = Flexure(cfg.flexure, streams[3], self.dt_sim)
         # The kernels (alignenv.kernels) chosen when this run was built, for the IMUs too.
-        self.slave_imu._kern = self.master.imu._kern = self.filter._kern
+        self.slave_imu._use_kernels = self.master.imu._use_kernels = self.filter._use_kernels
         self._rigid = cfg.flexure.is_rigid
         tb = TruthBatch.from_rows(row[None, :])
         self.truth = tb
@@ -205,8 +205,8 @@ class AlignmentRun:
         # last row for the correction of its provisional rate by the next batch.
         w = tb.omega_ib_b
         C = self.mounting.C_ms_true
-        kern = self.filter._kern
-        if kern is not None:  # ALIGNENV_KERNELS=numba: the rows below in one compiled loop
+        if self.filter._use_kernels:  # ALIGNENV_KERNELS=numba: the rows below, compiled
+            kern = self.filter._kern
             w_s, f_s, last = kern.slave_truth(flex_a, flex_r, w, tb.omegadot_ib_b, tb.f_b,
                                               self.mounting.lever_arm_m, C)
             if not first:
@@ -249,7 +249,7 @@ class AlignmentRun:
         nz = tb.load_factor
         w_s, f_s = self._slave_samples(tb, nz)
         self._prev_nz = float(nz[-1])
-        if self.filter._kern is not None:  # ALIGNENV_KERNELS=numba
+        if self.filter._use_kernels:  # ALIGNENV_KERNELS=numba
             (dth_mt, dv_mt), (dth_st, dv_st) = paired_increments_compiled(
                 self.filter._kern, self._m_integ, self._s_integ, tb.omega_ib_b, tb.f_b,
                 w_s, f_s)
