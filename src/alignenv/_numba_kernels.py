@@ -382,18 +382,22 @@ def update_diag(x, P, z, H, Rd, min_rel_eig):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
+def rodrigues_ab(th2):  # pragma: no cover - compiled
+    """``(sin th / th, (1 - cos th) / th^2)`` for ``th2 = th^2``, with the series of
+    ``nav.rotations.rodrigues_coefficients`` below 1e-6 rad."""
+    if th2 < 1e-12:
+        return (1.0 - th2 / 6.0 + th2 * th2 / 120.0, 0.5 - th2 / 24.0 + th2 * th2 / 720.0)
+    th = math.sqrt(th2)
+    return math.sin(th) / th, (1.0 - math.cos(th)) / th2
+
+
+@njit(cache=True)
 def error_state_reset(C, x):  # pragma: no cover - compiled
     """``C @ exp([x[:3] x])`` (Rodrigues, the series of ``rodrigues_coefficients`` below
     1e-6 rad) with x[:3] zeroed in place; the filter's ``C_ms_est @ _dcm_from_rotvec``."""
     p0, p1, p2 = x[0], x[1], x[2]
     th2 = p0 * p0 + p1 * p1 + p2 * p2
-    if th2 < 1e-12:
-        a = 1.0 - th2 / 6.0 + th2 * th2 / 120.0
-        b = 0.5 - th2 / 24.0 + th2 * th2 / 720.0
-    else:
-        th = math.sqrt(th2)
-        a = math.sin(th) / th
-        b = (1.0 - math.cos(th)) / th2
+    a, b = rodrigues_ab(th2)
     D = np.empty((3, 3))
     D[0, 0] = 1.0 + b * (p0 * p0 - th2)
     D[0, 1] = -a * p2 + b * p0 * p1
@@ -475,13 +479,7 @@ def slave_truth(phi, flex_r, w, wdot, f, r, C):  # pragma: no cover - compiled
               f[k, 2] + c2 + wr * w2 - ww * rz)
         p0, p1, p2 = phi[k, 0], phi[k, 1], phi[k, 2]
         th2 = p0 * p0 + p1 * p1 + p2 * p2
-        if th2 < 1e-12:
-            a = 1.0 - th2 / 6.0 + th2 * th2 / 120.0
-            b = 0.5 - th2 / 24.0 + th2 * th2 / 720.0
-        else:
-            th = math.sqrt(th2)
-            a = math.sin(th) / th
-            b = (1.0 - math.cos(th)) / th2
+        a, b = rodrigues_ab(th2)
         if k == K - 1:
             last[0] = a
             last[1] = b

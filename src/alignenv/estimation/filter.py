@@ -457,6 +457,14 @@ class TransferAlignmentFilter:
         S.flat[::4] -= float(ww.sum()) * dt
         return dv, S
 
+    def _predict(self) -> Array:
+        """Propagate the state (in place) and return the predicted covariance; Phi is
+        the identity unless there are flexure states, and then only Qd is added."""
+        if self._phi_identity:
+            return self.P + self.Qd
+        self.x = self.Phi @ self.x
+        return self.Phi @ self.P @ self.PhiT + self.Qd
+
     def _interval(self, m: Array, s: Array) -> None:
         if self._use_kernels:
             self._interval_kernel(m, s)
@@ -473,12 +481,7 @@ class TransferAlignmentFilter:
             n_k = -dv_m[:, 2] / (9.80665 * self.dt)  # M+1 load factors
             c_k = n_k[:M] - 1.0
 
-        # Predict (Phi is the identity unless there are flexure states).
-        if self._phi_identity:
-            P = self.P + self.Qd
-        else:
-            self.x = self.Phi @ self.x
-            P = self.Phi @ self.P @ self.PhiT + self.Qd
+        P = self._predict()
 
         C_sm = self.C_ms_est.T
         # H keeps its fixed structure between updates: the constant blocks (bias
@@ -565,11 +568,7 @@ class TransferAlignmentFilter:
         kern.lever_dv(m[:, :3], self.dt, self.r, self._k_aprev, self._k_has_prev,
                       self._dth_prev, self._has_lever, self._k_dv, self._k_A)
         self._k_has_prev = True
-        if self._phi_identity:
-            P = self.P + self.Qd
-        else:
-            self.x = self.Phi @ self.x
-            P = self.Phi @ self.P @ self.PhiT + self.Qd
+        P = self._predict()
         C_sm = self.C_ms_est.T
         H, z = self.H, self._z
         Rd = np.empty(self.n_z)
