@@ -564,6 +564,7 @@ class TransferAlignmentFilter:
         (the same model and the same fallbacks: S or the covariance floor that the
         kernel cannot settle go through the numpy functions of kalman.py)."""
         kern = self._kern
+        assert kern is not None  # only called with the kernels loaded
         T = self.T
         kern.lever_dv(m[:, :3], self.dt, self.r, self._k_aprev, self._k_has_prev,
                       self._dth_prev, self._has_lever, self._k_dv, self._k_A)

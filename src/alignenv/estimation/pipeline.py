@@ -207,6 +207,7 @@ class AlignmentRun:
         C = self.mounting.C_ms_true
         if self.filter._use_kernels:  # ALIGNENV_KERNELS=numba: the rows below, compiled
             kern = self.filter._kern
+            assert kern is not None
             w_s, f_s, last = kern.slave_truth(flex_a, flex_r, w, tb.omegadot_ib_b, tb.f_b,
                                               self.mounting.lever_arm_m, C)
             if not first:
