@@ -228,7 +228,7 @@ def train(args: argparse.Namespace) -> Path:
                     progress_bar=not args.no_progress, reset_num_timesteps=not args.resume)
     meta["timesteps"] = int(model.num_timesteps)
     if search_cfg is not None and search_cfg.iterations > 0:
-        from agents.search import search
+        from agents.search import plot_history, search
 
         if int(cfg["n_timesteps"]) > 0:  # keep the policy-gradient result beside the final one
             model.save(str(run / "model_before_search.zip"))
@@ -236,8 +236,6 @@ def train(args: argparse.Namespace) -> Path:
                                 log_path=run / "search.jsonl", progress=not args.no_progress,
                                 compare_baseline=(paired or {}).get("baseline"),
                                 tb_dir=run / "tb")
-        from agents.search import plot_history
-
         plot_history(run / "search.jsonl", run / "search.png")
         (run / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
     model.save(str(run / "model.zip"))

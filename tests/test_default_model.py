@@ -48,7 +48,8 @@ def test_default_model_beats_the_s_turn_on_held_out_seeds():
     """Paired over evaluation seeds 100000-100031 (common random numbers): the mean of
     e_sturn^2 - e_model^2 is above two of its standard errors (one-sided 2.3 % level
     for a normal mean; the README's 100-seed run measured 7.5 standard errors)."""
-    from alignenv.evaluation.runner import paired_differences, run_policies
+    from alignenv.evaluation.episodes import paired_differences
+    from alignenv.evaluation.runner import run_policies
 
     data, _ = run_policies([str(MODEL), "baseline:s_turn"], env_kwargs={}, episodes=32,
                            seed=100_000, progress=False)

@@ -86,8 +86,6 @@ def _run(args: argparse.Namespace, policies: list[str], compare: bool) -> int:
         return 2
     data["command"] = cmd
     report = compare_report(data) if compare else single_report(data)
-    if compare:
-        data["paired"] = report["paired"]
     out = Path(args.out) if args.out else None
     json_path = Path(args.json) if args.json else (out / "report.json" if out else None)
     if out is not None:

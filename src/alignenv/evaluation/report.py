@@ -11,7 +11,12 @@ from typing import Any
 
 import numpy as np
 
-from alignenv.evaluation.episodes import DEFAULT_THRESHOLDS, EpisodeResult, threshold_key
+from alignenv.evaluation.episodes import (
+    DEFAULT_THRESHOLDS,
+    EpisodeResult,
+    paired_differences,
+    threshold_key,
+)
 
 
 def slug(name: str) -> str:
@@ -90,10 +95,10 @@ def markdown_report(title: str, meta: dict[str, Any],
              f"- episodes: {len(seeds)}, evaluation seeds {seeds[0]}..{seeds[-1]}"
              if seeds else "- episodes: 0"]
     kinds = {e["name"]: e.get("kind") for e in meta.get("policies", [])}
+    seen = {e["name"]: e.get("seen_seeds") or {} for e in meta.get("policies", [])}
     for name, ts in meta.get("train_seeds", {}).items():
         if kinds.get(name) == "baseline":
             continue
-        seen = {e["name"]: e.get("seen_seeds") or {} for e in meta.get("policies", [])}
         other = {k: v for k, v in seen.get(name, {}).items() if k != "training"}
         parts.append(f"- `{name}` trained on seeds "
                      + ("unknown (no run.json)" if ts is None else f"{ts[0]}..{ts[1]}")
@@ -104,18 +109,18 @@ def markdown_report(title: str, meta: dict[str, Any],
     parts += ["", "Final true whole-angle misalignment over the episodes (Lipton §2.4.1); "
               "ratio = achieved / Lipton reference of the same flight.", "",
               markdown_table(rows, thresholds)]
-    paired = meta.get("paired")
-    if paired and len(rows) > 1:
+    if len(rows) > 1:
+        paired = paired_differences(meta)
         ref = next(iter(paired.values()))["reference"]
         parts += [f"Paired against `{ref}` on the same seeds: d(MS) = mean of "
                   f"e^2 - e_{{{ref}}}^2 [mrad^2] +- one standard error (negative: the policy "
                   f"ends lower); wins = seeds where the policy ends lower.", "",
                   "| policy | d(MS) [mrad^2] | wins |", "|---|---|---|"]
         for name, _ in rows[1:]:
-            p = paired[name]
-            dm = "-" if p["d_ms"] is None else f"{p['d_ms'] * 1e6:+.4f}"
-            se = "" if p["d_ms_se"] is None else f" +- {p['d_ms_se'] * 1e6:.4f}"
-            parts.append(f"| `{name}` | {dm}{se} | {p['wins']}/{p['n']} |")
+            d = paired[name]
+            dm = "-" if d["d_ms"] is None else f"{d['d_ms'] * 1e6:+.4f}"
+            se = "" if d["d_ms_se"] is None else f" +- {d['d_ms_se'] * 1e6:.4f}"
+            parts.append(f"| `{name}` | {dm}{se} | {d['wins']}/{d['n']} |")
         parts.append("")
     for p in plots:
         parts.append(f"![{Path(p).stem}]({Path(p).name})")

@@ -7,9 +7,13 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from alignenv.evaluation.episodes import DEFAULT_THRESHOLDS, EpisodeResult, evaluate, summarize
+from alignenv.evaluation.episodes import (
+    DEFAULT_THRESHOLDS,
+    EpisodeResult,
+    evaluate,
+    paired_differences,
+    summarize,
+)
 from alignenv.evaluation.policies import (
     PolicyLoadError,
     PolicySpec,
@@ -116,33 +120,6 @@ def single_report(data: dict[str, Any]) -> dict[str, Any]:
                 "params": entry["params"], "train_seeds": entry["train_seeds"],
                 "run_config": entry["run_config"], "episodes": entry["episodes"],
                 "summary": entry["summary"]})
-    return out
-
-
-def paired_differences(data: dict[str, Any]) -> dict[str, dict[str, float | int | None]]:
-    """Paired comparison of every policy with the first one on the same seeds.
-
-    Per policy: ``d_ms`` = mean over seeds of ``e_policy^2 - e_first^2`` [rad^2] (the
-    difference of the mean-square final misalignments), ``d_ms_se`` its standard error
-    from the per-seed differences (``std(ddof=1) / sqrt(n)``; None for n < 2), ``n``,
-    and ``wins``, the seeds where the policy ends below the first one.  Common random
-    numbers make this far tighter than comparing two RMS values: the same seed is the
-    same misalignment and the same sensor errors for every policy.  Episodes without a
-    final value (NaN) are left out of both sides.
-    """
-    first = data["policies"][0]
-    ref = np.array([e["final_misalignment"] for e in first["episodes"]], dtype=float)
-    out: dict[str, dict[str, float | int | None]] = {}
-    for entry in data["policies"]:
-        e = np.array([x["final_misalignment"] for x in entry["episodes"]], dtype=float)
-        ok = np.isfinite(e) & np.isfinite(ref)
-        d = e[ok] ** 2 - ref[ok] ** 2
-        n = int(d.size)
-        out[entry["name"]] = {
-            "reference": first["name"], "n": n,
-            "d_ms": float(d.mean()) if n else None,
-            "d_ms_se": float(d.std(ddof=1) / np.sqrt(n)) if n > 1 else None,
-            "wins": int(np.sum(e[ok] < ref[ok]))}
     return out
 
 
