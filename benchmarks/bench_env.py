@@ -20,6 +20,18 @@ both sides alike:
 (e) memory growth (resident set size, ``VmRSS`` of ``/proc/self/status``)
     over 2,000 short episodes (``duration=1`` s) after 100 warm-up episodes.
 
+Two floors put the targets in perspective (round 5 of issue 8, docs/performance.md):
+
+(f) the env's own flight alone (``alignenv.sim.flight.Flight``: the aircraft with its
+    23 property reads per simulation step, its envelope check and the autopilot at
+    40 Hz, holding level flight), no sensors, no filter, no env: ``floor_ratio`` is its
+    cost over raw JSBSim in the same repeats.  Everything the env does on top of it
+    (two IMUs, lever arm, flexure, two filter updates, the Lipton reference,
+    observation, reward) adds to this ratio;
+(g) SB3 PPO (same settings as (d)) on a do-nothing env with the env's observation and
+    action spaces and episode length: ``ppo_null_steps_per_s``, SB3's own cost per
+    env step, the ceiling of (d) whatever the env costs.
+
 When numba is importable (the optional ``fast`` extra), (b)-(d) are also measured
 for a second env built with the compiled kernels (``alignenv.kernels.select("numba")``
 before ``gym.make``, the in-process form of ``ALIGNENV_KERNELS=numba``), side by side
@@ -160,6 +172,40 @@ class RawJSBSim:
         return total
 
 
+class FlightFloor:
+    """The env's flight without sensors, filter or env: a fresh :class:`Flight` of the
+    env's scenario (aircraft, autopilot), holding level flight, reset every 60 s (untimed)."""
+
+    def __init__(self, env: Any) -> None:
+        from alignenv.sim.autopilot import Command
+        from alignenv.sim.flight import Flight
+
+        un = env.unwrapped
+        scen = un.scenario
+        self.flight = Flight(scen.aircraft, scen.autopilot)
+        self.intervals = un.ap_intervals
+        self.cmd = Command()
+        agent_dt = self.intervals * self.flight.substeps * self.flight.aircraft.dt
+        self.per_episode = int(round(EPISODE_SECONDS / agent_dt))
+        self._rng = np.random.default_rng(0)
+
+    def fly(self, n_agent_steps: int) -> float:
+        """Seconds of wall time for *n_agent_steps* agent steps' worth of flight."""
+        step, cmd, m = self.flight.step, self.cmd, self.intervals
+        per_episode = self.per_episode
+        total = 0.0
+        done = 0
+        while done < n_agent_steps:
+            self.flight.reset(self._rng)
+            chunk = min(per_episode, n_agent_steps - done)
+            t0 = time.perf_counter()
+            for _ in range(chunk):
+                step(cmd, m)
+            total += time.perf_counter() - t0
+            done += chunk
+        return total
+
+
 # -------------------------------------------------------------------- env
 def env_steps(env: Any, actions: np.ndarray) -> tuple[float, float, int]:
     """(step seconds, reset seconds, resets) for ``len(actions)`` steps with auto-reset."""
@@ -224,6 +270,46 @@ def ppo_throughput(total_steps: int, n_steps: int, seed: int, kernel: str = "num
     dt = time.perf_counter() - t0
     env.close()
     return model.num_timesteps / dt
+
+
+def null_env(like: Any) -> Any:
+    """A gymnasium env with *like*'s observation and action spaces and episode length
+    that does nothing: zero observations and rewards (SB3's own cost per env step)."""
+    import gymnasium as gym
+
+    episode_steps = int(like.unwrapped.max_steps)
+
+    class NullEnv(gym.Env):  # type: ignore[type-arg]
+        observation_space = like.observation_space
+        action_space = like.action_space
+
+        def __init__(self) -> None:
+            self._t = 0
+            self._obs = np.zeros(self.observation_space.shape, self.observation_space.dtype)
+
+        def reset(self, *, seed: int | None = None,
+                  options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+            super().reset(seed=seed)
+            self._t = 0
+            return self._obs.copy(), {}
+
+        def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+            self._t += 1
+            return self._obs.copy(), 0.0, False, self._t >= episode_steps, {}
+
+    return NullEnv()
+
+
+def ppo_null_throughput(like: Any, total_steps: int, n_steps: int, seed: int) -> float:
+    import torch
+    from stable_baselines3 import PPO
+
+    torch.set_num_threads(1)
+    model = PPO("MlpPolicy", null_env(like), n_steps=n_steps, batch_size=min(64, n_steps),
+                seed=seed, device="cpu", verbose=0)
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=total_steps)
+    return model.num_timesteps / (time.perf_counter() - t0)
 
 
 def memory_growth(episodes: int, warmup: int) -> dict[str, Any]:
@@ -297,6 +383,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     actions = rng.uniform(-1.0, 1.0, (steps,) + env.action_space.shape).astype(np.float32)
     env_steps(env, actions[: min(50, steps)])  # warm-up
     raw.fly(240)
+    floor = FlightFloor(env)
+    floor.fly(10)
     nb_version = None if args.no_numba else numba_version()
     env_k = None
     if nb_version is not None:
@@ -307,11 +395,15 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         numba_first_s = time.perf_counter() - t0
 
     raw_ms, env_ms, ratios, reset_ms, env_loop_ms, ppo = [], [], [], [], [], []
+    floor_ms, floor_ratios, ppo_null = [], [], []
     env_ms_k, ratios_k, reset_ms_k, env_loop_ms_k, ppo_k = [], [], [], [], []
     n_sim = steps * sim_steps_per_agent
     for rep in range(repeats):
         t_raw = raw.fly(n_sim)
         raw_ms.append(t_raw / steps * 1e3)  # per agent step's worth of simulation
+        t_floor = floor.fly(steps)
+        floor_ms.append(t_floor / steps * 1e3)
+        floor_ratios.append(t_floor / t_raw)
         order = [(env, env_ms, env_loop_ms, ratios, reset_ms)]
         if env_k is not None:
             order.append((env_k, env_ms_k, env_loop_ms_k, ratios_k, reset_ms_k))
@@ -330,6 +422,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             for kind in (kinds if rep % 2 == 0 else kinds[::-1]):
                 (ppo if kind == "numpy" else ppo_k).append(
                     ppo_throughput(ppo_steps, ppo_n, seed=rep, kernel=kind))
+            ppo_null.append(ppo_null_throughput(env, ppo_steps, ppo_n, seed=rep))
     mem = memory_growth(episodes, warmup=5 if q else 100)
     env.close()
     if env_k is not None:
@@ -357,6 +450,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "ppo_total_steps": ppo_steps,
         "memory": mem,
         "memory_growth_mb": mem["growth_mb"],
+        # Floors (round 5): the env's flight alone (JSBSim + property reads + envelope
+        # check + autopilot, no sensors/filter/env) over raw JSBSim, and SB3 PPO on a
+        # do-nothing env of the same spaces (SB3's own ceiling).
+        "floor_ratio": statistics.median(floor_ratios),
+        "floor_ratio_runs": floor_ratios,
+        "floor_ms_per_agent_step": summarize(floor_ms),
+        "ppo_null_steps_per_s": statistics.median(ppo_null) if ppo_null else None,
+        "ppo_null_steps_per_s_runs": summarize(ppo_null) if ppo_null else None,
         # The same env with the optional numba kernels (alignenv.kernels), side by side;
         # null when numba is not installed or with --no-numba.
         "numba": nb_version,
@@ -383,6 +484,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 def print_table(r: dict[str, Any]) -> None:
     rows = [
         ("raw JSBSim, ms per agent step (24 sim steps)", r["raw_ms_per_agent_step"]),
+        ("flight alone (no sensors/filter), ms", r["floor_ms_per_agent_step"]),
+        ("floor ratio (flight alone / raw)", summarize(r["floor_ratio_runs"])),
         ("env.step(), ms", r["env_step_ms"]),
         ("env.step() incl. auto-reset, ms", r["env_step_incl_autoreset_ms"]),
         ("overhead ratio (env step / raw)", summarize(r["overhead_ratio_runs"])),
@@ -390,6 +493,7 @@ def print_table(r: dict[str, Any]) -> None:
     ]
     if r["ppo_steps_per_s_runs"]:
         rows.append(("SB3 PPO, env steps/s", r["ppo_steps_per_s_runs"]))
+        rows.append(("SB3 PPO on a do-nothing env, steps/s", r["ppo_null_steps_per_s_runs"]))
     if r.get("overhead_ratio_numba_runs"):
         rows += [
             ("numba kernels: env.step(), ms", r["env_step_ms_numba"]),
