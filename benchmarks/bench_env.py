@@ -16,7 +16,9 @@ both sides alike:
     in ``anchors.md`` does);
 (c) ``env.reset()``;
 (d) stable-baselines3 PPO (``MlpPolicy``, default hyperparameters, one env,
-    ``torch.set_num_threads(1)``) training throughput;
+    ``torch.set_num_threads(1)``) training throughput, and the time per env step
+    spent inside ``env.step``/``env.reset`` during that training (``ppo_env_ms_per_step``:
+    between torch's work the env runs with colder caches than in (b));
 (e) memory growth (resident set size, ``VmRSS`` of ``/proc/self/status``)
     over 2,000 short episodes (``duration=1`` s) after 100 warm-up episodes.
 
@@ -257,19 +259,50 @@ def numba_version() -> str | None:
     return str(numba.__version__)
 
 
-def ppo_throughput(total_steps: int, n_steps: int, seed: int, kernel: str = "numpy") -> float:
+class _EnvClock:
+    """Wraps an env to add up the wall time of its ``step`` and ``reset`` calls."""
+
+    def __init__(self, env: Any) -> None:
+        import gymnasium as gym
+
+        clock = time.perf_counter
+        outer = self
+
+        class Timed(gym.Wrapper):  # type: ignore[type-arg]
+            def step(self, action: Any) -> Any:
+                t0 = clock()
+                try:
+                    return self.env.step(action)
+                finally:
+                    outer.seconds += clock() - t0
+
+            def reset(self, **kwargs: Any) -> Any:
+                t0 = clock()
+                try:
+                    return self.env.reset(**kwargs)
+                finally:
+                    outer.seconds += clock() - t0
+
+        self.seconds = 0.0
+        self.env = Timed(env)
+
+
+def ppo_throughput(total_steps: int, n_steps: int, seed: int,
+                   kernel: str = "numpy") -> tuple[float, float]:
+    """(env steps/s of PPO training, ms per env step spent inside the env, resets included)."""
     import torch
     from stable_baselines3 import PPO
 
     torch.set_num_threads(1)
-    env = make_env(kernel)
-    model = PPO("MlpPolicy", env, n_steps=n_steps, batch_size=min(64, n_steps), seed=seed,
-                device="cpu", verbose=0)
+    clock = _EnvClock(make_env(kernel))
+    model = PPO("MlpPolicy", clock.env, n_steps=n_steps, batch_size=min(64, n_steps),
+                seed=seed, device="cpu", verbose=0)
+    clock.seconds = 0.0
     t0 = time.perf_counter()
     model.learn(total_timesteps=total_steps)
     dt = time.perf_counter() - t0
-    env.close()
-    return model.num_timesteps / dt
+    clock.env.close()
+    return model.num_timesteps / dt, clock.seconds / model.num_timesteps * 1e3
 
 
 def null_env(like: Any) -> Any:
@@ -395,7 +428,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         numba_first_s = time.perf_counter() - t0
 
     raw_ms, env_ms, ratios, reset_ms, env_loop_ms, ppo = [], [], [], [], [], []
-    floor_ms, floor_ratios, ppo_null = [], [], []
+    floor_ms, floor_ratios, ppo_null, ppo_env_ms, ppo_env_ms_k = [], [], [], [], []
     env_ms_k, ratios_k, reset_ms_k, env_loop_ms_k, ppo_k = [], [], [], [], []
     n_sim = steps * sim_steps_per_agent
     for rep in range(repeats):
@@ -420,8 +453,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         for rep in range(repeats):
             kinds = ["numpy"] + (["numba"] if env_k is not None else [])
             for kind in (kinds if rep % 2 == 0 else kinds[::-1]):
-                (ppo if kind == "numpy" else ppo_k).append(
-                    ppo_throughput(ppo_steps, ppo_n, seed=rep, kernel=kind))
+                rate, in_env = ppo_throughput(ppo_steps, ppo_n, seed=rep, kernel=kind)
+                (ppo if kind == "numpy" else ppo_k).append(rate)
+                (ppo_env_ms if kind == "numpy" else ppo_env_ms_k).append(in_env)
             ppo_null.append(ppo_null_throughput(env, ppo_steps, ppo_n, seed=rep))
     mem = memory_growth(episodes, warmup=5 if q else 100)
     env.close()
@@ -456,6 +490,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "floor_ratio": statistics.median(floor_ratios),
         "floor_ratio_runs": floor_ratios,
         "floor_ms_per_agent_step": summarize(floor_ms),
+        # Inside PPO training: ms per env step spent in env.step/reset (the rest is SB3).
+        "ppo_env_ms_per_step": summarize(ppo_env_ms) if ppo_env_ms else None,
+        "ppo_env_ms_per_step_numba": summarize(ppo_env_ms_k) if ppo_env_ms_k else None,
         "ppo_null_steps_per_s": statistics.median(ppo_null) if ppo_null else None,
         "ppo_null_steps_per_s_runs": summarize(ppo_null) if ppo_null else None,
         # The same env with the optional numba kernels (alignenv.kernels), side by side;
@@ -493,6 +530,7 @@ def print_table(r: dict[str, Any]) -> None:
     ]
     if r["ppo_steps_per_s_runs"]:
         rows.append(("SB3 PPO, env steps/s", r["ppo_steps_per_s_runs"]))
+        rows.append(("  of which in env.step/reset, ms per step", r["ppo_env_ms_per_step"]))
         rows.append(("SB3 PPO on a do-nothing env, steps/s", r["ppo_null_steps_per_s_runs"]))
     if r.get("overhead_ratio_numba_runs"):
         rows += [
@@ -502,6 +540,8 @@ def print_table(r: dict[str, Any]) -> None:
         ]
         if r["ppo_steps_per_s_numba_runs"]:
             rows.append(("numba kernels: SB3 PPO, env steps/s", r["ppo_steps_per_s_numba_runs"]))
+            rows.append(("  of which in env.step/reset, ms per step",
+                         r["ppo_env_ms_per_step_numba"]))
     print(f"\n{'measurement':48s} {'min':>10s} {'median':>10s}   (n={r['repeats']})")
     for name, s in rows:
         print(f"{name:48s} {s['min']:10.3f} {s['median']:10.3f}")

@@ -47,6 +47,9 @@ def test_bench_env_reports_the_floors(tmp_path: Path) -> None:
     assert len(r["floor_ratio_runs"]) == r["repeats"]
     assert r["floor_ratio"] > 0 and r["floor_ms_per_agent_step"]["median"] > 0
     assert r["ppo_null_steps_per_s"] > 0
+    # the env's share of PPO training: positive, and less than the whole time per step
+    share = r["ppo_env_ms_per_step"]["median"]
+    assert 0 < share < 1e3 / r["ppo_steps_per_s"]
     assert "floor ratio" in proc.stdout and "do-nothing env" in proc.stdout
 
 
