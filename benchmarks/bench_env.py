@@ -268,7 +268,7 @@ class _EnvClock:
         clock = time.perf_counter
         outer = self
 
-        class Timed(gym.Wrapper):  # type: ignore[type-arg]
+        class Timed(gym.Wrapper):
             def step(self, action: Any) -> Any:
                 t0 = clock()
                 try:
@@ -312,7 +312,7 @@ def null_env(like: Any) -> Any:
 
     episode_steps = int(like.unwrapped.max_steps)
 
-    class NullEnv(gym.Env):  # type: ignore[type-arg]
+    class NullEnv(gym.Env):
         observation_space = like.observation_space
         action_space = like.action_space
 
@@ -409,11 +409,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
     env = gym.make(ENV_ID)
     env.reset(seed=0)
-    un = env.unwrapped
+    un: Any = env.unwrapped
     sim_steps_per_agent = un.ap_intervals * un.run.flight.substeps
     raw = RawJSBSim(env)
     rng = np.random.default_rng(0)
-    actions = rng.uniform(-1.0, 1.0, (steps,) + env.action_space.shape).astype(np.float32)
+    shape: tuple[int, ...] = env.action_space.shape or ()
+    actions = rng.uniform(-1.0, 1.0, (steps, *shape)).astype(np.float32)
     env_steps(env, actions[: min(50, steps)])  # warm-up
     raw.fly(240)
     floor = FlightFloor(env)
@@ -427,9 +428,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         env_steps(env_k, actions[: min(50, steps)])
         numba_first_s = time.perf_counter() - t0
 
-    raw_ms, env_ms, ratios, reset_ms, env_loop_ms, ppo = [], [], [], [], [], []
-    floor_ms, floor_ratios, ppo_null, ppo_env_ms, ppo_env_ms_k = [], [], [], [], []
-    env_ms_k, ratios_k, reset_ms_k, env_loop_ms_k, ppo_k = [], [], [], [], []
+    def series(n: int) -> list[list[float]]:
+        return [[] for _ in range(n)]
+
+    raw_ms, env_ms, ratios, reset_ms, env_loop_ms, ppo = series(6)
+    floor_ms, floor_ratios, ppo_null, ppo_env_ms, ppo_env_ms_k = series(5)
+    env_ms_k, ratios_k, reset_ms_k, env_loop_ms_k, ppo_k = series(5)
     n_sim = steps * sim_steps_per_agent
     for rep in range(repeats):
         t_raw = raw.fly(n_sim)

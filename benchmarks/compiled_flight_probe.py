@@ -62,6 +62,8 @@ def _functions() -> tuple[Any, Any, Any]:
 
     def fn(name: str, restype: Any, *argtypes: Any) -> Any:
         addr = ctypes.cast(getattr(lib, name), ctypes.c_void_p).value
+        if addr is None:
+            raise RuntimeError(f"{name} is not exported by {ext.__file__}")
         return ctypes.CFUNCTYPE(restype, *argtypes)(addr)
 
     # Itanium C++ ABI: a member function takes `this` as its first argument.
@@ -299,7 +301,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     floor.fly(10)
     raw.fly(240)
     n_sim = steps * 24
-    raw_us, py_us, c_us, py_ratio, c_ratio = [], [], [], [], []
+    raw_us: list[float] = []
+    py_us: list[float] = []
+    c_us: list[float] = []
+    py_ratio: list[float] = []
+    c_ratio: list[float] = []
     for rep in range(repeats):
         t_raw = raw.fly(n_sim)
         sides = [(floor.fly, py_us, py_ratio), (fly_compiled, c_us, c_ratio)]
