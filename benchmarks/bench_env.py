@@ -17,8 +17,9 @@ both sides alike:
 (c) ``env.reset()``;
 (d) stable-baselines3 PPO (``MlpPolicy``, default hyperparameters, one env,
     ``torch.set_num_threads(1)``) training throughput, and the time per env step
-    spent inside ``env.step``/``env.reset`` during that training (``ppo_env_ms_per_step``:
-    between torch's work the env runs with colder caches than in (b));
+    spent inside ``env.step``/``env.reset`` during that training (``ppo_env_ms_per_step``;
+    it is higher than in (b), likely because torch's work between the steps leaves the
+    env colder caches);
 (e) memory growth (resident set size, ``VmRSS`` of ``/proc/self/status``)
     over 2,000 short episodes (``duration=1`` s) after 100 warm-up episodes.
 
