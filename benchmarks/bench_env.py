@@ -177,15 +177,18 @@ class RawJSBSim:
 
 class FlightFloor:
     """The env's flight without sensors, filter or env: a fresh :class:`Flight` of the
-    env's scenario (aircraft, autopilot), holding level flight, reset every 60 s (untimed)."""
+    env's scenario (aircraft, autopilot), holding level flight, reset every 60 s (untimed).
 
-    def __init__(self, env: Any) -> None:
+    *flight* replaces that Flight by anything with its ``reset(rng)``, ``step(cmd, n)``,
+    ``substeps`` and ``aircraft`` (``compiled_flight_probe.CompiledFlight``)."""
+
+    def __init__(self, env: Any, flight: Any = None) -> None:
         from alignenv.sim.autopilot import Command
         from alignenv.sim.flight import Flight
 
         un = env.unwrapped
         scen = un.scenario
-        self.flight = Flight(scen.aircraft, scen.autopilot)
+        self.flight = flight or Flight(scen.aircraft, scen.autopilot)
         self.intervals = un.ap_intervals
         self.cmd = Command()
         agent_dt = self.intervals * self.flight.substeps * self.flight.aircraft.dt

@@ -40,7 +40,6 @@ import json
 import os
 import statistics
 import sys
-import time
 from typing import Any
 
 import numpy as np
@@ -210,7 +209,21 @@ class CompiledFlight:
         self.state[:] = (s.int_n, s.int_v, s.h_ref)
         self.last[:] = row
 
-    def step(self, n_intervals: int) -> np.ndarray:
+    @property
+    def substeps(self) -> int:
+        return int(self.flight.substeps)
+
+    @property
+    def aircraft(self) -> Any:
+        return self.flight.aircraft
+
+    def step(self, cmd: Any, n_intervals: int) -> np.ndarray:
+        """:meth:`Flight.step` for the level-flight hold ``Command()`` (the kernel's law)."""
+        from alignenv.sim.autopilot import Command
+
+        if cmd != Command():
+            raise ValueError(f"cmd={cmd!r}: the probe's kernel flies only Command() "
+                             "(level flight, altitude and airspeed hold)")
         m = self.flight.substeps
         n = n_intervals * m
         out = self._out[:n]
@@ -234,7 +247,7 @@ def identical_rows(kernel: Any, agent_steps: int) -> tuple[bool, float]:
     same = True
     for _ in range(agent_steps):
         a = py.step(Command(), 8).copy()
-        b = cf.step(8)
+        b = cf.step(Command(), 8)
         same = same and bool(np.array_equal(a, b))
         worst = max(worst, float(np.abs(a - b).max()))
     return same, worst
@@ -268,6 +281,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     from bench_env import FlightFloor, RawJSBSim, make_env
 
     import alignenv  # noqa: F401
+    from alignenv.sim.flight import Flight
 
     kernel = build_kernel()
     same, worst = identical_rows(kernel, 20 if args.quick else 300)
@@ -279,28 +293,15 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     env.reset(seed=0)
     raw = RawJSBSim(env)
     floor = FlightFloor(env)
-    cf = CompiledFlight(FlightFloor(env).flight, kernel)
-    per_episode = floor.per_episode
+    scen = env.unwrapped.scenario
+    compiled = FlightFloor(env, flight=CompiledFlight(Flight(scen.aircraft, scen.autopilot),
+                                                      kernel))
     repeats = args.repeats or (2 if args.quick else 5)
     steps = args.steps or (50 if args.quick else 2000)
-
-    def fly_compiled(n: int) -> float:
-        rng = np.random.default_rng(0)
-        total, done = 0.0, 0
-        while done < n:
-            cf.reset(rng)
-            chunk = min(per_episode, n - done)
-            t0 = time.perf_counter()
-            for _ in range(chunk):
-                cf.step(8)
-            total += time.perf_counter() - t0
-            done += chunk
-        return total
-
-    fly_compiled(10)
+    compiled.fly(10)
     floor.fly(10)
     raw.fly(240)
-    n_sim = steps * 24
+    n_sim = steps * floor.intervals * floor.flight.substeps
     raw_us: list[float] = []
     py_us: list[float] = []
     c_us: list[float] = []
@@ -308,7 +309,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     c_ratio: list[float] = []
     for rep in range(repeats):
         t_raw = raw.fly(n_sim)
-        sides = [(floor.fly, py_us, py_ratio), (fly_compiled, c_us, c_ratio)]
+        sides = [(floor.fly, py_us, py_ratio), (compiled.fly, c_us, c_ratio)]
         for fly, us, ratio in (sides if rep % 2 == 0 else sides[::-1]):
             t = fly(steps)
             us.append(t / steps * 1e6)
