@@ -167,11 +167,12 @@ def evaluate(env: Any, policy: Any, seeds: Sequence[int],
              thresholds: Sequence[float] = DEFAULT_THRESHOLDS, progress: bool = True,
              desc: str = "episodes",
              callback: Callable[[EpisodeResult], None] | None = None) -> list[EpisodeResult]:
-    """Run *policy* for one episode per seed (tqdm progress bar over episodes)."""
-    from tqdm.auto import tqdm
+    """Run *policy* for one episode per seed (a progress bar over the episodes on stderr:
+    redrawn on a terminal, a plain line every ~10 s otherwise, see :mod:`alignenv.progress`)."""
+    from alignenv.progress import progress_bar
 
     out = []
-    for s in tqdm(list(seeds), desc=desc, unit="ep", disable=not progress, leave=False):
+    for s in progress_bar(list(seeds), desc=desc, unit="ep", disable=not progress):
         res = run_episode(env, policy, s, thresholds)
         out.append(res)
         if callback is not None:
