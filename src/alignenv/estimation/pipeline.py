@@ -130,6 +130,9 @@ class AlignmentRun:
         self._prev_nz = 1.0
         self.updates: list = []
         self._err_cache: tuple[Array, Array, Array] | None = None
+        #: Optional recorder of the truth and both IMUs' increments (off: None); see
+        #: :class:`alignenv.evaluation.export.EpisodeRecorder`.  Nothing else reads it.
+        self.recorder: Any = None
 
     # ------------------------------------------------------------------ reset
     def reset(self, rng: np.random.Generator, ic: InitialConditions | None = None,
@@ -175,6 +178,8 @@ class AlignmentRun:
             self.reference.reset()
         self.time = 0.0
         self.updates = []
+        if self.recorder is not None:
+            self.recorder.start(self)
 
     def _slave_samples(self, tb: TruthBatch, nz: Array, first: bool = False) -> tuple[Array, Array]:
         """Slave truth per row.  With flexure, the flexure rate of row j is the forward
@@ -259,6 +264,8 @@ class AlignmentRun:
                 self._m_integ, self._s_integ, tb.omega_ib_b, tb.f_b, w_s, f_s)
         dth_m, dv_m = self.master.measure(dth_mt, dv_mt)
         dth_s, dv_s = self.slave_imu.measure(dth_st, dv_st)
+        if self.recorder is not None:
+            self.recorder.add(tb, (dth_m, dv_m, dth_mt, dv_mt), (dth_s, dv_s, dth_st, dv_st))
         self.updates = self.filter.add_samples(dth_m, dv_m, dth_s, dv_s)
         if self.reference is not None:
             for u in self.updates:

@@ -61,6 +61,9 @@ class EpisodeResult:
     steps: int
     duration: float
     series: dict[str, list[float]] = field(default_factory=dict, repr=False)
+    #: The episode's truth and IMU increments when run with ``record=True``
+    #: (:class:`alignenv.evaluation.export.EpisodeRecorder`), else None.
+    recording: Any = field(default=None, repr=False, compare=False)
 
     def to_dict(self, with_series: bool = False) -> dict[str, Any]:
         d: dict[str, Any] = {
@@ -120,9 +123,29 @@ def _record(series: dict[str, list[float]], base: Any, info: dict[str, Any],
 
 def run_episode(env: Any, policy: Any, seed: int,
                 thresholds: Sequence[float] = DEFAULT_THRESHOLDS,
-                deterministic: bool = True) -> EpisodeResult:
-    """Fly one episode of *policy* on *env* from ``env.reset(seed=seed)``."""
+                deterministic: bool = True, record: bool = False) -> EpisodeResult:
+    """Fly one episode of *policy* on *env* from ``env.reset(seed=seed)``.
+
+    ``record=True`` keeps the truth and both IMUs' increments of the episode in
+    ``result.recording`` (for :func:`alignenv.evaluation.export.export_episode`); the
+    episode's numbers are the same either way.
+    """
     base = env.unwrapped
+    if record:
+        from alignenv.evaluation.export import EpisodeRecorder
+
+        rec = EpisodeRecorder()
+        rec.meta = {"seed": int(seed), "env_id": getattr(getattr(env, "spec", None), "id",
+                                                         None),
+                    "env_kwargs": getattr(base, "_kwargs", None)}
+        base.run.recorder = rec
+        try:
+            res = run_episode(env, policy, seed, thresholds, deterministic)
+            rec.finish(base.run)
+        finally:
+            base.run.recorder = None
+        res.recording = rec
+        return res
     obs, info = env.reset(seed=int(seed))
     tb = base.run.truth
     start = (float(tb.lat[-1]), float(tb.lon[-1]), float(tb.alt[-1]))
@@ -166,14 +189,16 @@ def run_episode(env: Any, policy: Any, seed: int,
 def evaluate(env: Any, policy: Any, seeds: Sequence[int],
              thresholds: Sequence[float] = DEFAULT_THRESHOLDS, progress: bool = True,
              desc: str = "episodes",
-             callback: Callable[[EpisodeResult], None] | None = None) -> list[EpisodeResult]:
-    """Run *policy* for one episode per seed (a progress bar over the episodes on stderr:
+             callback: Callable[[EpisodeResult], None] | None = None,
+             record: int = 0) -> list[EpisodeResult]:
+    """Run *policy* for one episode per seed, the first *record* of them with
+    ``run_episode(..., record=True)`` (a progress bar over the episodes on stderr:
     redrawn on a terminal, a plain line every ~10 s otherwise, see :mod:`alignenv.progress`)."""
     from alignenv.progress import progress_bar
 
     out = []
     for s in progress_bar(list(seeds), desc=desc, unit="ep", disable=not progress):
-        res = run_episode(env, policy, s, thresholds)
+        res = run_episode(env, policy, s, thresholds, record=len(out) < record)
         out.append(res)
         if callback is not None:
             callback(res)

@@ -64,14 +64,15 @@ def run_policies(policies: Sequence[str], env_id: str | None = None,
                  env_kwargs: dict[str, Any] | None = None, episodes: int = 10,
                  seed: int = DEFAULT_EVAL_SEED,
                  thresholds: Sequence[float] = DEFAULT_THRESHOLDS,
-                 progress: bool = True) -> tuple[dict[str, Any],
+                 progress: bool = True, record_episodes: int = 0) -> tuple[dict[str, Any],
                                                  dict[str, tuple[list[EpisodeResult],
                                                                  dict[str, Any]]]]:
     """Evaluate every policy on seeds ``seed .. seed + episodes - 1``.
 
     Returns the report data (``env_id``, ``env_kwargs``, ``seeds``, ``thresholds``,
     ``policies``: one entry per policy with ``episodes`` and ``summary``) and the
-    raw results per policy name (for the plots).
+    raw results per policy name (for the plots).  The first *record_episodes* episodes
+    of each policy keep their recording (``--export``; :mod:`alignenv.evaluation.export`).
     """
     if episodes < 1:
         raise PolicyLoadError(f"--episodes={episodes} must be >= 1")
@@ -94,7 +95,8 @@ def run_policies(policies: Sequence[str], env_id: str | None = None,
         env = make_env(env_id, env_kwargs)
         try:
             policy = build_policy(spec, env)
-            eps = evaluate(env, policy, seeds, thresholds, progress=progress, desc=name)
+            eps = evaluate(env, policy, seeds, thresholds, progress=progress, desc=name,
+                           record=record_episodes)
         finally:
             env.close()
         summ = summarize(eps, thresholds)

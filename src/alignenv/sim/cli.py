@@ -1,66 +1,129 @@
-"""``alignenv fly``: fly a scripted maneuver through JSBSim and print a summary."""
+"""``alignenv fly``: fly one scripted maneuver through the whole alignment pipeline.
+
+The command is a front end: it flies the default env's scenario
+(``alignenv/TransferAlign-v0`` with the chosen aircraft and duration: JSBSim, master
+INS, misaligned slave IMU, alignment filter) under the scripted baseline of the same
+name, prints a summary, and can write a plot, a TacView ACMI track and an ``.npz`` of
+both IMUs' increments and the truth (``docs/export.md``).  The simulation and the
+evaluation layers are imported only when the command runs, so ``alignenv -h`` stays
+fast; this module itself imports nothing heavy.
+"""
 
 from __future__ import annotations
 
 import argparse
 import math
+import sys
 import time
+from typing import Any
 
-import numpy as np
+from alignenv.errors import ConfigError, require
 
-from alignenv.sim.aircraft import AircraftConfig, available_aircraft
-from alignenv.sim.flight import Flight
-from alignenv.sim.maneuvers import (
-    CoordinatedTurn,
-    PullUpPushOver,
-    Schedule,
-    SpeedChange,
-    StraightAndLevel,
-    STurn,
-    WingRock,
-    wing_rock_then_turn,
-)
+#: The scripted maneuvers (the names of :data:`alignenv.baselines.SCRIPTED`, which fly the
+#: schedules of :mod:`alignenv.sim.maneuvers`; a test keeps the two equal).
+MANEUVERS = ("straight_and_level", "coordinated_turn", "s_turn", "wing_rock",
+             "pull_up_push_over", "speed_change", "wing_rock_then_turn")
+ENV_ID = "alignenv/TransferAlign-v0"
+AGENT_RATE_HZ = 5.0  # the env's default agent rate: durations are whole agent steps
 
-MANEUVERS: dict[str, Schedule] = {
-    "straight_and_level": StraightAndLevel(),
-    "coordinated_turn": CoordinatedTurn(),
-    "s_turn": STurn(),
-    "wing_rock": WingRock(),
-    "pull_up_push_over": PullUpPushOver(),
-    "speed_change": SpeedChange(),
-    "wing_rock_then_turn": wing_rock_then_turn(),
-}
+DESCRIPTION = (
+    "Fly one scripted maneuver through the whole transfer-alignment pipeline (the env "
+    f"{ENV_ID}: JSBSim flight, master INS, misaligned slave IMU, alignment filter) and "
+    "print a summary of the flight and the final misalignment.  Optionally write a plot "
+    "(--plot), a TacView ACMI track with the misalignment and its 1-sigma (--acmi) and "
+    "the two IMUs' increments with the truth as .npz (--npz); see docs/export.md.  "
+    "Output paths are checked before flying; existing files are kept unless --overwrite.")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("fly", help="fly a scripted maneuver and print a summary",
-                       description=__doc__)
-    p.add_argument("--aircraft", default="f16", help="JSBSim aircraft (default f16)")
-    p.add_argument("--maneuver", default="wing_rock_then_turn", choices=sorted(MANEUVERS))
-    p.add_argument("--duration", type=float, default=60.0, help="seconds (default 60)")
-    p.add_argument("--seed", type=int, default=0)
+    p = sub.add_parser("fly", help="fly a scripted maneuver through the alignment pipeline; "
+                                   "summary, plot, ACMI and .npz export",
+                       description=DESCRIPTION)
+    p.add_argument("--aircraft", default="f16",
+                   help="JSBSim aircraft of the installed jsbsim package (default f16; "
+                        "f16 and c172p are tuned)")
+    p.add_argument("--maneuver", default="wing_rock_then_turn", choices=MANEUVERS,
+                   metavar="NAME", help="scripted maneuver: " + ", ".join(MANEUVERS)
+                   + " (default wing_rock_then_turn)")
+    p.add_argument("--duration", type=float, default=60.0,
+                   help="seconds, a multiple of the 0.2 s agent step (default 60)")
+    p.add_argument("--seed", type=int, default=0, help="episode seed >= 0 (default 0)")
     p.add_argument("--plot", default=None, metavar="PNG", help="write a plot of the flight")
+    p.add_argument("--acmi", default=None, metavar="FILE",
+                   help="write the flight as a TacView ACMI 2.1 text file")
+    p.add_argument("--npz", default=None, metavar="FILE",
+                   help="write both IMUs' increments and the truth as .npz")
+    p.add_argument("--overwrite", action="store_true", help="replace existing output files")
     p.set_defaults(func=run)
-    add_run_parser(sub)
+
+
+def _check(args: argparse.Namespace) -> None:
+    """Every input and output path, before anything is flown (ConfigError names the flag)."""
+    from alignenv.outputs import check_output_file
+    from alignenv.sim.aircraft import available_aircraft
+
+    names = available_aircraft()
+    require(args.aircraft in names, "--aircraft", args.aircraft,
+            "an installed jsbsim aircraft: " + ", ".join(names))
+    steps = args.duration * AGENT_RATE_HZ
+    require(math.isfinite(args.duration) and args.duration > 0
+            and abs(steps - round(steps)) < 1e-9, "--duration", args.duration,
+            f"seconds > 0, a whole number of {1 / AGENT_RATE_HZ:g} s agent steps")
+    require(args.seed >= 0, "--seed", args.seed, "an integer >= 0")
+    for flag in ("plot", "acmi", "npz"):
+        path = getattr(args, flag)
+        if path is not None:
+            check_output_file(path, f"--{flag}", args.overwrite)
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.aircraft not in available_aircraft():
-        raise SystemExit(f"--aircraft={args.aircraft!r}: not an installed jsbsim aircraft")
-    if not args.duration > 0:
-        raise SystemExit(f"--duration={args.duration}: must be > 0 s")
-    fl = Flight(AircraftConfig(args.aircraft))
-    fl.reset(np.random.default_rng(args.seed))
-    t0 = time.perf_counter()
-    tb = fl.fly(MANEUVERS[args.maneuver], args.duration)
-    wall = time.perf_counter() - t0
+    try:
+        _check(args)
+        return _fly(args)
+    except ConfigError as exc:
+        print(f"alignenv fly: error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _fly(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from alignenv.errors import AlignEnvError
+    from alignenv.evaluation.episodes import run_episode
+    from alignenv.evaluation.policies import build_policy, parse_policy
+    from alignenv.evaluation.runner import make_env
+
+    kwargs = {"aircraft": args.aircraft, "duration": float(args.duration)}
+    try:
+        env = make_env(ENV_ID, kwargs)
+    except ValueError as exc:  # the env's ConfigError names its kwarg: say which flag
+        raise ConfigError(f"{exc} (from --aircraft/--duration)") from exc
+    except (RuntimeError, AlignEnvError) as exc:  # a jsbsim model the env cannot fly
+        raise ConfigError(f"--aircraft={args.aircraft!r} cannot be flown by the env ({exc}); "
+                          f"f16 and c172p are tuned") from exc
+    try:
+        policy = build_policy(parse_policy(f"baseline:{args.maneuver}"), env)
+        t0 = time.perf_counter()
+        try:
+            res = run_episode(env, policy, args.seed, record=True)
+        except AlignEnvError as exc:  # e.g. an aircraft that cannot be trimmed
+            print(f"alignenv fly: error: --aircraft={args.aircraft!r}: the flight failed: "
+                  f"{exc}", file=sys.stderr)
+            return 1
+        wall = time.perf_counter() - t0
+    finally:
+        env.close()
+    tb = res.recording.truth()
+    span = float(tb.t[-1] - tb.t[0])
     roll = np.degrees(tb.euler[:, 0])
     heading = np.degrees(np.unwrap(tb.euler[:, 2]))
+    mrad = 1e3
     rows = [
         ("aircraft", args.aircraft),
-        ("maneuver", args.maneuver),
-        ("simulated time", f"{tb.t[-1] - tb.t[0]:.1f} s in {wall:.2f} s wall "
-                           f"({(tb.t[-1] - tb.t[0]) / wall:.0f}x real time)"),
+        ("maneuver", f"{args.maneuver} (baseline:{args.maneuver} on {ENV_ID}, seed "
+                     f"{args.seed})"),
+        ("simulated time", f"{span:.1f} s in {wall:.2f} s wall ({span / wall:.0f}x real time)"),
+        ("end", res.termination_reason),
         ("bank angle", f"{roll.min():+.1f} .. {roll.max():+.1f} deg"),
         ("heading change", f"{heading[-1] - heading[0]:+.1f} deg"),
         ("load factor", f"{tb.load_factor.min():.2f} .. {tb.load_factor.max():.2f} g"),
@@ -68,21 +131,39 @@ def run(args: argparse.Namespace) -> int:
         ("true airspeed", f"{tb.airspeed.min():.1f} .. {tb.airspeed.max():.1f} m/s"),
         ("max |sideslip|", f"{np.degrees(np.abs(tb.beta)).max():.2f} deg"),
         ("max |omega_ib|", f"{np.linalg.norm(tb.omega_ib_b, axis=1).max():.2f} rad/s"),
+        ("misalignment", f"{res.initial_misalignment * mrad:.2f} -> "
+                         f"{res.final_misalignment * mrad:.3f} mrad (filter 1-sigma "
+                         f"{res.final_sigma * mrad:.3f} mrad, Lipton reference "
+                         f"{res.lipton_reference * mrad:.3f} mrad)"),
     ]
-    w = max(len(k) for k, _ in rows)
+    w = max(len(k) for k, _ in rows + [("plot", "")])
     for k, v in rows:
         print(f"{k:<{w}}  {v}")
+    if args.acmi or args.npz:
+        from alignenv.evaluation.export import export_episode
+
+        paths = export_episode(res, args.acmi or args.npz, acmi=bool(args.acmi),
+                               npz=bool(args.npz), acmi_path=args.acmi, npz_path=args.npz,
+                               title=f"{args.aircraft}: {args.maneuver}, seed {args.seed}",
+                               pilot=f"baseline:{args.maneuver}",
+                               meta={"policy": f"baseline:{args.maneuver}"})
+        for k, p in paths.items():
+            print(f"{k:<{w}}  {p}")
     if args.plot:
-        _plot(tb, args.plot, f"{args.aircraft}: {args.maneuver}")
-        print(f"{'plot':<{w}}  {args.plot}")
+        from alignenv.outputs import write_or_fallback
+
+        p = write_or_fallback(args.plot, lambda q: _plot(tb, q, f"{args.aircraft}: "
+                                                             f"{args.maneuver}"))
+        print(f"{'plot':<{w}}  {p}")
     return 0
 
 
-def _plot(tb, path: str, title: str) -> None:
+def _plot(tb: Any, path: Any, title: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import numpy as np
 
     t = tb.t - tb.t[0]
     fig, ax = plt.subplots(2, 2, figsize=(10, 6))
@@ -100,25 +181,7 @@ def _plot(tb, path: str, title: str) -> None:
     ax[1, 1].set(xlabel="t [s]", ylabel="altitude change [m]")
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-
-
-def add_run_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "run", help="the main job on its defaults (today: fly the default maneuver)",
-        description="The main job.  Today it flies the default scripted maneuver (f16, wing "
-                    "rock then a 60 deg turn, 60 s) and prints a summary; it grows into "
-                    "train -> evaluate -> report as the estimation and env layers land.")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", default="reports", help="output directory (default ./reports)")
-    p.set_defaults(func=_run_main)
-
-
-def _run_main(args: argparse.Namespace) -> int:
-    import os
-
-    os.makedirs(args.out, exist_ok=True)
-    ns = argparse.Namespace(aircraft="f16", maneuver="wing_rock_then_turn", duration=60.0,
-                            seed=args.seed, plot=os.path.join(args.out, "flight.png"))
-    return run(ns)
+    try:
+        fig.savefig(path, dpi=100, format="png")
+    finally:
+        plt.close(fig)
