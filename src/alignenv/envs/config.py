@@ -2,13 +2,84 @@
 
 from __future__ import annotations
 
+import difflib
 import math
-from dataclasses import dataclass, field
+import numbers
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field, fields
+from typing import Any, TypeVar
 
-from alignenv.errors import require
+from alignenv.errors import ConfigError, require
 
 REWARD_MODES = ("sigma", "error", "log_sigma", "log_error", "final_error")
 ACTION_MODES = ("autopilot", "stick")
+
+_C = TypeVar("_C")
+
+
+# ------------------------------------------------------------ validation helpers
+def is_number(value: object) -> bool:
+    """A real number (int, float, numpy scalar) that is not a bool; never a string."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def _interval(lo: float | None, hi: float | None, lo_open: bool, hi_open: bool,
+              unit: str) -> str:
+    u = f" {unit}" if unit else ""
+    if lo is not None and hi is not None:
+        return f"a number in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}{u}"
+    if lo is not None:
+        return f"a number {'>' if lo_open else '>='} {lo:g}{u}"
+    if hi is not None:
+        return f"a number {'<' if hi_open else '<='} {hi:g}{u}"
+    return f"a finite number{u}"
+
+
+def check_number(field: str, value: object, lo: float | None = None, hi: float | None = None,
+                 *, lo_open: bool = False, hi_open: bool = False, unit: str = "",
+                 allowed: str | None = None) -> None:
+    """Refuse anything but a finite real number (no strings, no bools) inside the interval.
+
+    The message is ``field=value is invalid; allowed: a number in (lo, hi] unit`` (or
+    *allowed* if given).
+    """
+    text = allowed or _interval(lo, hi, lo_open, hi_open, unit)
+    ok = is_number(value) and math.isfinite(value)  # type: ignore[arg-type]
+    if ok and lo is not None:
+        ok = value > lo if lo_open else value >= lo  # type: ignore[operator]
+    if ok and hi is not None:
+        ok = value < hi if hi_open else value <= hi  # type: ignore[operator]
+    require(bool(ok), field, value, text)
+
+
+def check_keys(given: Mapping[Any, Any], allowed: Iterable[str], prefix: str = "",
+               what: str = "key", shown: str | None = None) -> None:
+    """Refuse a key of *given* not in *allowed*: the message names ``prefix + key``, suggests
+    the closest allowed name and lists them all (or *shown*)."""
+    names = list(allowed)
+    for key in given:
+        if key in names:
+            continue
+        close = difflib.get_close_matches(str(key), names, n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise ConfigError(f"{prefix}{key}={given[key]!r} is invalid (unknown {what}{hint}); "
+                          f"allowed: {shown or ', '.join(names)}")
+
+
+def config_from(cls: type[_C], value: object, field: str, **base: Any) -> _C:
+    """*value* as a *cls* (one of the config dataclasses): an instance as it is, ``None`` as
+    the defaults (with *base*), a dict as its fields over *base*; unknown fields and other
+    types are refused with the list of the fields."""
+    if isinstance(value, cls):
+        return value
+    names = [f.name for f in fields(cls)]  # type: ignore[arg-type]
+    if value is None:
+        value = {}
+    if not isinstance(value, Mapping):
+        raise ConfigError(f"{field}={value!r} is invalid; allowed: None, a {cls.__name__} or a "
+                          f"dict of its fields {', '.join(names)}")
+    check_keys(value, names, prefix=f"{field}.", what=f"{cls.__name__} field")
+    return cls(**{**base, **value})
 
 
 @dataclass(frozen=True)
@@ -36,12 +107,12 @@ class ActionConfig:
 
     def __post_init__(self) -> None:
         require(self.mode in ACTION_MODES, "action.mode", self.mode, f"one of {ACTION_MODES}")
-        require(0 < self.max_bank <= math.radians(80.0), "action.max_bank", self.max_bank,
-                "(0, 80 deg] in rad")
-        require(0 <= self.max_load_factor_offset <= 5.0, "action.max_load_factor_offset",
-                self.max_load_factor_offset, "[0, 5] g")
-        require(0 <= self.max_airspeed_offset <= 100.0, "action.max_airspeed_offset",
-                self.max_airspeed_offset, "[0, 100] m/s")
+        check_number("action.max_bank", self.max_bank, 0.0, math.radians(80.0), lo_open=True,
+                     allowed="a number in (0, 80 deg], in rad")
+        check_number("action.max_load_factor_offset", self.max_load_factor_offset, 0.0, 5.0,
+                     unit="g")
+        check_number("action.max_airspeed_offset", self.max_airspeed_offset, 0.0, 100.0,
+                     unit="m/s")
 
 
 @dataclass(frozen=True)
@@ -96,20 +167,23 @@ class RewardConfig:
         require(self.mode in REWARD_MODES, "reward.mode", self.mode, f"one of {REWARD_MODES}")
         for name in ("alignment_weight", "load_factor_weight", "altitude_weight",
                      "airspeed_weight", "effort_weight", "termination_penalty"):
-            v = getattr(self, name)
-            require(math.isfinite(v) and v >= 0, f"reward.{name}", v, ">= 0")
-        require(0 < self.sigma_ref < 0.1, "reward.sigma_ref", self.sigma_ref, "(0, 0.1) rad")
-        require(0 < self.error_scale < 0.1, "reward.error_scale", self.error_scale,
-                "(0, 0.1) rad")
-        require(1.0 < self.load_factor_limit <= 9.0, "reward.load_factor_limit",
-                self.load_factor_limit, "(1, 9] g")
-        require(self.altitude_band > 0, "reward.altitude_band", self.altitude_band, "> 0 m")
-        require(self.min_airspeed >= 0, "reward.min_airspeed", self.min_airspeed, ">= 0 m/s")
+            check_number(f"reward.{name}", getattr(self, name), 0.0)
+        check_number("reward.sigma_ref", self.sigma_ref, 0.0, 0.1, lo_open=True, hi_open=True,
+                     unit="rad")
+        check_number("reward.error_scale", self.error_scale, 0.0, 0.1, lo_open=True,
+                     hi_open=True, unit="rad")
+        check_number("reward.load_factor_limit", self.load_factor_limit, 1.0, 9.0,
+                     lo_open=True, unit="g")
+        check_number("reward.altitude_band", self.altitude_band, 0.0, lo_open=True, unit="m")
+        check_number("reward.min_airspeed", self.min_airspeed, 0.0, unit="m/s")
 
 
 @dataclass(frozen=True)
 class EpisodeConfig:
     """Timing and termination.
+
+    Its fields are keyword arguments of the env of the same names, and its messages name
+    them so (``duration=...``, not ``episode.duration=...``).
 
     Attributes
     ----------
@@ -133,14 +207,14 @@ class EpisodeConfig:
     include_estimate: bool = False
 
     def __post_init__(self) -> None:
-        require(0 < self.agent_rate_hz <= 40.0, "episode.agent_rate_hz", self.agent_rate_hz,
-                "(0, 40] Hz")
-        require(math.isfinite(self.duration) and 0 < self.duration <= 3600.0,
-                "episode.duration", self.duration, "(0, 3600] s")
-        require(self.max_altitude_deviation > 0, "episode.max_altitude_deviation",
-                self.max_altitude_deviation, "> 0 m")
-        require(0 <= self.heading_jitter <= math.pi, "episode.heading_jitter",
-                self.heading_jitter, "[0, pi] rad")
+        check_number("agent_rate_hz", self.agent_rate_hz, 0.0, 40.0, lo_open=True, unit="Hz")
+        check_number("duration", self.duration, 0.0, 3600.0, lo_open=True, unit="s")
+        check_number("max_altitude_deviation", self.max_altitude_deviation, 0.0, lo_open=True,
+                     unit="m")
+        check_number("heading_jitter", self.heading_jitter, 0.0, math.pi,
+                     allowed="a number in [0, pi] rad")
+        require(isinstance(self.include_estimate, bool), "include_estimate",
+                self.include_estimate, "True or False")
 
 
 @dataclass(frozen=True)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import warnings
+from collections.abc import Mapping
 from dataclasses import replace
 from typing import Any
 
@@ -11,10 +13,20 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from alignenv.envs.config import ActionConfig, EnvOptions, EpisodeConfig, RewardConfig
+from alignenv.envs.config import (
+    ACTION_MODES,
+    REWARD_MODES,
+    ActionConfig,
+    EnvOptions,
+    EpisodeConfig,
+    RewardConfig,
+    check_keys,
+    check_number,
+    config_from,
+)
 from alignenv.envs.rewards import RewardState, reward_terms
 from alignenv.errors import ConfigError, FilterDiverged, SimulationDiverged, require
-from alignenv.estimation.filter import FilterConfig
+from alignenv.estimation.filter import MEASUREMENTS, STATE_BLOCKS, FilterConfig
 from alignenv.estimation.lipton_reference import LiptonReference
 from alignenv.estimation.pipeline import AlignmentRun, ScenarioConfig
 from alignenv.sensors import (
@@ -25,6 +37,7 @@ from alignenv.sensors import (
     preset,
 )
 from alignenv.sensors.mounting import DEFAULT_LEVER_ARM_M
+from alignenv.sensors.presets import PRESETS
 from alignenv.sim.aircraft import COL, AircraftConfig, InitialConditions, available_aircraft
 from alignenv.sim.autopilot import AutopilotConfig, Command
 from alignenv.units import FT, LBF, SLUG
@@ -32,6 +45,54 @@ from alignenv.units import FT, LBF, SLUG
 Array = NDArray[np.float64]
 
 FLEXURE_PRESETS = ("rigid", "quasi_static", "flexible")
+#: The keys of ``reset(options=...)`` (``heading`` is the deprecated name of ``heading_rad``).
+RESET_OPTIONS = ("heading_deg", "heading_rad", "misalignment")
+_RESET_OPTIONS_SHOWN = "heading_deg, heading_rad, misalignment"
+_TWO_PI = 2.0 * math.pi
+#: Aircraft the env is tuned and tested for (others of the jsbsim package may work).
+TESTED_AIRCRAFT = ("f16", "c172p")
+#: Numeric keyword arguments checked for their type at construction: what each allows
+#: (the ranges are checked where each value is used; EpisodeConfig checks its own fields).
+_NUMERIC_KWARGS: dict[str, str] = {
+    "altitude": "None (the aircraft's cruise altitude) or a number in [100, 20000] m",
+    "airspeed": "None (the aircraft's cruise speed) or a number in [10, 600] m/s",
+    "latitude": "a number in [-85, 85] deg, given in rad",
+    "sim_rate_hz": "an integer number in [20, 1000] Hz",
+    "imu_rate_hz": "a number > 0 Hz that divides sim_rate_hz",
+    "filter_rate_hz": "a number > 0 Hz that divides imu_rate_hz",
+    "misalignment_sigma": "a number in (0, 10 deg], given in rad",
+}
+
+
+class ResetNeeded(gym.error.ResetNeeded, RuntimeError):
+    """``step()`` before a successful ``reset()`` or after the episode ended.
+
+    A gymnasium ``ResetNeeded`` (what ``OrderEnforcing`` raises) and a ``RuntimeError``.
+    """
+
+
+def _short(value: object, limit: int = 80) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def _numeric_vector(field: str, value: object, n: int, allowed: str) -> Array:
+    """*value* as a float64 array of shape (n,), refusing strings, bools, non-finite values."""
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError):  # ragged sequences
+        arr = np.asarray(None)
+    require(arr.dtype.kind in "iuf" and arr.shape == (n,) and bool(np.isfinite(arr).all()),
+            field, value, allowed)
+    return arr.astype(float)
+
+
+def _names(field: str, value: object, allowed: tuple[str, ...], non_empty: bool) -> None:
+    """A tuple or list of names, each one of *allowed*."""
+    ok = isinstance(value, (tuple, list)) and all(isinstance(v, str) and v in allowed
+                                                  for v in value)
+    require(ok and (len(value) > 0 or not non_empty), field, value,  # type: ignore[arg-type]
+            f"a {'non-empty ' if non_empty else ''}tuple of names from {', '.join(allowed)}")
 #: Observation layout (name, size); see the class docstring for the scaling.
 OBS_FIELDS: tuple[tuple[str, int], ...] = (
     ("sin_cos_roll", 2), ("sin_cos_pitch", 2), ("sin_cos_heading_change", 2),
@@ -78,7 +139,7 @@ def _flexure(value: str | FlexureConfig) -> FlexureConfig:
     if isinstance(value, FlexureConfig):
         return value
     require(value in FLEXURE_PRESETS, "flexure", value,
-            f"one of {FLEXURE_PRESETS} or a FlexureConfig")
+            f"one of {', '.join(map(repr, FLEXURE_PRESETS))} or a FlexureConfig")
     if value == "rigid":
         return FlexureConfig()
     if value == "quasi_static":
@@ -89,12 +150,9 @@ def _flexure(value: str | FlexureConfig) -> FlexureConfig:
 def _model(value: str | ImuErrorModel, field: str) -> ImuErrorModel:
     if isinstance(value, ImuErrorModel):
         return value
-    try:
-        return preset(value)
-    except Exception as exc:
-        raise ConfigError(f"{field}={value!r} is invalid; allowed: a preset name "
-                          f"('navigation', 'tactical', 'consumer', 'lipton1967', ...) "
-                          f"or an ImuErrorModel") from exc
+    require(isinstance(value, str) and value in PRESETS, field, value,
+            f"a preset name ({', '.join(map(repr, sorted(PRESETS)))}) or an ImuErrorModel")
+    return preset(value)
 
 
 class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
@@ -218,18 +276,42 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         max_altitude_deviation: float = 2000.0,
         include_estimate: bool = False,
         render_mode: str | None = None,
+        **unknown: Any,
     ) -> None:
-        self._kwargs = {k: v for k, v in locals().items() if k not in ("self", "__class__")}
+        self._kwargs = {k: v for k, v in locals().items()
+                        if k not in ("self", "__class__", "unknown")}
+        # Every keyword argument is checked here, before anything is built: unknown names,
+        # types (no strings for numbers, no bools), then the ranges.
+        check_keys(unknown, self._kwargs, what="keyword argument of TransferAlignEnv")
         require(render_mode in (None, "rgb_array"), "render_mode", render_mode,
                 "None or 'rgb_array'")
         self.render_mode = render_mode
-        require(aircraft in available_aircraft(), "aircraft", aircraft,
-                "an aircraft of the installed jsbsim package, e.g. 'f16' or 'c172p'")
-        require(math.isfinite(misalignment_sigma) and 0 < misalignment_sigma <= math.radians(10),
-                "misalignment_sigma", misalignment_sigma, "(0, 10 deg] in rad")
-        r = np.asarray(lever_arm, dtype=float)
-        require(r.shape == (3,) and bool(np.isfinite(r).all()) and float(np.linalg.norm(r)) <= 30,
-                "lever_arm", lever_arm, "three finite values with |r| <= 30 m")
+        for name, allowed in _NUMERIC_KWARGS.items():
+            if not (self._kwargs[name] is None and name in ("altitude", "airspeed")):
+                check_number(name, self._kwargs[name], allowed=allowed)
+        check_number("heading", heading, -_TWO_PI, _TWO_PI,
+                     allowed="a number in [-2*pi, 2*pi] rad (degrees: math.radians(...))")
+        episode = EpisodeConfig(agent_rate_hz=agent_rate_hz, duration=duration,
+                                max_altitude_deviation=max_altitude_deviation,
+                                heading_jitter=heading_jitter, include_estimate=include_estimate)
+        require(action_mode in ACTION_MODES, "action_mode", action_mode,
+                f"one of {', '.join(map(repr, ACTION_MODES))}")
+        require(reward_mode in REWARD_MODES, "reward_mode", reward_mode,
+                f"one of {', '.join(map(repr, REWARD_MODES))}")
+        installed = available_aircraft()
+        require(isinstance(aircraft, str) and aircraft in installed, "aircraft", aircraft,
+                f"{' or '.join(map(repr, TESTED_AIRCRAFT))} (tested), or another aircraft of "
+                f"the installed jsbsim package: "
+                f"{', '.join(a for a in installed if a not in TESTED_AIRCRAFT)}")
+        require(0 < misalignment_sigma <= math.radians(10),
+                "misalignment_sigma", misalignment_sigma, _NUMERIC_KWARGS["misalignment_sigma"])
+        lever_allowed = "three finite numbers [m] with |r| <= 30 m"
+        r = _numeric_vector("lever_arm", lever_arm, 3, lever_allowed)
+        require(float(np.linalg.norm(r)) <= 30, "lever_arm", lever_arm, lever_allowed)
+        _names("measurements", measurements, MEASUREMENTS, non_empty=True)
+        if filter_states is not None:
+            _names("filter_states", filter_states,
+                   tuple(k for k in STATE_BLOCKS if k != "misalignment"), non_empty=False)
         ratio = filter_rate_hz / agent_rate_hz if agent_rate_hz > 0 else 0.0
         require(agent_rate_hz > 0 and abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1,
                 "agent_rate_hz", agent_rate_hz,
@@ -268,18 +350,11 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             mounting=MountingConfig(misalignment_sigma=sig,
                                     lever_arm_m=tuple(float(v) for v in r)),
             flexure=flex, filter=fcfg)
-        act = action if isinstance(action, ActionConfig) else ActionConfig(
-            **{"mode": action_mode, **(action or {})})
-        rew = reward if isinstance(reward, RewardConfig) else RewardConfig(
-            **{"mode": reward_mode, **(reward or {})})
+        act = config_from(ActionConfig, action, "action", mode=action_mode)
+        rew = config_from(RewardConfig, reward, "reward", mode=reward_mode)
         if aircraft == "c172p" and reward is None:
             rew = replace(rew, min_airspeed=30.0, load_factor_limit=3.0)
-        self.options = EnvOptions(
-            action=act, reward=rew,
-            episode=EpisodeConfig(agent_rate_hz=agent_rate_hz, duration=duration,
-                                  max_altitude_deviation=max_altitude_deviation,
-                                  heading_jitter=heading_jitter,
-                                  include_estimate=include_estimate))
+        self.options = EnvOptions(action=act, reward=rew, episode=episode)
         ap_sub = self.scenario.autopilot.rate_hz / agent_rate_hz  # type: ignore[union-attr]
         require(abs(ap_sub - round(ap_sub)) < 1e-9 and round(ap_sub) >= 1, "agent_rate_hz",
                 agent_rate_hz, f"a divisor of the autopilot rate {ap_rate} Hz")
@@ -291,6 +366,7 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.run = AlignmentRun(self.scenario, reference=self.reference)
 
         n_act = 3 if act.mode == "autopilot" else 4
+        self._n_act = n_act
         self.action_space = spaces.Box(-1.0, 1.0, (n_act,), dtype=np.float32)
         self.obs_size = sum(n for _, n in OBS_FIELDS) + (3 if include_estimate else 0)
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (self.obs_size,),
@@ -300,36 +376,80 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._renderer: Any = None
         self._episode: dict[str, Any] | None = None
         self._actions: list[Array] = []
+        # None while step() may be called; otherwise why not (the message of ResetNeeded).
+        self._refusal: str | None = "step() called before reset(); call reset() first"
 
     # ------------------------------------------------------------------ reset
     def reset(self, *, seed: int | None = None,
               options: dict[str, Any] | None = None) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        # Not steppable until this reset has succeeded (a failed reset leaves no episode).
+        self._refusal = "step() called after a failed reset(); call reset() again"
+        self._episode = None
+        opts = self._check_options(options)
         super().reset(seed=seed)
-        self._episode = {
+        episode = {
             "rng_state": self.np_random.bit_generator.state,
-            "options": None if options is None else dict(options),
+            "options": opts,
             "log_mark": len(self.run.flight.aircraft.reset_log),
         }
         self._actions = []
-        return self._reset_episode(options)
+        out = self._reset_episode(opts)
+        self._episode = episode
+        return out
 
-    def _reset_episode(self, options: dict[str, Any] | None) -> tuple[NDArray[np.float32],
-                                                                     dict[str, Any]]:
-        options = dict(options or {})
-        unknown = set(options) - {"misalignment", "heading"}
-        require(not unknown, "options", sorted(unknown), "keys 'misalignment', 'heading'")
+    @staticmethod
+    def _check_options(options: object) -> dict[str, Any]:
+        """The reset options, validated, as ``{"heading_rad": float, "misalignment": (3,)}``
+        (each key only if given)."""
+        if options is None:
+            return {}
+        if not isinstance(options, Mapping):
+            raise ConfigError(f"options={_short(options)} is invalid; allowed: None or a dict "
+                              f"with keys {_RESET_OPTIONS_SHOWN}")
+        options = dict(options)  # type: ignore[call-overload]
+        if "heading" in options:
+            check_number("options.heading", options["heading"], -_TWO_PI, _TWO_PI,
+                         allowed=f"a number in [-2*pi, 2*pi] rad -- 'heading' is in radians "
+                         f"(deprecated: use heading_rad, or heading_deg="
+                         f"{_short(options['heading'])} for degrees)")
+            warnings.warn("reset option 'heading' is in radians and deprecated; use "
+                          "'heading_rad' (or 'heading_deg' for degrees)", DeprecationWarning,
+                          stacklevel=3)
+            require("heading_rad" not in options, "options.heading", options["heading"],
+                    "not together with heading_rad")
+            options["heading_rad"] = options.pop("heading")
+        check_keys(options, RESET_OPTIONS, prefix="options.", what="reset option",
+                   shown=_RESET_OPTIONS_SHOWN)
+        out: dict[str, Any] = {}
+        if "heading_rad" in options and "heading_deg" in options:
+            raise ConfigError(f"options={_short(options)} is invalid; allowed: at most one of "
+                              f"heading_deg, heading_rad")
+        if "heading_rad" in options:
+            check_number("options.heading_rad", options["heading_rad"], -_TWO_PI, _TWO_PI,
+                         allowed="a number in [-2*pi, 2*pi] rad (degrees: heading_deg)")
+            out["heading_rad"] = float(options["heading_rad"])
+        if "heading_deg" in options:
+            check_number("options.heading_deg", options["heading_deg"], -360.0, 360.0,
+                         unit="deg")
+            out["heading_rad"] = math.radians(float(options["heading_deg"]))
+        mis = options.get("misalignment")
+        if mis is not None:
+            allowed = "None or three finite numbers [rad, slave axes] with |mu| < 0.5 rad"
+            arr = _numeric_vector("options.misalignment", mis, 3, allowed)
+            require(float(np.linalg.norm(arr)) < 0.5, "options.misalignment", mis, allowed)
+            out["misalignment"] = arr
+        return out
+
+    def _reset_episode(self, options: dict[str, Any]) -> tuple[NDArray[np.float32],
+                                                              dict[str, Any]]:
+        """Reset to the validated *options* (:meth:`_check_options`)."""
         rng = self.np_random
         ep = self.options.episode
         ic = self.scenario.aircraft.ic
         jitter = float(rng.uniform(-ep.heading_jitter, ep.heading_jitter))
-        heading = float(options["heading"]) if "heading" in options else ic.heading + jitter
+        heading = options["heading_rad"] if "heading_rad" in options else ic.heading + jitter
         heading = (heading + math.pi) % (2 * math.pi) - math.pi
         mis = options.get("misalignment")
-        if mis is not None:
-            mis = np.asarray(mis, dtype=float)
-            require(mis.shape == (3,) and bool(np.isfinite(mis).all())
-                    and float(np.linalg.norm(mis)) < 0.5, "options['misalignment']",
-                    mis.tolist(), "(3,) finite rad with |mu| < 0.5 rad")
         self.run.reset(rng, replace(ic, heading=heading), misalignment=mis)
         self._steps = 0
         self._start = self.run.truth
@@ -346,22 +466,33 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         err, sigma = float(err), float(sigma)
         lipton = float(self.reference.value().whole_angle)
         self._record(err, sigma, lipton)
-        return self._observation(), self._info({name: 0.0 for name in reward_terms_names()},
-                                               err, sigma, lipton)
+        out = self._observation(), self._info({name: 0.0 for name in reward_terms_names()},
+                                              0.0, err, sigma, lipton)
+        self._refusal = None
+        return out
 
     # ------------------------------------------------------------------- step
     def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
-        if self._episode is None:
-            raise RuntimeError("call reset() before step()")
-        a = np.asarray(action, dtype=float).reshape(-1)
-        if a.shape != self.action_space.shape:
-            raise ValueError(f"action has shape {a.shape}; expected {self.action_space.shape}")
-        # The check and the clip on Python floats (3-4 values: cheaper than four numpy
-        # calls; see _clip_unit).
-        vals = a.tolist()
+        if self._refusal is not None:
+            raise ResetNeeded(self._refusal)
+        # Cheap per-step checks: a numeric array (no strings, no bools) of the action size,
+        # finite; then the clip, on Python floats (3-4 values: cheaper than numpy calls).
+        if type(action) is np.ndarray:
+            arr = action
+        else:
+            try:
+                arr = np.asarray(action)
+            except (TypeError, ValueError):  # a ragged sequence
+                raise self._bad_action(action, "", None) from None
+        if arr.dtype.kind not in "fiu" or arr.size != self._n_act:
+            raise self._bad_action(action, "", arr.shape)
+        vals = arr.reshape(-1).tolist()
         if not all(map(math.isfinite, vals)):
-            raise ValueError(f"action={vals} is not finite")
-        a = np.array(_clip_unit(vals))  # a new array, never modified: kept as it is
+            raise self._bad_action(action, " (not finite)", None)
+        biggest = max(map(abs, vals))
+        # max |a - clip(a, -1, 1)| over the components (exact: |x| - 1 beyond the bounds).
+        clipped = biggest - 1.0 if biggest > 1.0 else 0.0
+        a = np.array(_clip_unit([float(x) for x in vals]))  # new, never modified: kept
         self._actions.append(a)
         reason: str | None = None
         try:
@@ -390,8 +521,21 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         reward = float(sum(terms.values()))
         self._terminated_reason = reason
         self._record(err, sigma, lipton)
-        info = self._info(terms, err, sigma, lipton)
+        info = self._info(terms, clipped, err, sigma, lipton)
+        if terminated or truncated:
+            how = f"terminated: {reason}" if terminated else "truncated"
+            self._refusal = (f"step() called after the episode ended ({how} at "
+                             f"t={float(self.run.time):.1f} s); call reset()")
         return self._observation(), reward, terminated, truncated, info
+
+    def _bad_action(self, action: Any, why: str, shape: tuple[int, ...] | None) -> ConfigError:
+        n = self._n_act
+        meaning = ("bank, load, speed" if self.options.action.mode == "autopilot"
+                   else "aileron, elevator, rudder, throttle")
+        got = f"; got shape {shape}" if shape is not None and shape != (n,) else ""
+        return ConfigError(f"action={_short(action)} is invalid{why}; allowed: a finite float "
+                           f"array of shape ({n},) in [-1, 1] ({meaning}; out-of-range values "
+                           f"are clipped){got}")
 
     def _command(self, a: Array) -> Command:
         c = self.options.action
@@ -426,7 +570,7 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             vals += (self.run.filter.misalignment_estimate / self._prior).tolist()
         return _bounded_float32(vals)
 
-    def _info(self, terms: dict[str, float], err: float | None = None,
+    def _info(self, terms: dict[str, float], action_clipped: float, err: float | None = None,
               sigma: float | None = None, lipton: float | None = None) -> dict[str, Any]:
         run = self.run
         info: dict[str, Any] = {
@@ -438,6 +582,7 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             "total_misalignment": float(run.total_misalignment),
             "reward_terms": {k: float(v) for k, v in terms.items()},
             "time": float(run.time),
+            "action_clipped": action_clipped,
         }
         if self._terminated_reason is not None:
             info["termination_reason"] = self._terminated_reason
@@ -485,7 +630,7 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._np_random = rng
         self._episode = dict(ep)
         self._actions = []
-        self._reset_episode(ep["options"])
+        self._reset_episode(self._check_options(ep["options"]))
         for a in state["actions"]:
             self.step(a)
 
