@@ -230,6 +230,8 @@ _SNAPSHOT_PREFIXES = ("fcs/", "propulsion/")
 #: Read-write properties that are commands with side effects, not state.
 _SNAPSHOT_SKIP = ("propulsion/refuel", "propulsion/fuel_dump", "propulsion/starter_cmd",
                   "propulsion/cutoff_cmd", "propulsion/active_engine")
+#: A property only a propeller thruster has: its RPM is the engine's thrust state.
+_PROPELLER_PROPERTY = "/propeller-rpm"
 
 
 #: Control inputs the wrapper sets (normalized, JSBSim convention).
@@ -308,6 +310,11 @@ class Aircraft:
             and not line.startswith(_SNAPSHOT_SKIP)
         ]
         self._snapshot_nodes = [_node(pm, n) for n in self._snapshot_names]
+        #: Whether the engine's thrust state (a propeller's RPM) is a read-only property that
+        #: only a steady-state solution at the trimmed throttle restores (see :meth:`_restore`).
+        self._propeller = any(
+            line.startswith("propulsion/engine") and line.split(" (")[0].endswith(
+                _PROPELLER_PROPERTY) for line in catalog.splitlines())
 
     # ------------------------------------------------------------------ reset
     def reset(self, rng: np.random.Generator, ic: InitialConditions | None = None) -> Array:
@@ -388,6 +395,18 @@ class Aircraft:
         algebraic loops between the flight-control system and the pilot-station
         accelerations settle bit for bit, so nothing of the previous flight
         leaks into the next one.
+
+        ``init_running`` sets the propulsion model's own throttle and mixture
+        inputs to 1 and solves the engines' steady state at full throttle; a
+        model pass (``run_ic``) only later copies the trimmed throttle into
+        those inputs.  A turbine's thrust follows the throttle position, but a
+        propeller's RPM is the thrust state, cannot be written back, and would
+        start at its full-throttle value: the c172p started with 401 lbf
+        instead of its trimmed 225 lbf and a nose-down pitch acceleration of
+        0.17 rad/s^2, and its specific force turned by 5.7 deg while the
+        propeller ran down.  For propeller aircraft the inputs are therefore
+        loaded (``run_ic``) before the steady state is solved again.  The
+        f16's path is unchanged (its flights stay bit-identical).
         """
         fdm = self._fdm
         fdm.reset_to_initial_conditions(0)
@@ -398,6 +417,8 @@ class Aircraft:
             node.set_double_value(value)  # type: ignore[union-attr]  # = fdm[name] = value
         propulsion = fdm.get_propulsion()
         propulsion.init_running(-1)
+        if self._propeller:
+            fdm.run_ic()  # the trimmed throttle and mixture into the propulsion inputs
         propulsion.get_steady_state()
         # Python lists of the reads: ``==`` of two lists of floats is np.array_equal
         # of the rows (a NaN never equals itself: separate reads are separate objects).
