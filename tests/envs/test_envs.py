@@ -169,7 +169,7 @@ def test_info_keys_and_observation_never_true_misalignment():
 
 def test_fixed_heading_option():
     env = gym.make("alignenv/TransferAlign-v0", duration=4.0).unwrapped
-    env.reset(seed=0, options={"heading": 1.0})
+    env.reset(seed=0, options={"heading_rad": 1.0})
     assert env.run.truth.euler[0, 2] == pytest.approx(1.0, abs=1e-6)
     with pytest.raises(ValueError, match="options"):
         env.reset(seed=0, options={"bogus": 1})

@@ -72,7 +72,8 @@ class ResetNeeded(gym.error.ResetNeeded, RuntimeError):
 
 
 def _short(value: object, limit: int = 80) -> str:
-    text = repr(value)
+    """``repr(value)`` on one line, at most *limit* characters."""
+    text = " ".join(repr(value).split())
     return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
@@ -171,8 +172,12 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     a coordinated level turn), airspeed ``v0 + speed * max_airspeed_offset``
     (30 m/s).  ``action_mode="stick"``: ``Box(-1, 1, (4,))`` raw aileron,
     elevator, rudder and throttle (``(a + 1) / 2``) added to the trim and held
-    over the agent step.  Out-of-range actions are clipped; non-finite ones
-    raise ``ValueError``.
+    over the agent step.  Out-of-range actions are clipped to [-1, 1] (SB3's
+    Gaussian policies sample beyond the bounds) and ``info["action_clipped"]``
+    records by how much: ``max_i |a_i - clip(a_i, -1, 1)|``, 0.0 inside the
+    bounds (and at reset).  Anything but a finite numeric array of the action
+    size (strings, bools, NaN, another shape) raises :class:`ConfigError` (a
+    ``ValueError``) naming ``action`` and the expected shape and bounds.
 
     Observation space
     -----------------
@@ -205,7 +210,10 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     ``terminated`` on a crash or any envelope breach of the simulation
     (``SimulationDiverged``), filter divergence, or the altitude leaving
     ``h0 +- max_altitude_deviation``, with ``info["termination_reason"]``;
-    ``truncated`` only at the time limit (``duration``, 60 s).
+    ``truncated`` only at the time limit (``duration``, 60 s).  After either,
+    ``step()`` raises :class:`ResetNeeded` (a gymnasium ``ResetNeeded`` and a
+    ``RuntimeError``) until ``reset()`` succeeds; so it does before the first
+    reset and after a ``reset()`` that raised (e.g. on invalid options).
 
     Info keys (plain floats in radians, arrays, strings)
     -----------------------------------------------------
@@ -214,22 +222,40 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     the filter's whole-angle 1-sigma; ``lipton_reference`` the thesis' analytic
     misalignment for the match vectors flown so far; ``total_misalignment`` the
     slave's attitude error in the navigation frame (master memory error
-    included); ``reward_terms``; ``time`` [s]; ``termination_reason``.
+    included); ``reward_terms``; ``time`` [s]; ``action_clipped`` (see Action
+    space; 0.0 at reset); ``termination_reason``.
 
     Arguments
     ---------
     aircraft ("f16"), altitude (5000 m), airspeed (220 m/s), latitude (45 deg,
-    rad), heading (0, rad), sim_rate_hz (120), imu_rate_hz (120),
+    given in rad), heading (0, in rad, |heading| <= 2 pi), sim_rate_hz (120),
+    imu_rate_hz (120),
     filter_rate_hz (10), agent_rate_hz (5), duration (60 s), slave
     ("tactical"), master ("navigation"), misalignment_sigma (1 deg, rad),
     lever_arm (f16 mid-wing pylon, m), flexure ("quasi_static" | "rigid" |
     "flexible"), measurements (("specific_force", "angular_rate")),
     filter_states (("accel_bias", "gyro_bias", "droop")), action_mode,
     reward_mode, reward (RewardConfig or dict of its fields), action
-    (ActionConfig or dict), heading_jitter (pi rad), max_altitude_deviation
-    (2000 m), include_estimate (False), render_mode (None | "rgb_array").
-    ``reset(options=...)`` accepts ``misalignment`` (3,) [rad, slave axes] and
-    ``heading`` [rad].
+    (ActionConfig or dict), heading_jitter (0 rad, at most pi),
+    max_altitude_deviation (2000 m), include_estimate (False), render_mode
+    (None | "rgb_array").  All are checked at construction: an unknown name, a
+    key of ``reward``/``action`` that is not a field of the config, a string or
+    bool where a number belongs, NaN or inf, or a value out of range raises
+    :class:`ConfigError` (a ``ValueError``) whose one-line message names the
+    field and lists the allowed values (``durration=20 is invalid (unknown
+    keyword argument ...; did you mean 'duration'?); allowed: aircraft, ...``).
+
+    Reset options
+    -------------
+    ``reset(options=...)`` takes None or a dict with the keys
+    ``misalignment`` ((3,) [rad, slave axes], |mu| < 0.5 rad; None: drawn),
+    ``heading_deg`` (initial true heading [deg], |h| <= 360) or
+    ``heading_rad`` (the same in rad, |h| <= 2 pi), at most one heading
+    (default: ``heading`` + jitter).  ``heading`` (radians) is the deprecated
+    name of ``heading_rad``: accepted with a ``DeprecationWarning``, and
+    refused beyond 2 pi with a message pointing to ``heading_deg`` (``{"heading":
+    90}`` was taken as 90 rad).  Other keys or types raise :class:`ConfigError`
+    naming ``options`` and listing the keys.
 
     Randomness comes from ``self.np_random`` only: sensor errors of both IMUs,
     mounting misalignment, flexure, master memory error, JSBSim's seed, and
