@@ -34,20 +34,65 @@ Conventions (stated once, here)
 Layers (imports point downward only): ``envs`` > ``baselines`` > ``evaluation``
 > ``estimation`` > ``sensors`` > ``nav`` > ``sim`` > ``theory``.  Everything
 below ``envs`` is free of gymnasium.
+
+Registration: the gymnasium ids (``alignenv/TransferAlign-v0`` and the others of
+:data:`alignenv.envs.ENV_IDS`) are registered with string entry points, so
+``import alignenv`` imports neither the env nor the simulation; when gymnasium is not
+yet imported, registration waits until it is (``import alignenv`` alone does not
+import gymnasium, so ``alignenv -h`` and ``import alignenv.theory`` stay light).
 """
 
 from __future__ import annotations
 
+import sys
+
 __version__ = "0.1.0"
 
 
-def _register() -> None:
-    # Registration needs gymnasium (a runtime dependency); the inner layers never import it.
+def _register_envs() -> None:
     from alignenv.envs import register_envs
 
     register_envs()
 
 
-_register()
+class _RegisterWhenGymnasiumLoads:
+    """A :data:`sys.meta_path` entry that registers the env ids right after ``gymnasium``
+    finishes importing, then removes itself (a post-import hook, PEP 369's idea).
+
+    ``import alignenv`` thus costs no gymnasium import (``alignenv -h``, the theory layer)
+    while ``import alignenv; import gymnasium as gym; gym.make("alignenv/...")`` works in
+    either import order.
+    """
+
+    def find_spec(self, name: str, path: object = None, target: object = None) -> object:
+        if name != "gymnasium":
+            return None
+        import importlib.util
+
+        if self in sys.meta_path:
+            sys.meta_path.remove(self)
+        spec = importlib.util.find_spec(name)
+        if spec is None or spec.loader is None:
+            return spec
+        loader = spec.loader
+
+        class _Loader:
+            def create_module(self, spec: object) -> object:
+                return loader.create_module(spec)  # type: ignore[arg-type]
+
+            def exec_module(self, module: object) -> None:
+                loader.exec_module(module)  # type: ignore[arg-type]
+                module.__loader__ = loader  # type: ignore[attr-defined]
+                module.__spec__.loader = loader  # type: ignore[attr-defined]
+                _register_envs()
+
+        spec.loader = _Loader()  # type: ignore[assignment]
+        return spec
+
+
+if "gymnasium" in sys.modules:
+    _register_envs()
+elif not any(isinstance(f, _RegisterWhenGymnasiumLoads) for f in sys.meta_path):
+    sys.meta_path.insert(0, _RegisterWhenGymnasiumLoads())
 
 __all__ = ["__version__"]

@@ -40,8 +40,9 @@ def test_cli_writes_all_figures(tmp_path, capsys):
 def test_cli_reports_invalid_parameters(capsys):
     args = _parse(["--bias-ug", "-5", "--no-tables"])
     assert args.func(args) == 2
-    assert "sigma_bias" in capsys.readouterr().out
-    with pytest.raises(SystemExit):
+    err = capsys.readouterr().err  # one line on stderr naming the flag and its range
+    assert err.count("\n") == 1 and "--bias-ug=-5.0 is invalid; allowed: " in err
+    with pytest.raises(ValueError, match="--triad"):
         cli._triad_psi("1,2")
 
 

@@ -1,23 +1,38 @@
 """Gymnasium environments (the only layer that imports gymnasium).
 
-Registered ids (on ``import alignenv``; idempotent):
+Registered ids (with string entry points, by ``import alignenv``; idempotent):
 
 ================================  ==========================================================
 ``alignenv/TransferAlign-v0``     f16, autopilot actions, quasi-static flexure, bias + droop states
 ``alignenv/TransferAlignFlex-v0`` dynamic wing flexure on, flexure states in the filter
 ``alignenv/TransferAlignStick-v0`` raw normalized stick and throttle actions
 ================================  ==========================================================
+
+Importing this package is cheap: :class:`TransferAlignEnv` and the configuration
+dataclasses are imported on first use (``from alignenv.envs import TransferAlignEnv``
+works as before), so registering the ids does not load the simulation.
 """
 
 from __future__ import annotations
 
-from alignenv.envs.config import ActionConfig, EnvOptions, EpisodeConfig, RewardConfig
-from alignenv.envs.transfer_align import TransferAlignEnv
+import importlib
+from typing import Any
+
+ENTRY_POINT = "alignenv.envs.transfer_align:TransferAlignEnv"
 
 ENV_IDS: dict[str, dict[str, object]] = {
     "alignenv/TransferAlign-v0": {},
     "alignenv/TransferAlignFlex-v0": {"flexure": "flexible"},
     "alignenv/TransferAlignStick-v0": {"action_mode": "stick"},
+}
+
+#: Public names imported on first access (module-level ``__getattr__``, PEP 562).
+_LAZY = {
+    "TransferAlignEnv": "alignenv.envs.transfer_align",
+    "ActionConfig": "alignenv.envs.config",
+    "EnvOptions": "alignenv.envs.config",
+    "EpisodeConfig": "alignenv.envs.config",
+    "RewardConfig": "alignenv.envs.config",
 }
 
 
@@ -28,8 +43,20 @@ def register_envs() -> None:
     for env_id, kwargs in ENV_IDS.items():
         if env_id in gym.registry:
             continue
-        gym.register(id=env_id, entry_point="alignenv.envs.transfer_align:TransferAlignEnv",
-                     kwargs=dict(kwargs), max_episode_steps=None)
+        gym.register(id=env_id, entry_point=ENTRY_POINT, kwargs=dict(kwargs),
+                     max_episode_steps=None)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)
 
 
 __all__ = ["ENV_IDS", "ActionConfig", "EnvOptions", "EpisodeConfig", "RewardConfig",

@@ -1,4 +1,16 @@
-"""``alignenv evaluate`` and ``alignenv compare`` (see docs/evaluation.md)."""
+"""``alignenv evaluate`` and ``alignenv compare`` (see docs/evaluation.md).
+
+Importing this module is cheap (``alignenv evaluate -h`` answers at once): the
+runner, the report writer, gymnasium and the simulation are imported when a command
+runs.  Before any episode flies the command checks, in this order: the options
+(episodes, seed, thresholds, ``--env-kwargs`` JSON), the output paths (``--out``,
+``--json``; existing report files only with ``--overwrite``), the policy specs, the
+env built once with its kwargs, and every policy built on it (baseline parameters,
+model files and their observation/action shapes).  Any refusal is one line
+``alignenv evaluate: error: ...`` with exit status 2.  After the episodes, a report
+that cannot be written where asked goes to the fallback directory
+(:func:`alignenv.outputs.write_or_fallback`), so the results are never lost.
+"""
 
 from __future__ import annotations
 
@@ -9,15 +21,15 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from alignenv.errors import ConfigError
 from alignenv.evaluation.episodes import DEFAULT_THRESHOLDS
-from alignenv.evaluation.policies import PolicyLoadError
-from alignenv.evaluation.report import write_json, write_report
-from alignenv.evaluation.runner import (
-    DEFAULT_EVAL_SEED,
-    compare_report,
-    run_policies,
-    single_report,
-)
+from alignenv.evaluation.policies import POLICY_HELP
+from alignenv.evaluation.runner import DEFAULT_EVAL_SEED
+
+ERRORS_HELP = """
+
+Options, output paths, env kwargs and policies are all checked before the first
+episode flies; a refusal is one line on stderr and exit status 2."""
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -25,78 +37,116 @@ def _common(p: argparse.ArgumentParser) -> None:
                    help="gymnasium id (default: the model's run.json env_id, else "
                         "alignenv/TransferAlign-v0)")
     p.add_argument("--env-kwargs", default=None, metavar="JSON",
-                   help='env kwargs as JSON, e.g. \'{"duration": 20}\' (default: the '
-                        "model's run.json env_kwargs, else none)")
-    p.add_argument("--episodes", type=int, default=10, help="number of episodes (default 10)")
+                   help='env kwargs as a JSON object, e.g. \'{"duration": 20}\' (default: '
+                        "the model's run.json env_kwargs, else none)")
+    p.add_argument("--episodes", type=int, default=10,
+                   help="number of episodes, >= 1 (default 10)")
     p.add_argument("--seed", type=int, default=DEFAULT_EVAL_SEED,
-                   help=f"first evaluation seed; episodes use seed, seed+1, ... (default "
-                        f"{DEFAULT_EVAL_SEED}, disjoint from training seeds)")
+                   help=f"first evaluation seed, >= 0; episodes use seed, seed+1, ... "
+                        f"(default {DEFAULT_EVAL_SEED}, disjoint from training seeds)")
     p.add_argument("--thresholds", type=float, nargs="+", default=list(DEFAULT_THRESHOLDS),
-                   metavar="RAD", help="misalignment thresholds [rad] for the time-to-reach "
-                                       "metrics (default 2e-3 1e-3)")
+                   metavar="RAD", help="misalignment thresholds, 0 < RAD < 1 [rad], for the "
+                                       "time-to-reach metrics (default "
+                                       + " ".join(f"{t:g}" for t in DEFAULT_THRESHOLDS) + ")")
     p.add_argument("--json", default=None, metavar="FILE", help="write the JSON report here "
                    "(default: OUT/report.json when --out is given)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an existing report (OUT/report.md, OUT/report.json, the "
+                        "--json file and the plots); without it an existing report is "
+                        "refused before anything flies")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def add_parser(subparsers: Any) -> None:
+    fmt = argparse.RawDescriptionHelpFormatter
     ev = subparsers.add_parser(
-        "evaluate", help="evaluate a policy (baseline:NAME or a saved SB3 model)",
-        description="Run a policy for N episodes on seeds S..S+N-1 and report the final "
-                    "misalignment against the Lipton reference (JSON, Markdown, plots).")
-    ev.add_argument("--policy", required=True,
-                    help="baseline:NAME[?param=value&...], a model .zip or a run directory")
+        "evaluate", help="evaluate a policy (baseline:NAME, a model .zip or a run directory)",
+        description="Run a policy for N episodes on seeds S..S+N-1 and report the final\n"
+                    "misalignment against the Lipton reference (JSON, Markdown, plots).",
+        epilog=POLICY_HELP + ERRORS_HELP, formatter_class=fmt)
+    ev.add_argument("--policy", required=True, metavar="POLICY",
+                    help="baseline:NAME[?key=value&...], a model .zip or a run directory "
+                         "(see below)")
     ev.add_argument("--out", default=None, metavar="DIR",
                     help="write report.md, report.json and the PNG plots here")
     _common(ev)
     ev.set_defaults(func=_evaluate)
     cp = subparsers.add_parser(
         "compare", help="compare several policies on the same seeds",
-        description="Evaluate several policies on the same seeds and write one combined "
-                    "report (JSON, Markdown, plots).")
+        description="Evaluate several policies on the same seeds and write one combined\n"
+                    "report (JSON, Markdown, plots).",
+        epilog=POLICY_HELP + ERRORS_HELP, formatter_class=fmt)
     cp.add_argument("--policies", required=True, nargs="+", metavar="POLICY",
-                    help="baseline:NAME, model .zip or run directory (several)")
+                    help="baseline:NAME[?key=value&...], model .zip or run directory "
+                         "(several; see below)")
     cp.add_argument("--out", required=True, metavar="DIR", help="report directory")
     _common(cp)
     cp.set_defaults(func=_compare)
 
 
-def _env_kwargs(args: argparse.Namespace) -> dict[str, Any] | None:
-    if args.env_kwargs is None:
+def env_kwargs_arg(text: str | None) -> dict[str, Any] | None:
+    """``--env-kwargs`` as a dict (``None`` if not given); refuses bad JSON and non-objects."""
+    if text is None:
         return None
     try:
-        kw = json.loads(args.env_kwargs)
+        kw = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise PolicyLoadError(f"--env-kwargs is not valid JSON: {exc}") from exc
+        raise ConfigError(f"--env-kwargs={text!r} is not valid JSON ({exc}); allowed: a JSON "
+                          f"object such as '{{\"duration\": 20}}'") from exc
     if not isinstance(kw, dict):
-        raise PolicyLoadError("--env-kwargs must be a JSON object")
+        raise ConfigError(f"--env-kwargs={text!r} is invalid; allowed: a JSON object such as "
+                          f"'{{\"duration\": 20}}'")
     return kw
 
 
+def output_paths(out: str | None, json_file: str | None,
+                 overwrite: bool) -> tuple[Path | None, Path | None]:
+    """Check ``--out`` and ``--json`` before the work: the report directory must be (or
+    become) a writable directory, the JSON file writable, and existing report files are
+    refused unless *overwrite*.  Returns ``(out_dir, json_path)``."""
+    from alignenv.outputs import check_output_dir, check_output_file
+
+    out_dir = check_output_dir(out, "--out") if out is not None else None
+    if out_dir is not None:
+        check_output_file(out_dir / "report.md", "--out", overwrite=overwrite)
+    if json_file is not None:
+        return out_dir, check_output_file(json_file, "--json", overwrite=overwrite)
+    if out_dir is not None:
+        return out_dir, check_output_file(out_dir / "report.json", "--out", overwrite=overwrite)
+    return None, None
+
+
 def _run(args: argparse.Namespace, policies: list[str], compare: bool) -> int:
+    from alignenv.evaluation.runner import check_run_args
+
     cmd = "alignenv " + " ".join(shlex.quote(a) for a in sys.argv[1:]) \
         if sys.argv and sys.argv[0].endswith("alignenv") else None
-    try:
-        data, results = run_policies(policies, env_id=args.env, env_kwargs=_env_kwargs(args),
-                                     episodes=args.episodes, seed=args.seed,
-                                     thresholds=args.thresholds,
-                                     progress=not args.no_progress)
-    except (PolicyLoadError, ValueError) as exc:
-        print(f"alignenv {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+    check_run_args(args.episodes, args.seed, args.thresholds)
+    env_kwargs = env_kwargs_arg(args.env_kwargs)
+    out, json_path = output_paths(args.out, args.json, args.overwrite)
+
+    from alignenv.evaluation.report import markdown_table, write_json, write_report
+    from alignenv.evaluation.runner import compare_report, run_policies, single_report
+    from alignenv.outputs import write_or_fallback
+
+    data, results = run_policies(policies, env_id=args.env, env_kwargs=env_kwargs,
+                                 episodes=args.episodes, seed=args.seed,
+                                 thresholds=args.thresholds, progress=not args.no_progress)
     data["command"] = cmd
     report = compare_report(data) if compare else single_report(data)
-    out = Path(args.out) if args.out else None
-    json_path = Path(args.json) if args.json else (out / "report.json" if out else None)
+    # The JSON first (it holds every number), then the directory with Markdown and plots.
+    if json_path is not None:
+        written = write_or_fallback(json_path, lambda p: write_json(p, report))
+        print(f"json:   {written}")
     if out is not None:
         title = "Policy comparison" if compare else f"Evaluation of `{policies[0]}`"
-        paths = write_report(out, title, data, results, args.thresholds)
-        print(f"report: {paths['markdown']}")
-    if json_path is not None:
-        write_json(json_path, report)
-        print(f"json:   {json_path}")
-    from alignenv.evaluation.report import markdown_table
+        paths: dict[str, Path] = {}
 
+        def _write_dir(d: Path) -> None:
+            paths.update(write_report(d, title, data, results, args.thresholds))
+
+        write_or_fallback(out, _write_dir)
+        print(f"report: {paths['markdown']}")
     print(markdown_table([(n, s) for n, (_, s) in results.items()], args.thresholds), end="")
     return 0
 

@@ -22,10 +22,34 @@ from typing import Any
 
 import numpy as np
 
+from alignenv.errors import ConfigError
+
 ALGOS = ("PPO", "SAC", "TD3", "A2C", "DDPG")
 
+#: The names of :data:`alignenv.baselines.BASELINES`, kept here so ``evaluate -h`` and
+#: the parsing of ``baseline:NAME`` do not import the simulation (the baselines package
+#: imports JSBSim).  ``tests/test_cli.py`` checks it equals the registry.
+BASELINE_NAMES: tuple[str, ...] = (
+    "straight_and_level", "coordinated_turn", "s_turn", "wing_rock", "pull_up_push_over",
+    "speed_change", "wing_rock_then_turn", "greedy_information")
 
-class PolicyLoadError(ValueError):
+#: How a policy is named on the command line (the epilog of ``evaluate -h``/``compare -h``).
+POLICY_HELP = f"""\
+POLICY is one of
+  baseline:NAME[?key=value&...]
+      a scripted maneuver or the greedy information policy, NAME one of
+        {", ".join(BASELINE_NAMES[:4])},
+        {", ".join(BASELINE_NAMES[4:])};
+      key=value pairs override its parameters (values JSON, angles in rad), e.g.
+        'baseline:s_turn?bank=0.785&period=10'  (docs/baselines.md lists them)
+  MODEL.zip
+      a saved stable-baselines3 model; a run.json and vecnormalize.pkl beside it
+      (or in its parent directory, for checkpoints) are used
+  RUN_DIR
+      a run directory of agents/train.py: model.zip, run.json, vecnormalize.pkl"""
+
+
+class PolicyLoadError(ConfigError):
     """A policy spec, model file, run config or normalization file could not be used."""
 
 
@@ -103,13 +127,11 @@ def _read_run_json(path: Path) -> dict[str, Any]:
 def parse_policy(spec: str) -> PolicySpec:
     """Parse ``baseline:NAME[?key=value&...]`` or a model path (``.zip`` or run directory)."""
     if spec.startswith("baseline:"):
-        from alignenv.baselines import BASELINES
-
         body = spec[len("baseline:"):]
         name, _, query = body.partition("?")
-        if name not in BASELINES:
+        if name not in BASELINE_NAMES:
             raise PolicyLoadError(f"unknown baseline {name!r} in {spec!r}; available: "
-                                  f"{', '.join(BASELINES)}")
+                                  f"{', '.join(BASELINE_NAMES)}")
         params: dict[str, Any] = {}
         for item in filter(None, query.split("&")):
             key, eq, value = item.partition("=")
@@ -200,10 +222,7 @@ def _load_sb3(spec: PolicySpec, env: Any) -> SB3Policy:
     if model is None:
         raise PolicyLoadError(f"cannot load model file {path} ("
                               + "; ".join(errors) + ")")
-    if model.observation_space.shape != env.observation_space.shape:
-        raise PolicyLoadError(f"model file {path} expects observations of shape "
-                              f"{model.observation_space.shape}, the env gives "
-                              f"{env.observation_space.shape}")
+    check_spaces(model, env, path)
     vn = None
     if spec.vecnormalize is not None:
         import pickle
@@ -227,6 +246,20 @@ def _load_sb3(spec: PolicySpec, env: Any) -> SB3Policy:
         vn.training = False
         vn.norm_reward = False
     return SB3Policy(model, vn)
+
+
+def check_spaces(model: Any, env: Any, path: Any) -> None:
+    """Refuse a model whose observation or action space does not fit *env*; the message
+    names the model file and both shapes (checked when loading, before any episode)."""
+    for what, m_space, e_space in (
+            ("observations", model.observation_space, env.observation_space),
+            ("actions", model.action_space, env.action_space)):
+        if getattr(m_space, "shape", None) != getattr(e_space, "shape", None):
+            env_id = getattr(getattr(env, "spec", None), "id", None) or "the env"
+            raise PolicyLoadError(
+                f"model file {path} has {what} of shape {m_space.shape}, {env_id} has "
+                f"{what} of shape {e_space.shape}; evaluate it on the env it was trained on "
+                f"(--env)")
 
 
 def build_policy(spec: PolicySpec, env: Any) -> Any:

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import math
+import numbers
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from alignenv.errors import ConfigError, require
 from alignenv.evaluation.episodes import (
     DEFAULT_THRESHOLDS,
     EpisodeResult,
@@ -49,7 +52,26 @@ def resolve_env(specs: Sequence[PolicySpec], env_id: str | None,
     return env_id, dict(env_kwargs)
 
 
+def check_run_args(episodes: int, seed: int, thresholds: Sequence[float]) -> None:
+    """Refuse a non-positive episode count, a negative seed and thresholds outside (0, 1) rad
+    (:class:`~alignenv.errors.ConfigError` naming the option and the allowed values)."""
+    def integer(v: object) -> bool:
+        return isinstance(v, numbers.Integral) and not isinstance(v, bool)
+
+    require(integer(episodes) and episodes >= 1, "--episodes", episodes, "an integer >= 1")
+    require(integer(seed) and seed >= 0, "--seed", seed, "an integer >= 0")
+    require(len(thresholds) >= 1, "--thresholds", list(thresholds), "at least one angle")
+    for t in thresholds:
+        require(isinstance(t, numbers.Real) and not isinstance(t, bool) and math.isfinite(t)
+                and 0 < t < 1, "--thresholds", t,
+                "finite misalignment angles in rad with 0 < RAD < 1, e.g. "
+                + " ".join(f"{x:g}" for x in DEFAULT_THRESHOLDS))
+
+
 def make_env(env_id: str, env_kwargs: dict[str, Any]) -> Any:
+    """``gym.make(env_id, **env_kwargs)``; an unknown id or a kwarg the env refuses
+    (``ValueError``/``TypeError`` from its constructor, which names the field) becomes a
+    :class:`~alignenv.errors.ConfigError` naming ``--env`` / ``--env-kwargs``."""
     import gymnasium as gym
 
     import alignenv  # noqa: F401 - registers the ids
@@ -57,7 +79,14 @@ def make_env(env_id: str, env_kwargs: dict[str, Any]) -> Any:
     try:
         return gym.make(env_id, **env_kwargs)
     except gym.error.Error as exc:
-        raise PolicyLoadError(f"cannot make env {env_id!r}: {exc}") from exc
+        known = ", ".join(k for k in gym.registry if k.startswith("alignenv/"))
+        raise PolicyLoadError(f"--env={env_id!r}: cannot make this env ({exc}); the alignenv "
+                              f"ids are {known}") from exc
+    except ConfigError as exc:
+        raise ConfigError(f"--env-kwargs: {exc}") from exc
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"--env-kwargs {env_kwargs!r} refused by {env_id}: "
+                          f"{type(exc).__name__}: {exc}") from exc
 
 
 def run_policies(policies: Sequence[str], env_id: str | None = None,
@@ -74,10 +103,7 @@ def run_policies(policies: Sequence[str], env_id: str | None = None,
     raw results per policy name (for the plots).  The first *record_episodes* episodes
     of each policy keep their recording (``--export``; :mod:`alignenv.evaluation.export`).
     """
-    if episodes < 1:
-        raise PolicyLoadError(f"--episodes={episodes} must be >= 1")
-    if seed < 0:
-        raise PolicyLoadError(f"--seed={seed} must be >= 0")
+    check_run_args(episodes, seed, thresholds)
     specs = [parse_policy(p) for p in policies]
     seeds = list(range(int(seed), int(seed) + int(episodes)))
     for s in specs:

@@ -15,9 +15,12 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from typing import Any
 
 import numpy as np
+
+from alignenv.errors import ConfigError, require
 
 from .composite import composite_misalignment_ms, total_error_ms
 from .constants import ARCMIN, ARCSEC, DEG, EARTH_RATE, G0, HOUR, MRAD
@@ -98,7 +101,66 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     return p
 
 
+#: Allowed range of every numeric flag: dest -> (low, high, low open, high open, unit).
+#: Standard deviations and rms values are >= 0 (the budgets square them, so a negative
+#: value would silently count as its absolute value).
+RANGES: dict[str, tuple[float | None, float | None, bool, bool, str]] = {
+    "alpha_sa": (0, None, False, False, "mrad"),
+    "bias_ug": (0, None, False, False, "micro-g"),
+    "scale_ppm": (0, None, False, False, "ppm"),
+    "magnitude_g": (0, None, True, False, "g"),
+    "alpha_t": (0, None, False, False, "mrad"),
+    "psi2": (0, 90, False, False, "deg"),
+    "gyro_bias": (0, None, False, False, "deg/h"),
+    "latitude": (-90, 90, True, True, "deg"),
+    "speed": (0, None, False, False, "m/s"),
+    "heading": (None, None, False, False, "deg"),
+    "v_bias": (0, None, False, False, "m/s"),
+    "v_scale": (0, None, False, False, ""),
+    "theta_vn": (0, None, False, False, "mrad"),
+    "tracker": (0, None, False, False, "arcsec"),
+    "tracker_transfer": (0, None, False, False, "arcsec"),
+    "fma_initial": (None, None, False, False, "deg"),
+    "fma_scale": (0, None, False, False, ""),
+    "fma_bias": (0, None, False, False, "m"),
+    "fma_leg": (0, None, True, False, "km"),
+    "checkpoints": (1, None, False, False, "(an integer)"),
+    "match_g": (0, None, True, False, "g"),
+    "master_factor": (0, None, True, False, ""),
+    "theta": (0, 180, True, True, "deg"),
+    "optical": (0, None, False, False, "arcsec"),
+    "var_v": (0, None, False, False, ""),
+}
+
+
+def _allowed(lo: float | None, hi: float | None, lo_open: bool, hi_open: bool,
+             unit: str) -> str:
+    u = f" {unit}" if unit else ""
+    if lo is None:
+        return f"a finite number{u}"
+    if hi is None:
+        return f"a finite number {'>' if lo_open else '>='} {lo:g}{u}"
+    return (f"a number in {'(' if lo_open else '['}{lo:g}, {hi:g}"
+            f"{')' if hi_open else ']'}{u}")
+
+
+def check_args(a: argparse.Namespace) -> None:
+    """Refuse any numeric flag outside :data:`RANGES` and a malformed ``--triad``
+    (:class:`~alignenv.errors.ConfigError` naming the flag and the allowed range)."""
+    for dest, (lo, hi, lo_open, hi_open, unit) in RANGES.items():
+        v = getattr(a, dest)
+        ok = math.isfinite(v)
+        if ok and lo is not None:
+            ok = v > lo if lo_open else v >= lo
+        if ok and hi is not None:
+            ok = v < hi if hi_open else v <= hi
+        require(bool(ok), "--" + dest.replace("_", "-"), v,
+                _allowed(lo, hi, lo_open, hi_open, unit))
+    _triad_psi(a.triad)
+
+
 def _triad_psi(spec: str) -> np.ndarray:
+    allowed = "'center', 'axis' or three numbers 'x,y,z', not all zero"
     if spec == "center":
         u = np.full(3, 1 / math.sqrt(3))
     elif spec == "axis":
@@ -107,9 +169,9 @@ def _triad_psi(spec: str) -> np.ndarray:
         try:
             u = np.array([float(x) for x in spec.split(",")])
         except ValueError as exc:
-            raise SystemExit(f"--triad {spec!r}: expected 'center', 'axis' or 'x,y,z'") from exc
-        if u.shape != (3,) or not np.linalg.norm(u) > 0:
-            raise SystemExit(f"--triad {spec!r}: expected three numbers, not all zero")
+            raise ConfigError(f"--triad={spec!r} is invalid; allowed: {allowed}") from exc
+        require(u.shape == (3,) and bool(np.all(np.isfinite(u)))
+                and bool(np.linalg.norm(u) > 0), "--triad", spec, allowed)
         u = u / np.linalg.norm(u)
     return np.arccos(np.clip(u, -1, 1))
 
@@ -220,14 +282,23 @@ def _print_budgets(a: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Entry point of ``alignenv theory``."""
+    """Entry point of ``alignenv theory``.
+
+    Every flag is checked (:func:`check_args`) and ``--out`` too before anything is
+    printed; a refusal is one line ``alignenv theory: error: ...`` on stderr, status 2.
+    """
     try:
+        check_args(args)
+        if args.out:
+            from alignenv.outputs import check_output_dir
+
+            check_output_dir(args.out, "--out")
         if not args.no_tables:
             _print_tables(args)
         if not args.no_budgets:
             _print_budgets(args)
-    except ValueError as exc:
-        print(f"alignenv theory: {exc}")
+    except ValueError as exc:  # ConfigError from check_args or the theory functions
+        print(f"alignenv theory: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     if args.out:
         from .figures import save_all

@@ -19,7 +19,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from scipy.special import ellipe
 
 from . import _checks as ck
 
@@ -61,6 +60,8 @@ def appendix_b_mean(B: Any, C: Any) -> Any:
     result holds for either sign and for ``eta = eta_1 - eta_2`` with
     independent uniform eta_i (eqs. B-2 to B-10).
     """
+    from scipy.special import ellipe  # here, so ``import alignenv.theory`` needs no scipy
+
     b = ck.nonneg(B, "B")
     c = ck.nonneg(C, "C")
     s = b + c
