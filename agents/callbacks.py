@@ -1,9 +1,14 @@
-"""SB3 callbacks: alignment metrics per finished episode into TensorBoard."""
+"""SB3 callbacks: alignment metrics per finished episode into TensorBoard, and a progress
+bar that stays quiet when the output is not a terminal."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
+
+from alignenv.progress import progress_bar
 
 
 class AlignmentMetricsCallback(BaseCallback):
@@ -40,3 +45,30 @@ class AlignmentMetricsCallback(BaseCallback):
             if v:
                 self.logger.record(k, float(np.mean(v)))
         self._buf = {}
+
+
+class ProgressCallback(BaseCallback):
+    """A progress bar over the agent steps of ``model.learn`` (instead of SB3's
+    ``progress_bar=True``): :func:`alignenv.progress.progress_bar`, i.e. tqdm on a
+    terminal and a plain line at most every 10 s in a log file or pipe."""
+
+    def __init__(self, total: int, desc: str = "training") -> None:
+        super().__init__()
+        self._total, self._desc = int(total), desc
+        self._bar: Any = None
+        self._start = 0
+
+    def _on_training_start(self) -> None:
+        self._start = int(self.num_timesteps)
+        self._bar = progress_bar(total=self._total, desc=self._desc, unit="step",
+                                 leave=True)
+
+    def _on_step(self) -> bool:
+        if self._bar is not None:
+            self._bar.update(int(self.num_timesteps) - self._start - self._bar.n)
+        return True
+
+    def _on_training_end(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None

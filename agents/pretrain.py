@@ -41,6 +41,7 @@ import numpy as np
 
 from agents.config import checked_fields
 from alignenv.baselines import SCRIPTED, make_baseline
+from alignenv.progress import progress_bar
 
 #: pretrain key -> (type, check, allowed range as text)
 _RANGES: dict[str, tuple[type, Any, str]] = {
@@ -117,9 +118,8 @@ def collect(env_id: str, env_kwargs: dict[str, Any], cfg: PretrainConfig,
     finals: list[float] = []
     it = range(cfg.episodes)
     if progress:
-        from tqdm.auto import tqdm
-
-        it = tqdm(it, desc=f"demonstrations ({cfg.baseline})", unit="episode")
+        it = progress_bar(it, desc=f"demonstrations ({cfg.baseline})", unit="episode",
+                          leave=True)
     for k in it:
         obs, _ = env.reset(seed=cfg.seed + k)
         rewards: list[float] = []
@@ -173,9 +173,7 @@ def fit(model: Any, venv: Any, demos: Demonstrations, cfg: PretrainConfig,
     last = {"action_mse": float("nan"), "value_mse": float("nan")}
     it = range(cfg.epochs)
     if progress:
-        from tqdm.auto import tqdm
-
-        it = tqdm(it, desc="behaviour cloning", unit="epoch")
+        it = progress_bar(it, desc="behaviour cloning", unit="epoch", leave=True)
     policy.set_training_mode(True)
     for _ in it:
         perm = torch.randperm(n, generator=gen)

@@ -62,6 +62,7 @@ from typing import Any
 import numpy as np
 
 from agents.config import checked_fields
+from alignenv.progress import progress_bar
 
 #: search key -> (type, check, allowed range as text)
 _RANGES: dict[str, tuple[type, Any, str]] = {
@@ -363,9 +364,7 @@ def search(model: Any, venv: Any, env_id: str, env_kwargs: dict[str, Any], cfg: 
         it_range: Any = range(1, cfg.iterations + 1)
         bar = None
         if progress:
-            from tqdm.auto import tqdm
-
-            bar = tqdm(it_range, desc="policy search", unit="iter")
+            bar = progress_bar(it_range, desc="policy search", unit="iter", leave=True)
             it_range = bar
         for it in it_range:
             seeds = [cfg.seed + (it - 1) * cfg.episodes + j for j in range(cfg.episodes)]
