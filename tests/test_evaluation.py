@@ -27,7 +27,8 @@ ENV_ID = "alignenv/TransferAlign-v0"
 SHORT = json.dumps({"duration": 4.0})
 EPISODE_KEYS = {"seed", "final_misalignment", "final_tilt", "final_heading", "final_sigma",
                 "lipton_reference", "ratio_to_reference", "initial_misalignment",
-                "time_to_2mrad", "time_to_1mrad", "return", "envelope_violations",
+                "time_to_2mrad", "time_to_1mrad", "time_to_0.5mrad", "time_to_0.4mrad",
+                "return", "envelope_violations",
                 "termination_reason", "steps", "duration"}
 
 

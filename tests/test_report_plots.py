@@ -5,7 +5,29 @@ from __future__ import annotations
 
 import io
 import time
+from pathlib import Path
 
+import numpy as np
+import pytest
+
+from alignenv.evaluation.episodes import (
+    DEFAULT_THRESHOLDS,
+    EpisodeResult,
+    summarize,
+    threshold_key,
+    time_to_threshold,
+)
+from alignenv.evaluation.report import (
+    OVERVIEW_POLICIES,
+    _plt,
+    comparison_figure,
+    misalignment_figure,
+    overview_policies,
+    percentile_bands,
+    policy_colors,
+    rank_policies,
+    write_report,
+)
 from alignenv.progress import LineTqdm, progress_bar
 
 
@@ -54,3 +76,117 @@ def test_progress_bar_on_a_terminal_is_an_ordinary_tqdm() -> None:
     assert not isinstance(bar, LineTqdm)
     list(bar)
     assert "\r" in f.getvalue()
+
+
+# ------------------------------------------------------------------ plots and tables
+def _episode(seed: int, level: float, n: int = 41, rng: np.random.Generator | None = None
+             ) -> EpisodeResult:
+    """A synthetic episode: the error decays from 30 mrad to about *level* [rad]."""
+    rng = rng or np.random.default_rng(seed)
+    t = np.linspace(0.0, 20.0, n)
+    err = level * (1.0 + 0.05 * rng.standard_normal()) + 30e-3 * np.exp(-t / 0.5)
+    series = {"t": t.tolist(), "misalignment": err.tolist(), "sigma": (0.5 * err).tolist(),
+              "lipton": (1.5 * err).tolist(), "north": np.linspace(0, 2e3, n).tolist(),
+              "east": np.linspace(0, 1e3, n).tolist(), "altitude": np.zeros(n).tolist(),
+              "bank": np.full(n, 0.5).tolist(), "load_factor": np.ones(n).tolist(),
+              "airspeed": np.full(n, 200.0).tolist()}
+    return EpisodeResult(
+        seed=seed, final_misalignment=float(err[-1]), final_tilt=float(err[-1]) * 0.8,
+        final_heading=float(err[-1]) * 0.6, final_sigma=float(err[-1]) * 0.5,
+        lipton_reference=float(err[-1]) * 1.5, ratio_to_reference=1 / 1.5,
+        initial_misalignment=float(err[0]),
+        time_to_threshold={threshold_key(th): time_to_threshold(t, err, th)
+                           for th in DEFAULT_THRESHOLDS},
+        episode_return=0.0, envelope_violations=0, termination_reason="time_limit",
+        steps=n - 1, duration=float(t[-1]), series=series)
+
+
+def _results(n_policies: int, n_eps: int = 5, levels: list[float] | None = None) -> dict:
+    """Policy k settles near ``levels[k]`` (default 0.3 mrad * 1.15**k: ranked by k)."""
+    rng = np.random.default_rng(0)
+    levels = levels or [3e-4 * 1.15**k for k in range(n_policies)]
+    out = {}
+    for k in range(n_policies):
+        eps = [_episode(100000 + i, levels[k], rng=rng) for i in range(n_eps)]
+        out[f"policy_{k}"] = (eps, summarize(eps))
+    return out
+
+
+def _legend_entries(fig) -> int:
+    legends = [lg for ax in fig.axes for lg in ([ax.get_legend()] if ax.get_legend() else [])]
+    return sum(len(lg.get_texts()) for lg in legends + list(fig.legends))
+
+
+def test_percentile_bands_match_numpy_and_drop_ended_episodes() -> None:
+    rng = np.random.default_rng(1)
+    eps = [_episode(i, 4e-4, rng=rng) for i in range(7)]
+    short = _episode(99, 4e-4, n=21, rng=rng)  # ended at step 20 (same time grid)
+    b = percentile_bands(eps + [short], "misalignment")
+    m = np.array([e.series["misalignment"] for e in eps])
+    full = np.vstack([m[:, :21], np.asarray(short.series["misalignment"])[None]])
+    np.testing.assert_allclose(b["p10"][:21], np.percentile(full, 10, axis=0), rtol=1e-12)
+    np.testing.assert_allclose(b["p50"][:21], np.percentile(full, 50, axis=0), rtol=1e-12)
+    np.testing.assert_allclose(b["p90"][21:], np.percentile(m[:, 21:], 90, axis=0),
+                               rtol=1e-12)
+    assert b["n"].tolist() == [8] * 21 + [7] * 20
+    np.testing.assert_array_equal(b["t"], eps[0].series["t"])
+    assert np.all(b["p10"] <= b["p50"]) and np.all(b["p50"] <= b["p90"])
+
+
+def test_policy_colors_are_distinct_and_stable() -> None:
+    for n in (3, 12, 30):
+        names = [f"p{i}" for i in range(n)]
+        c = policy_colors(names)
+        assert len({tuple(v) for v in c.values()}) == n
+        assert policy_colors(names) == c
+
+
+@pytest.mark.parametrize("n_policies", [1, 3, 30])
+def test_plot_legends_stay_bounded(tmp_path: Path, n_policies: int) -> None:
+    res = _results(n_policies)
+    for fig in (misalignment_figure(res), comparison_figure(res)):
+        assert _legend_entries(fig) <= OVERVIEW_POLICIES + 1 + 5
+        # every legend lies outside the data area of its axes
+        fig.canvas.draw()
+        for ax in fig.axes:
+            lg = ax.get_legend()
+            if lg is not None:
+                assert lg.get_window_extent().x0 >= ax.get_window_extent().x1 - 1
+        _plt().close(fig)
+    assert overview_policies(res) == [f"policy_{k}" for k in range(min(n_policies,
+                                                                       OVERVIEW_POLICIES))]
+    # The first policy (the paired reference) joins the best few even when it is the worst.
+    worst_first = dict(reversed(list(res.items())))
+    assert rank_policies(worst_first) == list(res)
+    expect = list(res)[:OVERVIEW_POLICIES]
+    if n_policies > OVERVIEW_POLICIES:
+        expect.append(f"policy_{n_policies - 1}")
+    assert overview_policies(worst_first) == expect
+
+
+def test_write_report_writes_plots_and_threshold_columns(tmp_path: Path) -> None:
+    res = _results(2, n_eps=4, levels=[3e-4, 9e-4])
+    data = {"env_id": "x", "env_kwargs": {}, "seeds": [100000, 100001, 100002, 100003],
+            "policies": [{"name": n, "kind": "baseline",
+                          "episodes": [e.to_dict() for e in eps]}
+                         for n, (eps, _) in res.items()],
+            "train_seeds": {}}
+    paths = write_report(tmp_path, "t", data, res, DEFAULT_THRESHOLDS)
+    pngs = sorted(p.name for p in tmp_path.glob("*.png"))
+    assert pngs == ["comparison.png", "example_flight_policy_0.png",
+                    "example_flight_policy_1.png", "misalignment_vs_time.png"]
+    for p in tmp_path.glob("*.png"):
+        head = p.read_bytes()[:8]
+        assert head == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000
+    md = paths["markdown"].read_text()
+    header = next(line for line in md.splitlines() if line.startswith("| policy"))
+    for th in DEFAULT_THRESHOLDS:
+        assert f"t <= {th * 1e3:g} mrad" in header
+    # Near 0.3 mrad every episode reaches 0.4 mrad; near 0.9 mrad none reaches 0.5 mrad.
+    rows = {line.split("|")[1].strip(" `"): line for line in md.splitlines()
+            if line.startswith("| `") and line.count("|") == header.count("|")}
+    cells = {n: [c.strip() for c in line.split("|")[10:10 + len(DEFAULT_THRESHOLDS)]]
+             for n, line in rows.items()}
+    assert all(c.endswith("(100%)") for c in cells["policy_0"])
+    assert cells["policy_1"][DEFAULT_THRESHOLDS.index(5e-4)] == "- (0%)"
+    assert cells["policy_1"][DEFAULT_THRESHOLDS.index(1e-3)].endswith("(100%)")

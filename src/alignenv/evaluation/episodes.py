@@ -32,7 +32,11 @@ from typing import Any
 import numpy as np
 
 ENVELOPE_TERMS = ("load_factor", "altitude", "airspeed")
-DEFAULT_THRESHOLDS = (2e-3, 1e-3)
+DEFAULT_THRESHOLDS = (2e-3, 1e-3, 5e-4, 4e-4)
+"""Time-to-threshold levels [rad].  2 and 1 mrad only separate the non-rolling flights (every
+rolling maneuver is below 1 mrad within ~0.5 s on v0); 0.5 and 0.4 mrad lie at the error
+floor the maneuvers reach and separate them by the fraction of episodes that get there
+(60 s, 10 seeds: 40-80 % at 0.5 mrad, 20-70 % at 0.4 mrad)."""
 SERIES_KEYS = ("t", "misalignment", "sigma", "lipton", "north", "east", "altitude", "bank",
                "load_factor", "airspeed")
 

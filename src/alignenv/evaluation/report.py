@@ -62,11 +62,16 @@ def _num(x: float | None, fmt: str = "{:.2f}") -> str:
 
 def markdown_table(rows: Sequence[tuple[str, dict[str, Any]]],
                    thresholds: Sequence[float] = DEFAULT_THRESHOLDS) -> str:
-    """One row per (policy name, summary); angles in mrad, times in s."""
+    """One row per (policy name, summary); angles in mrad, times in s.
+
+    A threshold column gives the median, over the episodes that reached it, of the time
+    after which the true error stays at or below the threshold, and the percentage of
+    episodes that reached it (``- (0%)``: none did).
+    """
     th_cols = [threshold_key(t) for t in thresholds]
     head = ["policy", "RMS final [mrad]", "median", "p90", "RMS tilt", "RMS heading",
             "RMS 1-sigma", "RMS Lipton ref", "median ratio"]
-    head += [f"median t({t * 1e3:g} mrad) [s] (reached)" for t in thresholds]
+    head += [f"t <= {t * 1e3:g} mrad [s]: median (reached)" for t in thresholds]
     head += ["mean return", "violating episodes", "terminations"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for name, s in rows:
@@ -107,7 +112,9 @@ def markdown_report(title: str, meta: dict[str, Any],
     if meta.get("command"):
         parts.append(f"- command: `{meta['command']}`")
     parts += ["", "Final true whole-angle misalignment over the episodes (Lipton §2.4.1); "
-              "ratio = achieved / Lipton reference of the same flight.", "",
+              "ratio = achieved / Lipton reference of the same flight; t <= x: median time "
+              "after which the true error stays at or below x, over the episodes that got "
+              "there (their percentage in brackets).", "",
               markdown_table(rows, thresholds)]
     if len(rows) > 1:
         paired = paired_differences(meta)
@@ -128,6 +135,15 @@ def markdown_report(title: str, meta: dict[str, Any],
 
 
 # ------------------------------------------------------------------- plots
+BAND_PERCENTILES = (10.0, 50.0, 90.0)
+"""The band of the time plots: 10th to 90th percentile over the episodes, median line."""
+OVERVIEW_POLICIES = 4
+"""Policies in the overview panel of ``misalignment_vs_time.png``: the best few (by RMS
+final error) plus the first policy, the reference of the paired differences."""
+MAX_POLICY_PANELS = 16
+"""Small panels (one per policy, best first) at most; the rest are named in the figure."""
+
+
 def _plt() -> Any:
     import matplotlib
 
@@ -137,87 +153,319 @@ def _plt() -> Any:
     return plt
 
 
-def plot_misalignment_vs_time(path: Path, named: Sequence[tuple[str, dict[str, Any]]]) -> Path:
-    """RMS over episodes of the true error, with the filter's 1-sigma and the Lipton reference."""
+def percentile_bands(results: Sequence[EpisodeResult], key: str = "misalignment",
+                     q: Sequence[float] = BAND_PERCENTILES) -> dict[str, np.ndarray]:
+    """Percentiles *q* over episodes of ``series[key]`` at each step index.
+
+    Like :func:`~alignenv.evaluation.episodes.rms_series`, the steps are those of the
+    longest episode and an episode that ended early drops out of the later steps.
+    Returns ``t``, ``n`` (episodes at each step) and ``p<q>`` (``p10``, ``p50``,
+    ``p90``) as arrays, in the series' units (rad).
+    """
+    if not results:
+        return {"t": np.zeros(0), "n": np.zeros(0, dtype=int),
+                **{f"p{v:g}": np.zeros(0) for v in q}}
+    longest = max(results, key=lambda r: len(r.series["t"]))
+    n = len(longest.series["t"])
+    m = np.full((len(results), n), np.nan)
+    for i, r in enumerate(results):
+        v = np.asarray(r.series[key], dtype=float)
+        m[i, :v.size] = v
+    out: dict[str, np.ndarray] = {"t": np.asarray(longest.series["t"], dtype=float),
+                                  "n": np.sum(np.isfinite(m), axis=0)}
+    pct = np.nanpercentile(m, list(q), axis=0)
+    for v, row in zip(q, pct, strict=True):
+        out[f"p{v:g}"] = row
+    return out
+
+
+def policy_colors(names: Sequence[str]) -> dict[str, Any]:
+    """One colour per policy, by its position in *names* (the same in every plot)."""
+    import matplotlib
+
+    n = len(names)
+    if n <= 10:
+        cols = [matplotlib.colormaps["tab10"](i) for i in range(n)]
+    elif n <= 20:
+        cols = [matplotlib.colormaps["tab20"](i) for i in range(n)]
+    else:
+        cmap = matplotlib.colormaps["turbo"]
+        cols = [cmap(0.05 + 0.9 * i / (n - 1)) for i in range(n)]
+    return dict(zip(names, cols, strict=True))
+
+
+def _rms_final(item: tuple[str, tuple[list[EpisodeResult], dict[str, Any]]]) -> float:
+    v = item[1][1].get("rms_final_misalignment")
+    return float("inf") if v is None or not math.isfinite(v) else float(v)
+
+
+def rank_policies(results: dict[str, tuple[list[EpisodeResult], dict[str, Any]]]) -> list[str]:
+    """Policy names by ascending RMS final misalignment (the JSON's ``ranking``)."""
+    return [n for n, _ in sorted(results.items(), key=_rms_final)]
+
+
+def overview_policies(results: dict[str, tuple[list[EpisodeResult], dict[str, Any]]],
+                      k: int = OVERVIEW_POLICIES) -> list[str]:
+    """The *k* best policies plus the first one (the paired reference), best first."""
+    names = rank_policies(results)[:k]
+    first = next(iter(results), None)
+    if first is not None and first not in names:
+        names.append(first)
+    return names
+
+
+def _plain_log_ticks(ax: Any, minor: bool = False, axis: str = "y") -> None:
+    """Log y ticks as plain numbers (0.3, 1, 10) instead of powers of ten; with *minor*,
+    the minor ticks too when the axis spans less than about two decades."""
+    from matplotlib import ticker
+
+    class Plain(ticker.LogFormatter):  # type: ignore[misc]
+        def __call__(self, x: float, pos: int | None = None) -> str:
+            return f"{x:g}" if super().__call__(x, pos) else ""
+
+    a = ax.yaxis if axis == "y" else ax.xaxis
+    a.set_major_formatter(Plain())
+    if minor:
+        a.set_minor_formatter(Plain(labelOnlyBase=False, minor_thresholds=(2, 0.5)))
+
+
+def _band(ax: Any, t: np.ndarray, b: dict[str, np.ndarray], color: Any, lw: float = 2.0,
+          label: str | None = None) -> None:
+    ax.fill_between(t, b["p10"] * 1e3, b["p90"] * 1e3, color=color, alpha=0.2, lw=0)
+    ax.plot(t, b["p50"] * 1e3, color=color, lw=lw, label=label)
+
+
+def _style_handles() -> list[Any]:
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    return [Line2D([], [], color="0.2", lw=2, label="true error: median"),
+            Patch(color="0.2", alpha=0.2, label="true error: 10-90 percentile"),
+            Line2D([], [], color="0.2", lw=1.2, ls=":", label="filter 1-sigma: median"),
+            Line2D([], [], color="k", lw=1, ls="--", label="Lipton reference: median")]
+
+
+def _time_panel(ax: Any, eps: Sequence[EpisodeResult], color: Any) -> None:
+    err = percentile_bands(eps, "misalignment")
+    _band(ax, err["t"], err, color)
+    for key, kw in (("sigma", {"color": color, "lw": 1.2, "ls": ":"}),
+                    ("lipton", {"color": "k", "lw": 1.0, "ls": "--"})):
+        b = percentile_bands(eps, key, q=(50.0,))
+        ax.plot(b["t"], b["p50"] * 1e3, **kw)
+
+
+def misalignment_figure(results: dict[str, tuple[list[EpisodeResult], dict[str, Any]]],
+                        colors: dict[str, Any] | None = None) -> Any:
+    """The figure of ``misalignment_vs_time.png`` (see :func:`plot_misalignment_vs_time`)."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(8, 5))
-    for i, (name, s) in enumerate(named):
-        ser = s["series"]
-        c = f"C{i % 10}"
-        t = np.asarray(ser["t"])
-        ax.semilogy(t, np.asarray(ser["misalignment"]) * 1e3, color=c, lw=2,
-                    label=f"{name}: true error (RMS)")
-        ax.semilogy(t, np.asarray(ser["sigma"]) * 1e3, color=c, lw=1, ls=":",
-                    label=f"{name}: filter 1-sigma (RMS)")
-        ax.semilogy(t, np.asarray(ser["lipton"]) * 1e3, color=c, lw=1, ls="--",
-                    label=f"{name}: Lipton reference (RMS)")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("whole-angle misalignment [mrad]")
-    ax.set_title("Misalignment versus time (RMS over episodes)")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, ncol=1 if len(named) < 3 else 2)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    colors = colors or policy_colors(list(results))
+    ranked = rank_policies(results)
+    n_pol = len(ranked)
+    title = (f"Misalignment versus time: median over episodes, band 10-90 percentile "
+             f"({max((len(e) for e, _ in results.values()), default=0)} episodes)")
+    if n_pol <= 1:
+        fig, ax = plt.subplots(figsize=(9, 4.8))
+        for name in ranked:
+            _time_panel(ax, results[name][0], colors[name])
+            ax.set_title(name, fontsize=10)
+        ax.set_yscale("log")
+        _plain_log_ticks(ax, minor=True)
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel("whole-angle misalignment [mrad]")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(handles=_style_handles(), fontsize=8, loc="upper left",
+                  bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+        fig.suptitle(title, fontsize=11)
+        fig.tight_layout()
+        return fig
+    shown = ranked[:MAX_POLICY_PANELS]
+    ncols = min(4, len(shown))
+    nrows = -(-len(shown) // ncols)
+    height, width = 4.2 + 2.4 * nrows, 3.1 * ncols + 3.0
+    fig = plt.figure(figsize=(width, height))
+    gs = fig.add_gridspec(1 + nrows, ncols, height_ratios=[1.9] + [1.0] * nrows,
+                          hspace=0.45, wspace=0.1, left=0.75 / width, right=1.0 - 2.6 / width,
+                          top=1.0 - 0.75 / height, bottom=0.55 / height)
+    ov = fig.add_subplot(gs[0, :])
+    first = next(iter(results))
+    lo, hi = math.inf, 0.0
+    for name in overview_policies(results):
+        s = results[name][1]
+        b = percentile_bands(results[name][0], "misalignment", q=(50.0,))
+        ov.plot(b["t"], b["p50"] * 1e3, color=colors[name], lw=2,
+                label=f"{name}{' (ref)' if name == first else ''}: "
+                      f"{_mrad(s.get('rms_final_misalignment'))} / "
+                      f"{_mrad(s.get('median_final_misalignment'))}")
+        late = b["p50"][b["t"] >= b["t"][0] + 0.25 * (b["t"][-1] - b["t"][0])] * 1e3
+        late = late[np.isfinite(late) & (late > 0)]
+        if late.size:
+            lo, hi = min(lo, float(late.min())), max(hi, float(late.max()))
+    if 0.0 < lo <= hi < math.inf:  # fit the last 75%; the initial transient runs off the top
+        ov.set_ylim(lo / 1.25, hi * 1.6)
+    ov.set_yscale("log")
+    _plain_log_ticks(ov, minor=True)
+    ov.set_ylabel("true error, median [mrad]")
+    ov.set_xlabel("time [s]")
+    ov.grid(True, which="both", alpha=0.3)
+    which = (f"best {OVERVIEW_POLICIES} of {n_pol} policies by RMS final error and the first "
+             f"one (ref)" if n_pol > OVERVIEW_POLICIES else f"all {n_pol} policies")
+    ov.set_title(f"{which}; y range fits the last 75% of the flight", fontsize=9)
+    ov.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0,
+              title="final RMS / median [mrad]", title_fontsize=8)
+    axes = []
+    for i, name in enumerate(shown):
+        ax = fig.add_subplot(gs[1 + i // ncols, i % ncols],
+                             sharex=axes[0] if axes else None, sharey=axes[0] if axes else None)
+        axes.append(ax)
+        _time_panel(ax, results[name][0], colors[name])
+        s = results[name][1]
+        ax.set_title(f"{i + 1}. {name}: {_mrad(s.get('rms_final_misalignment'))} / "
+                     f"{_mrad(s.get('median_final_misalignment'))}", fontsize=8,
+                     color=colors[name])
+        ax.set_yscale("log")
+        _plain_log_ticks(ax)
+        ax.grid(True, which="both", alpha=0.25)
+        ax.tick_params(labelsize=7)
+        if i % ncols:
+            ax.tick_params(labelleft=False)
+        else:
+            ax.set_ylabel("[mrad]", fontsize=8)
+        if i + ncols >= len(shown):
+            ax.set_xlabel("time [s]", fontsize=8)
+    axes[0].legend(handles=_style_handles(), fontsize=7, loc="upper left",
+                   bbox_to_anchor=(ncols + 0.04 + 0.12 * (ncols - 1), 1.0),
+                   borderaxespad=0.0)
+    if len(ranked) > len(shown):
+        rest = ranked[len(shown):]
+        more = ", ".join(rest[:6]) + (", ..." if len(rest) > 6 else "")
+        fig.text(0.07, 0.1 / height, f"{len(rest)} more policies not shown (see the table): "
+                 f"{more}", fontsize=7)
+    fig.suptitle(title, fontsize=11, y=1.0 - 0.2 / height)
+    return fig
+
+
+def plot_misalignment_vs_time(path: Path,
+                              results: dict[str, tuple[list[EpisodeResult], dict[str, Any]]],
+                              colors: dict[str, Any] | None = None) -> Path:
+    """Median and 10-90 percentile band over episodes of the true error versus time.
+
+    One policy: its band, the median filter 1-sigma and the median Lipton
+    reference.  Several: an overview of the best few policies and the first one
+    (:func:`overview_policies`), then one small panel per policy, best first (at
+    most :data:`MAX_POLICY_PANELS`), each with its band, 1-sigma and reference.
+    Log scale, legends outside the data, colours from :func:`policy_colors`.
+    """
+    fig = misalignment_figure(results, colors)
+    fig.savefig(path, dpi=110, bbox_inches="tight")  # legends outside the axes stay in
+    _plt().close(fig)
     return path
 
 
-def plot_comparison(path: Path, named: Sequence[tuple[str, dict[str, Any]]]) -> Path:
-    """Bars: RMS final misalignment per policy; markers: RMS Lipton reference and 1-sigma."""
+def comparison_figure(results: dict[str, tuple[list[EpisodeResult], dict[str, Any]]],
+                      colors: dict[str, Any] | None = None) -> Any:
+    """The figure of ``comparison.png`` (see :func:`plot_comparison`)."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(max(6, 1.2 * len(named) + 3), 4.5))
-    x = np.arange(len(named))
-    err = [s["rms_final_misalignment"] * 1e3 for _, s in named]
-    p90 = [s["p90_final_misalignment"] * 1e3 for _, s in named]
-    ref = [s["rms_lipton_reference"] * 1e3 for _, s in named]
-    sig = [s["rms_final_sigma"] * 1e3 for _, s in named]
-    ax.bar(x, err, color="C0", label="RMS final true error")
-    ax.scatter(x, p90, marker="_", s=400, color="k", label="90th percentile", zorder=3)
-    ax.scatter(x, ref, marker="D", color="C3", label="RMS Lipton reference", zorder=3)
-    ax.scatter(x, sig, marker="o", color="C2", label="RMS filter 1-sigma", zorder=3)
-    ax.set_yscale("log")
-    ax.set_xticks(x, [n for n, _ in named], rotation=30, ha="right", fontsize=8)
-    ax.set_ylabel("final misalignment [mrad]")
-    ax.set_title("Policy comparison")
-    ax.grid(True, axis="y", which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+    colors = colors or policy_colors(list(results))
+    ranked = rank_policies(results)
+    first = next(iter(results), None)
+    fig, ax = plt.subplots(figsize=(9.5, 1.4 + 0.38 * max(len(ranked), 2)))
+    y = np.arange(len(ranked))[::-1]
+    for yi, name in zip(y, ranked, strict=True):
+        eps, s = results[name]
+        finals = np.asarray([e.final_misalignment for e in eps], dtype=float)
+        finals = finals[np.isfinite(finals)]
+        c = colors[name]
+        if finals.size:
+            p10, p50, p90 = np.percentile(finals, BAND_PERCENTILES)
+            ax.plot([p10 * 1e3, p90 * 1e3], [yi, yi], color=c, lw=5, alpha=0.35,
+                    solid_capstyle="butt")
+            ax.plot([p50 * 1e3], [yi], marker="|", ms=14, mew=2, color=c)
+        if s.get("rms_final_misalignment") is not None:
+            ax.plot([s["rms_final_misalignment"] * 1e3], [yi], "o", ms=8, color=c)
+        if s.get("rms_lipton_reference") is not None:
+            ax.plot([s["rms_lipton_reference"] * 1e3], [yi], "D", ms=6, mfc="none", mec="k")
+        if s.get("rms_final_sigma") is not None:
+            ax.plot([s["rms_final_sigma"] * 1e3], [yi], "x", ms=6, color="0.35")
+    ax.set_yticks(y, [f"{n} (ref)" if n == first and len(ranked) > 1 else n for n in ranked],
+                  fontsize=8)
+    for lab, name in zip(ax.get_yticklabels(), ranked, strict=True):
+        lab.set_color(colors[name])
+    ax.set_ylim(-0.7, len(ranked) - 0.3)
+    ax.set_xscale("log")
+    _plain_log_ticks(ax, minor=True, axis="x")
+    ax.set_xlabel("final misalignment [mrad]")
+    ax.set_title("Final misalignment per policy, best (lowest RMS) first", fontsize=10)
+    ax.grid(True, axis="x", which="both", alpha=0.3)
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], marker="o", ls="none", color="0.3", ms=8, label="RMS true error"),
+               Line2D([], [], marker="|", ls="none", color="0.3", ms=12, mew=2,
+                      label="median true error"),
+               Line2D([], [], color="0.3", lw=5, alpha=0.35, label="10-90 percentile"),
+               Line2D([], [], marker="D", ls="none", mfc="none", mec="k", ms=6,
+                      label="RMS Lipton reference"),
+               Line2D([], [], marker="x", ls="none", color="0.35", ms=6,
+                      label="RMS filter 1-sigma")]
+    ax.legend(handles=handles, fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+              borderaxespad=0.0)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig
+
+
+def plot_comparison(path: Path, results: dict[str, tuple[list[EpisodeResult], dict[str, Any]]],
+                    colors: dict[str, Any] | None = None) -> Path:
+    """One row per policy, best first: RMS final error (dot), median (tick) and 10-90
+    percentile (bar) over the episodes, RMS Lipton reference and RMS filter 1-sigma."""
+    fig = comparison_figure(results, colors)
+    fig.savefig(path, dpi=110, bbox_inches="tight")  # legends outside the axes stay in
+    _plt().close(fig)
     return path
 
 
-def plot_example_flight(path: Path, result: EpisodeResult, name: str) -> Path:
-    """Ground track, bank angle, load factor and misalignment of one episode."""
+def plot_example_flight(path: Path, result: EpisodeResult, name: str,
+                        color: Any = "C0") -> Path:
+    """Ground track, altitude, airspeed, bank angle, load factor and misalignment of one
+    episode (the misalignment with the filter's 1-sigma and the Lipton reference)."""
     plt = _plt()
     s = result.series
     t = np.asarray(s["t"])
-    fig, axs = plt.subplots(2, 2, figsize=(10, 7))
+    fig, axs = plt.subplots(2, 3, figsize=(13, 6.8))
     ax = axs[0, 0]
-    ax.plot(np.asarray(s["east"]) / 1e3, np.asarray(s["north"]) / 1e3)
-    ax.plot([s["east"][0] / 1e3], [s["north"][0] / 1e3], "go", label="start")
+    ax.plot(np.asarray(s["east"]) / 1e3, np.asarray(s["north"]) / 1e3, color=color)
+    ax.plot([s["east"][0] / 1e3], [s["north"][0] / 1e3], "o", color="k", ms=5)
+    ax.annotate("start", (s["east"][0] / 1e3, s["north"][0] / 1e3), fontsize=8,
+                xytext=(4, 4), textcoords="offset points")
     ax.set_xlabel("east [km]")
     ax.set_ylabel("north [km]")
-    ax.set_title("ground track")
+    ax.set_title("ground track", fontsize=10)
     ax.set_aspect("equal", adjustable="datalim")
-    ax.legend(fontsize=8)
-    axs[0, 1].plot(t, np.degrees(s["bank"]))
-    axs[0, 1].set_ylabel("bank [deg]")
-    axs[1, 0].plot(t, s["load_factor"])
-    axs[1, 0].set_ylabel("load factor [g]")
-    ax = axs[1, 1]
-    ax.semilogy(t, np.asarray(s["misalignment"]) * 1e3, label="true error")
-    ax.semilogy(t, np.asarray(s["sigma"]) * 1e3, ":", label="filter 1-sigma")
-    ax.semilogy(t, np.asarray(s["lipton"]) * 1e3, "--", label="Lipton reference")
+    panels = [(axs[0, 1], np.asarray(s["altitude"]), "altitude change [m]"),
+              (axs[0, 2], np.asarray(s["airspeed"]), "airspeed [m/s]"),
+              (axs[1, 0], np.degrees(s["bank"]), "bank [deg]"),
+              (axs[1, 1], np.asarray(s["load_factor"]), "load factor [g]")]
+    for a, v, lab in panels:
+        a.plot(t, v, color=color)
+        a.set_ylabel(lab)
+    ax = axs[1, 2]
+    ax.semilogy(t, np.asarray(s["misalignment"]) * 1e3, color=color, lw=2, label="true error")
+    ax.semilogy(t, np.asarray(s["sigma"]) * 1e3, ":", color=color, lw=1.2,
+                label="filter 1-sigma")
+    ax.semilogy(t, np.asarray(s["lipton"]) * 1e3, "--", color="k", lw=1,
+                label="Lipton reference")
+    _plain_log_ticks(ax)
     ax.set_ylabel("misalignment [mrad]")
-    ax.legend(fontsize=8)
-    for a in (axs[0, 1], axs[1, 0], axs[1, 1]):
+    ax.legend(fontsize=8, loc="upper right", framealpha=0.8)
+    for a in (axs[0, 1], axs[0, 2], axs[1, 0], axs[1, 1], axs[1, 2]):
         a.set_xlabel("time [s]")
-        a.grid(True, alpha=0.3)
+        a.grid(True, which="both", alpha=0.3)
+    axs[0, 0].grid(True, alpha=0.3)
     fig.suptitle(f"{name}: seed {result.seed}, final error "
-                 f"{result.final_misalignment * 1e3:.3f} mrad ({result.termination_reason})")
+                 f"{result.final_misalignment * 1e3:.3f} mrad, 1-sigma "
+                 f"{result.final_sigma * 1e3:.3f} mrad, Lipton reference "
+                 f"{result.lipton_reference * 1e3:.3f} mrad ({result.termination_reason})",
+                 fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path
 
@@ -229,14 +477,15 @@ def write_report(out: Path, title: str, meta: dict[str, Any],
     """Write ``<stem>.json``, ``<stem>.md`` and the PNG plots into *out*; returns the paths."""
     out.mkdir(parents=True, exist_ok=True)
     named = [(name, summ) for name, (_, summ) in results.items()]
+    colors = policy_colors(list(results))
     paths: dict[str, Path] = {}
     paths["misalignment_vs_time"] = plot_misalignment_vs_time(
-        out / "misalignment_vs_time.png", named)
-    paths["comparison"] = plot_comparison(out / "comparison.png", named)
+        out / "misalignment_vs_time.png", results, colors)
+    paths["comparison"] = plot_comparison(out / "comparison.png", results, colors)
     for name, (eps, _) in results.items():
         if eps:
             key = "example_flight" if len(results) == 1 else f"example_flight_{slug(name)}"
-            paths[key] = plot_example_flight(out / f"{key}.png", eps[0], name)
+            paths[key] = plot_example_flight(out / f"{key}.png", eps[0], name, colors[name])
     md = markdown_report(title, meta, named, thresholds, [str(p) for p in paths.values()])
     paths["markdown"] = out / f"{stem}.md"
     paths["markdown"].write_text(md)
