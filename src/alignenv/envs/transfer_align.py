@@ -432,7 +432,7 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if not isinstance(options, Mapping):
             raise ConfigError(f"options={_short(options)} is invalid; allowed: None or a dict "
                               f"with keys {_RESET_OPTIONS_SHOWN}")
-        options = dict(options)  # type: ignore[call-overload]
+        options = dict(options)
         if "heading" in options:
             check_number("options.heading", options["heading"], -_TWO_PI, _TWO_PI,
                          allowed=f"a number in [-2*pi, 2*pi] rad -- 'heading' is in radians "
