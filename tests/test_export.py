@@ -271,3 +271,27 @@ def test_fly_help_and_no_run_command(capsys) -> None:
     with pytest.raises(SystemExit) as e:
         main(["run"])
     assert e.value.code == 2
+
+
+def test_evaluate_export_cli(capsys, tmp_path: Path, monkeypatch) -> None:
+    out = tmp_path / "exp"
+    rc = main(["evaluate", "--policy", "baseline:s_turn", "--episodes", "2", "--env-kwargs",
+               '{"duration": 1}', "--export", str(out), "--no-progress"])
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    assert sorted(p.name for p in out.iterdir()) == ["baseline_s_turn_seed100000.acmi",
+                                                     "baseline_s_turn_seed100000.npz"]
+    assert len(parse_acmi((out / "baseline_s_turn_seed100000.acmi").read_text()).frames) == 11
+    # Checked before anything flies: an existing export, or a file as the directory.
+    from alignenv.evaluation import runner
+
+    def no_run(*a, **k):  # pragma: no cover - must not be reached
+        raise AssertionError("flew before the --export check")
+
+    monkeypatch.setattr(runner, "run_policies", no_run)
+    (tmp_path / "afile").write_text("x")
+    for target, why in [(out, "pass --overwrite"), (tmp_path / "afile", "not a directory")]:
+        rc = main(["evaluate", "--policy", "baseline:s_turn", "--episodes", "1",
+                   "--export", str(target)])
+        err = capsys.readouterr().err
+        assert rc == 2 and err.count("\n") == 1 and "--export=" in err and why in err, err

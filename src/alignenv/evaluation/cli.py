@@ -23,6 +23,7 @@ from typing import Any
 
 from alignenv.errors import ConfigError
 from alignenv.evaluation.episodes import DEFAULT_THRESHOLDS
+from alignenv.evaluation.export import add_export_arguments, export_plan, export_results
 from alignenv.evaluation.policies import POLICY_HELP
 from alignenv.evaluation.runner import DEFAULT_EVAL_SEED
 
@@ -55,6 +56,7 @@ def _common(p: argparse.ArgumentParser) -> None:
                         "--json file and the plots); without it an existing report is "
                         "refused before anything flies")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_export_arguments(p)  # --export DIR, --export-episodes N (docs/export.md)
 
 
 def add_parser(subparsers: Any) -> None:
@@ -124,6 +126,7 @@ def _run(args: argparse.Namespace, policies: list[str], compare: bool) -> int:
     check_run_args(args.episodes, args.seed, args.thresholds)
     env_kwargs = env_kwargs_arg(args.env_kwargs)
     out, json_path = output_paths(args.out, args.json, args.overwrite)
+    n_export = export_plan(args)  # --export paths checked now; episodes to record
 
     from alignenv.evaluation.report import markdown_table, write_json, write_report
     from alignenv.evaluation.runner import compare_report, run_policies, single_report
@@ -131,7 +134,8 @@ def _run(args: argparse.Namespace, policies: list[str], compare: bool) -> int:
 
     data, results = run_policies(policies, env_id=args.env, env_kwargs=env_kwargs,
                                  episodes=args.episodes, seed=args.seed,
-                                 thresholds=args.thresholds, progress=not args.no_progress)
+                                 thresholds=args.thresholds, progress=not args.no_progress,
+                                 record_episodes=n_export)
     data["command"] = cmd
     report = compare_report(data) if compare else single_report(data)
     # The JSON first (it holds every number), then the directory with Markdown and plots.
@@ -147,6 +151,7 @@ def _run(args: argparse.Namespace, policies: list[str], compare: bool) -> int:
 
         write_or_fallback(out, _write_dir)
         print(f"report: {paths['markdown']}")
+    export_results(args, results)
     print(markdown_table([(n, s) for n, (_, s) in results.items()], args.thresholds), end="")
     return 0
 

@@ -77,12 +77,10 @@ def _check(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    try:
-        _check(args)
-        return _fly(args)
-    except ConfigError as exc:
-        print(f"alignenv fly: error: {exc}", file=sys.stderr)
-        return 2
+    """Check everything, then fly; a :class:`ConfigError` (bad value, unwritable output)
+    becomes one line ``alignenv fly: error: ...`` and exit status 2 in :func:`alignenv.cli.main`."""
+    _check(args)
+    return _fly(args)
 
 
 def _fly(args: argparse.Namespace) -> int:
