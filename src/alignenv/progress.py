@@ -44,7 +44,7 @@ def _in_notebook() -> bool:
         return False
 
 
-class LineTqdm(tqdm):  # type: ignore[misc]
+class LineTqdm(tqdm):
     """A tqdm that writes whole lines (no ``'\\r'``, no cursor moves): for logs and pipes.
 
     Lines come at most every ``mininterval`` seconds (tqdm's own rate limit),

@@ -173,9 +173,9 @@ def percentile_bands(results: Sequence[EpisodeResult], key: str = "misalignment"
         m[i, :v.size] = v
     out: dict[str, np.ndarray] = {"t": np.asarray(longest.series["t"], dtype=float),
                                   "n": np.sum(np.isfinite(m), axis=0)}
-    pct = np.nanpercentile(m, list(q), axis=0)
-    for v, row in zip(q, pct, strict=True):
-        out[f"p{v:g}"] = row
+    pct = np.asarray(np.nanpercentile(m, list(q), axis=0))
+    for i, v in enumerate(q):
+        out[f"p{v:g}"] = pct[i]
     return out
 
 
@@ -219,7 +219,7 @@ def _plain_log_ticks(ax: Any, minor: bool = False, axis: str = "y") -> None:
     the minor ticks too when the axis spans less than about two decades."""
     from matplotlib import ticker
 
-    class Plain(ticker.LogFormatter):  # type: ignore[misc]
+    class Plain(ticker.LogFormatter):
         def __call__(self, x: float, pos: int | None = None) -> str:
             return f"{x:g}" if super().__call__(x, pos) else ""
 
@@ -312,7 +312,7 @@ def misalignment_figure(results: dict[str, tuple[list[EpisodeResult], dict[str, 
     ov.set_title(f"{which}; y range fits the last 75% of the flight", fontsize=9)
     ov.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0,
               title="final RMS / median [mrad]", title_fontsize=8)
-    axes = []
+    axes: list[Any] = []
     for i, name in enumerate(shown):
         ax = fig.add_subplot(gs[1 + i // ncols, i % ncols],
                              sharex=axes[0] if axes else None, sharey=axes[0] if axes else None)
