@@ -216,6 +216,7 @@ def test_fly_maneuvers_are_the_scripted_baselines() -> None:
 @pytest.mark.parametrize("argv, field", [
     (["--duration", "-1"], "--duration=-1.0"),
     (["--duration", "2.1"], "--duration=2.1"),
+    (["--duration", "3600.2"], "--duration=3600.2"),
     (["--seed", "-1"], "--seed=-1"),
     (["--aircraft", "nope"], "--aircraft='nope'"),
 ])

@@ -25,6 +25,7 @@ MANEUVERS = ("straight_and_level", "coordinated_turn", "s_turn", "wing_rock",
              "pull_up_push_over", "speed_change", "wing_rock_then_turn")
 ENV_ID = "alignenv/TransferAlign-v0"
 AGENT_RATE_HZ = 5.0  # the env's default agent rate: durations are whole agent steps
+MAX_DURATION = 3600.0  # the env's longest episode [s] (alignenv.envs.config.EpisodeConfig)
 
 DESCRIPTION = (
     "Fly one scripted maneuver through the whole transfer-alignment pipeline (the env "
@@ -46,7 +47,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    metavar="NAME", help="scripted maneuver: " + ", ".join(MANEUVERS)
                    + " (default wing_rock_then_turn)")
     p.add_argument("--duration", type=float, default=60.0,
-                   help="seconds, a multiple of the 0.2 s agent step (default 60)")
+                   help="seconds, up to 3600, a multiple of the 0.2 s agent step "
+                        "(default 60)")
     p.add_argument("--seed", type=int, default=0, help="episode seed >= 0 (default 0)")
     p.add_argument("--plot", default=None, metavar="PNG", help="write a plot of the flight")
     p.add_argument("--acmi", default=None, metavar="FILE",
@@ -66,9 +68,10 @@ def _check(args: argparse.Namespace) -> None:
     require(args.aircraft in names, "--aircraft", args.aircraft,
             "an installed jsbsim aircraft: " + ", ".join(names))
     steps = args.duration * AGENT_RATE_HZ
-    require(math.isfinite(args.duration) and args.duration > 0
+    require(math.isfinite(args.duration) and 0 < args.duration <= MAX_DURATION
             and abs(steps - round(steps)) < 1e-9, "--duration", args.duration,
-            f"seconds > 0, a whole number of {1 / AGENT_RATE_HZ:g} s agent steps")
+            f"seconds in (0, {MAX_DURATION:g}], a whole number of {1 / AGENT_RATE_HZ:g} s "
+            f"agent steps")
     require(args.seed >= 0, "--seed", args.seed, "an integer >= 0")
     for flag in ("plot", "acmi", "npz"):
         path = getattr(args, flag)
