@@ -115,12 +115,22 @@ def run_policies(policies: Sequence[str], env_id: str | None = None,
         while n in names:
             n, k = f"{s.name}#{k}", k + 1
         names.append(n)
+    # Everything that can be refused is checked before the first episode flies: the env
+    # kwargs (the env is built here once), every baseline's name and parameters, every
+    # model file and its observation/action shapes.  The first policy flies on this env;
+    # SB3 models are not tied to an env and are kept, baselines are rebuilt on their own.
+    first_env = make_env(env_id, env_kwargs)
+    try:
+        built = [build_policy(s, first_env) for s in specs]
+    except BaseException:
+        first_env.close()
+        raise
     results: dict[str, tuple[list[EpisodeResult], dict[str, Any]]] = {}
     entries = []
-    for name, spec in zip(names, specs, strict=True):
-        env = make_env(env_id, env_kwargs)
+    for i, (name, spec) in enumerate(zip(names, specs, strict=True)):
+        env = first_env if i == 0 else make_env(env_id, env_kwargs)
         try:
-            policy = build_policy(spec, env)
+            policy = built[i] if i == 0 or spec.kind != "baseline" else build_policy(spec, env)
             eps = evaluate(env, policy, seeds, thresholds, progress=progress, desc=name,
                            record=record_episodes)
         finally:
