@@ -45,6 +45,9 @@ import gymnasium, so ``alignenv -h`` and ``import alignenv.theory`` stay light).
 from __future__ import annotations
 
 import sys
+from collections.abc import Sequence
+from importlib.machinery import ModuleSpec
+from types import ModuleType
 
 __version__ = "0.1.0"
 
@@ -64,9 +67,11 @@ class _RegisterWhenGymnasiumLoads:
     either import order.
     """
 
-    def find_spec(self, name: str, path: object = None, target: object = None) -> object:
+    def find_spec(self, name: str, path: Sequence[str] | None = None,
+                  target: ModuleType | None = None) -> ModuleSpec | None:
         if name != "gymnasium":
             return None
+        import importlib.abc
         import importlib.util
 
         if self in sys.meta_path:
@@ -76,17 +81,18 @@ class _RegisterWhenGymnasiumLoads:
             return spec
         loader = spec.loader
 
-        class _Loader:
-            def create_module(self, spec: object) -> object:
-                return loader.create_module(spec)  # type: ignore[arg-type]
+        class _Loader(importlib.abc.Loader):
+            def create_module(self, spec: ModuleSpec) -> ModuleType | None:
+                return loader.create_module(spec)
 
-            def exec_module(self, module: object) -> None:
-                loader.exec_module(module)  # type: ignore[arg-type]
-                module.__loader__ = loader  # type: ignore[attr-defined]
-                module.__spec__.loader = loader  # type: ignore[attr-defined]
+            def exec_module(self, module: ModuleType) -> None:
+                loader.exec_module(module)
+                module.__loader__ = loader
+                if module.__spec__ is not None:
+                    module.__spec__.loader = loader
                 _register_envs()
 
-        spec.loader = _Loader()  # type: ignore[assignment]
+        spec.loader = _Loader()
         return spec
 
 
