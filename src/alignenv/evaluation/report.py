@@ -174,8 +174,8 @@ def percentile_bands(results: Sequence[EpisodeResult], key: str = "misalignment"
     out: dict[str, np.ndarray] = {"t": np.asarray(longest.series["t"], dtype=float),
                                   "n": np.sum(np.isfinite(m), axis=0)}
     pct = np.asarray(np.nanpercentile(m, list(q), axis=0))
-    for i, v in enumerate(q):
-        out[f"p{v:g}"] = pct[i]
+    for i, level in enumerate(q):
+        out[f"p{level:g}"] = pct[i]
     return out
 
 
