@@ -230,3 +230,13 @@ def test_main_job_checks_its_output_directories_first(capsys, tmp_path):
         assert exc.value.code == 2
         line = capsys.readouterr().err.strip()
         assert line.startswith(f"run.py: error: {flag}=") and "not a directory" in line
+
+
+def test_main_job_reads_the_phase_times_of_its_run(tmp_path):
+    (tmp_path / "run.json").write_text('{"pretrain": {"wall_time_s": 40.0}, '
+                                       '"search": {"wall_time_s": 100.0}}')
+    rows = dict(main_job._phase_times(tmp_path, 150.0))
+    assert rows["train: behaviour cloning (demonstrations + fit)"] == 40.0
+    assert rows["train: policy search"] == 100.0
+    assert rows["train: startup, validation, env workers"] == pytest.approx(10.0)
+    assert main_job._phase_times(tmp_path / "missing", 5.0) == [("train (total)", 5.0)]
