@@ -133,8 +133,10 @@ def apply_overrides(cfg: dict[str, Any], overrides: list[str]) -> dict[str, Any]
                 node[part] = {}
             node = node[part]
             if not isinstance(node, dict):
-                raise ConfigFileError(f"{where}: {'.'.join(parts[:i + 1])!r} is not a "
-                                      f"mapping, so it has no key {parts[i + 1]!r}")
+                raise ConfigFileError(f"{where}: {'.'.join(parts[:i + 1])!r} is {node!r}, not "
+                                      f"a mapping, so it has no key {parts[i + 1]!r}; allowed: "
+                                      f"set the whole entry, e.g. --set "
+                                      f"'{'.'.join(parts[:i + 1])}={{{parts[i + 1]}: ...}}'")
         node[parts[-1]] = value
     validate(out, "--set")
     return out
@@ -235,6 +237,20 @@ def check_hyperparams(algo_cls: type, hp: dict[str, Any]) -> None:
             if not ok(value):
                 raise ConfigFileError(f"hyperparams.{name}={value!r} is invalid; "
                                       f"allowed: {text}")
+    arch = (hp.get("policy_kwargs") or {}).get("net_arch")
+    if arch is not None and not _net_arch(arch):
+        raise ConfigFileError(f"hyperparams.policy_kwargs.net_arch={arch!r} is invalid; allowed: "
+                              f"a list of layer sizes (ints >= 1), e.g. [64, 64], or "
+                              f"{{pi: [...], vf: [...]}} (PPO) / {{pi: [...], qf: [...]}} (SAC)")
+
+
+def _net_arch(v: Any) -> bool:
+    def sizes(x: Any) -> bool:
+        return isinstance(x, list) and all(_is_int(n) and n >= 1 for n in x)
+
+    if isinstance(v, dict):
+        return bool(v) and set(v) <= {"pi", "vf", "qf"} and all(sizes(x) for x in v.values())
+    return sizes(v)
 
 
 def checked_fields(block: str, d: dict[str, Any],
