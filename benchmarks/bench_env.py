@@ -42,21 +42,64 @@ in the same repeats (the two envs alternate which goes first): ``overhead_ratio_
 next to ``overhead_ratio`` (the default numpy path).  ``--no-numba`` skips it; without
 numba the keys are ``null``.
 
-(a)-(d) are repeated ``--repeats`` times (default 5); min and median are
-reported.  (e) is one run (a growth, not a rate).  Prints a table and writes
-JSON (``--out``, default ``benchmarks/results.json``).
+(a)-(d), (f) and (g) are repeated ``--repeats`` times (default 5); min and median
+are reported.  (e) is one run (a growth, not a rate).  Prints a table and writes JSON.
+
+Output: ``reports/benchmarks/bench_env_<YYYYmmdd-HHMMSS>.json`` by default (``bench_env_quick_...``
+with ``--quick``; ``reports/`` is git-ignored: results are not committed, the README's table
+is the record), or ``--out PATH`` (an existing file only with ``--overwrite``).  The path is
+checked before anything is measured (``benchmarks/_reports.py``).
 
 Usage::
 
     python benchmarks/bench_env.py                 # full run, ~5 min on 2 cores
     python benchmarks/bench_env.py --quick         # CI smoke run (seconds, no thresholds)
+    python benchmarks/bench_env.py --out /tmp/b.json --overwrite
+
+JSON keys (times are wall-clock; "summary" is ``{"min", "median", "max"}`` over the repeats;
+"per agent step" means the ``sim_steps_per_agent_step`` = 24 JSBSim steps of one
+``env.step()``; keys ending in ``_numba`` are ``null`` when numba is not measured):
+
+- ``quick`` (bool), ``env_id``, ``repeats``, ``agent_steps_per_repeat``,
+  ``sim_steps_per_agent_step``, ``ppo_total_steps`` (env steps of each PPO run): the run's
+  settings.
+- ``overhead_ratio``: median over the repeats of (env step time / raw JSBSim time for the
+  same simulation steps), step calls only, auto-resets excluded -- (b) over (a);
+  ``overhead_ratio_min`` its best repeat; ``overhead_ratio_runs`` the list, one per repeat.
+- ``raw_ms_per_agent_step``: summary of (a), ms per agent step's worth of simulation.
+- ``env_step_ms``: summary of (b), ms per ``env.step()`` call;
+  ``env_step_incl_autoreset_ms`` the same with the auto-reset calls added in.
+- ``raw_s_per_sim_s``, ``env_s_per_sim_s``: medians of (a) and (b) as wall seconds per
+  simulated second.
+- ``reset_ms``: median over the repeats of (c), each repeat the median of 200 resets
+  (5 with ``--quick``), ms; ``reset_ms_runs`` its summary.
+- ``ppo_steps_per_s``: median of (d), env steps per wall second of ``model.learn``;
+  ``ppo_steps_per_s_runs`` its summary; ``ppo_env_ms_per_step``: summary of (d)'s ms per
+  env step spent inside ``env.step``/``env.reset`` (the rest is SB3).  ``null`` with
+  ``--skip-ppo``.
+- ``ppo_null_steps_per_s``: median of (g), steps/s of SB3 on the do-nothing env;
+  ``ppo_null_steps_per_s_runs`` its summary (``null`` with ``--skip-ppo``).
+- ``floor_ratio``: median of (f) / (a) per repeat; ``floor_ratio_runs`` the list;
+  ``floor_ms_per_agent_step``: summary of (f), ms.
+- ``memory``: (e) -- ``method`` ("RSS (VmRSS, /proc/self/status)"), ``episodes``,
+  ``episode_duration_s``, ``warmup_episodes``, ``rss_start_mb``, ``rss_end_mb``,
+  ``growth_mb``, ``trace_mb`` (RSS after the warm-up and after every eighth of the run);
+  ``memory_growth_mb`` is ``memory["growth_mb"]``.
+- ``numba``: numba's version, ``null`` when not measured; ``numba_first_env_s``: seconds to
+  build the first env with the kernels plus 50 warm-up steps (loads the kernels, or compiles
+  them on a first run); ``overhead_ratio_numba``, ``overhead_ratio_numba_min``,
+  ``overhead_ratio_numba_runs``, ``env_step_ms_numba``, ``env_step_incl_autoreset_ms_numba``,
+  ``reset_ms_numba``, ``reset_ms_numba_runs``, ``ppo_steps_per_s_numba``,
+  ``ppo_steps_per_s_numba_runs``, ``ppo_env_ms_per_step_numba``: the keys above for the env
+  built with the kernels, measured in the same repeats.
+- ``machine``: ``cpu``, ``cores``, ``platform``, ``python``, ``numpy``, ``jsbsim``,
+  ``gymnasium``, ``loadavg_at_start`` (1, 5 and 15 min load averages).
 """
 
 from __future__ import annotations
 
 import argparse
 import gc
-import json
 import os
 import platform
 import statistics
@@ -65,6 +108,7 @@ import time
 from typing import Any
 
 import numpy as np
+from _reports import add_out_arguments, check_out, write_json
 
 ENV_ID = "alignenv/TransferAlign-v0"
 EPISODE_SECONDS = 60.0  # the env's default duration
@@ -397,9 +441,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--skip-ppo", action="store_true")
     p.add_argument("--no-numba", action="store_true",
                    help="do not measure the compiled kernels even if numba is installed")
-    p.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "results.json"))
+    add_out_arguments(p)
     args = p.parse_args(argv)
     q = args.quick
+    out = check_out(args, "bench_env", quick=q)  # before anything is measured
     repeats = args.repeats or (2 if q else 5)
     steps = args.steps or (60 if q else 5000)
     ppo_steps = args.ppo_steps or (128 if q else 4096)
@@ -519,10 +564,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "machine": machine(),
     }
     print_table(result)
-    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-    with open(args.out, "w") as fh:
-        json.dump(result, fh, indent=2)
-    print(f"wrote {args.out}")
+    write_json(out, result)
     return result
 
 

@@ -30,21 +30,29 @@ Usage::
 
     python benchmarks/compiled_flight_probe.py            # 5 repeats of 2000 agent steps
     python benchmarks/compiled_flight_probe.py --quick    # smoke run (the checks, few steps)
+
+Writes JSON to ``reports/benchmarks/compiled_flight_probe_<YYYYmmdd-HHMMSS>.json`` by default
+(git-ignored), or ``--out PATH`` (an existing file only with ``--overwrite``), checked before
+anything runs (``benchmarks/_reports.py``).  Keys: ``jsbsim``, ``quick``; ``skipped`` (the
+reason) and nothing more off jsbsim 1.3.3 or without numba; otherwise
+``rows_bit_identical``, ``rows_max_abs_difference`` (compiled rows against
+``Flight.step``), ``repeats``, ``agent_steps_per_repeat``, and medians over the repeats of
+``raw_us_per_agent_step``, ``python_flight_us_per_agent_step``,
+``compiled_flight_us_per_agent_step`` (us per agent step), ``python_flight_ratio`` and
+``compiled_flight_ratio`` (each flight / raw JSBSim of the same repeat; ``*_runs`` the lists).
 """
 
 from __future__ import annotations
 
 import argparse
 import ctypes
-import json
-import os
 import statistics
 import sys
 from typing import Any
 
 import numpy as np
+from _reports import add_out_arguments, check_out, write_json
 
-HERE = os.path.dirname(os.path.abspath(__file__))
 LAYOUT_VERSION = "1.3.3"  # the jsbsim release whose Cython layout the offsets come from
 _PTR = 8  # bytes per pointer (64-bit builds)
 _HEAD = 16  # sizeof(PyObject) on 64-bit CPython builds without the debug refcounts
@@ -258,8 +266,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--repeats", type=int, default=None)
     ap.add_argument("--steps", type=int, default=None, help="agent steps per repeat")
-    ap.add_argument("--out", default=os.path.join(HERE, "compiled_flight_probe.json"))
+    add_out_arguments(ap)
     args = ap.parse_args(argv)
+    out = check_out(args, "compiled_flight_probe", quick=args.quick)  # before anything runs
     import jsbsim
 
     result: dict[str, Any] = {"jsbsim": jsbsim.__version__, "quick": args.quick}
@@ -267,17 +276,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         result["skipped"] = (f"the Cython layout was read from jsbsim {LAYOUT_VERSION} on a "
                              f"64-bit build; this is jsbsim {jsbsim.__version__}")
         print("skipped:", result["skipped"])
-        _write(args.out, result)
+        write_json(out, result)
         return result
     try:
         import numba  # noqa: F401
     except ImportError:
         result["skipped"] = "numba is not installed (pip install -e '.[fast]')"
         print("skipped:", result["skipped"])
-        _write(args.out, result)
+        write_json(out, result)
         return result
 
-    sys.path.insert(0, HERE)
     from bench_env import FlightFloor, RawJSBSim, make_env
 
     import alignenv  # noqa: F401
@@ -333,14 +341,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     print(f"{'flight, compiled (this probe)':34s} "
           f"{result['compiled_flight_us_per_agent_step']:8.1f} "
           f"{result['compiled_flight_ratio']:7.3f}")
-    _write(args.out, result)
+    write_json(out, result)
     return result
-
-
-def _write(path: str, result: dict[str, Any]) -> None:
-    with open(path, "w") as fh:
-        json.dump(result, fh, indent=2)
-    print(f"wrote {path}")
 
 
 if __name__ == "__main__":

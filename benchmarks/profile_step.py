@@ -9,21 +9,34 @@ Two views of the same random-action rollout (seeded, auto-reset):
 * ``--cprofile``: the top functions by own time under cProfile (which
   inflates Python-heavy code relative to JSBSim's C++).
 
+Prints a table and writes it to ``reports/benchmarks/profile_step_<YYYYmmdd-HHMMSS>.json``
+(git-ignored; ``.txt`` with ``--cprofile``: the printed statistics), or ``--out PATH`` (an
+existing file only with ``--overwrite``), checked before the rollout
+(``benchmarks/_reports.py``).  JSON keys: ``steps``, ``kernels`` (``numpy`` or ``numba``),
+``sim_steps_per_agent_step``, ``env_step_us`` (the whole ``env.step()``), ``bare_run_us``
+(bare ``FGFDMExec.run`` for the same number of simulation steps, after the rollout),
+``stages_us`` (each timed stage, by the label printed; nested labels are indented and part
+of the stage above), ``rest_us`` (action checks, reward, wrappers), all in microseconds per
+agent step, and ``machine`` (as in ``bench_env.py``).
+
 Usage::
 
-    python benchmarks/profile_step.py [--steps 3000] [--cprofile]
+    python benchmarks/profile_step.py [--steps 3000] [--cprofile] [--out PATH [--overwrite]]
 """
 
 from __future__ import annotations
 
 import argparse
 import cProfile
+import io
 import pstats
+import sys
 import time
 from collections import defaultdict
 from typing import Any
 
 import numpy as np
+from _reports import add_out_arguments, check_out, write_json, write_text
 
 
 def _wrap(obj: Any, name: str, key: str, acc: dict[str, float]) -> None:
@@ -42,11 +55,13 @@ def _wrap(obj: Any, name: str, key: str, acc: dict[str, float]) -> None:
     setattr(obj, name, timed)
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--steps", type=int, default=3000)
     p.add_argument("--cprofile", action="store_true")
-    args = p.parse_args()
+    add_out_arguments(p)
+    args = p.parse_args(argv)
+    out = check_out(args, "profile_step", suffix=".txt" if args.cprofile else ".json")
 
     import gymnasium as gym
 
@@ -73,7 +88,10 @@ def main() -> None:
         prof.enable()
         rollout(args.steps)
         prof.disable()
-        pstats.Stats(prof).sort_stats("tottime").print_stats(30)
+        text = io.StringIO()
+        pstats.Stats(prof, stream=text).sort_stats("tottime").print_stats(30)
+        print(text.getvalue())
+        write_text(out, text.getvalue())
         return
 
     acc: dict[str, float] = defaultdict(float)
@@ -161,7 +179,15 @@ def main() -> None:
         acc["env._observation"] + acc["env._info"] + acc["env._record"]
     print(f"{'rest of env.step (action checks, reward, wrappers)':48s} "
           f"{(total - known) / n * 1e6:9.1f}")
+    from bench_env import machine
+
+    write_json(out, {
+        "steps": n, "kernels": kernels_active, "sim_steps_per_agent_step": steps_per_agent,
+        "env_step_us": total / n * 1e6, "bare_run_us": t_bare / n * 1e6,
+        "stages_us": {k: v / n * 1e6 for k, v in acc.items()},
+        "rest_us": (total - known) / n * 1e6, "machine": machine(),
+    })
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1:])

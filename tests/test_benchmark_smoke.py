@@ -1,7 +1,13 @@
-"""Smoke run of the benchmark (issue 8): it runs and writes its JSON keys; no timing thresholds."""
+"""Smoke run of the benchmark (issue 8): it runs and writes its JSON keys; no timing thresholds.
+
+Every run here writes into ``tmp_path``; by default the scripts write to the git-ignored
+``reports/benchmarks/`` (issue 14), checked before they measure anything.
+"""
 
 from __future__ import annotations
 
+import ast
+import importlib.util
 import json
 import subprocess
 import sys
@@ -16,11 +22,17 @@ SCRIPT = ROOT / "benchmarks" / "bench_env.py"
 def test_bench_env_quick_writes_json(tmp_path: Path) -> None:
     pytest.importorskip("stable_baselines3")
     out = tmp_path / "bench.json"
-    proc = subprocess.run([sys.executable, str(SCRIPT), "--quick", "--out", str(out)],
-                          capture_output=True, text=True, timeout=120, cwd=ROOT)
+    out.write_text("an older run\n")  # replaced only because of --overwrite
+    proc = subprocess.run([sys.executable, str(SCRIPT), "--quick", "--out", str(out),
+                           "--overwrite"], capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "overhead ratio" in proc.stdout
+    assert f"wrote {out}" in proc.stdout
     r = json.loads(out.read_text())
+    # issue 14: every key of the JSON is documented in the script's docstring
+    doc = ast.get_docstring(ast.parse(SCRIPT.read_text())) or ""
+    for key in (*r, *r["machine"], *r["memory"]):
+        assert f"``{key}``" in doc, key
     for key in ("overhead_ratio", "reset_ms", "ppo_steps_per_s", "memory", "memory_growth_mb",
                 "machine", "raw_ms_per_agent_step", "env_step_ms"):
         assert key in r, key
@@ -70,3 +82,28 @@ def test_compiled_flight_probe_quick(tmp_path: Path) -> None:
         pytest.skip(r["skipped"])
     assert r["rows_bit_identical"] is True and r["rows_max_abs_difference"] == 0.0
     assert r["compiled_flight_ratio"] > 0 and r["python_flight_ratio"] > 0
+
+
+def test_bench_env_refuses_an_existing_out_before_measuring(tmp_path: Path) -> None:
+    """An existing --out without --overwrite: exit 2, one line naming --out, file untouched."""
+    out = tmp_path / "bench.json"
+    out.write_text("keep\n")
+    proc = subprocess.run([sys.executable, str(SCRIPT), "--quick", "--out", str(out)],
+                          capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("bench_env.py: error: --out="), proc.stderr
+    assert "--overwrite" in lines[0]
+    assert proc.stdout == "" and out.read_text() == "keep\n"
+
+
+def test_default_output_is_under_the_ignored_reports_dir() -> None:
+    """The default result files are time-stamped under reports/benchmarks/, which git ignores."""
+    spec = importlib.util.spec_from_file_location("_reports", ROOT / "benchmarks" / "_reports.py")
+    assert spec is not None and spec.loader is not None
+    reports = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(reports)
+    path = reports.default_out("bench_env", quick=True)
+    assert path.parent == ROOT / "reports" / "benchmarks"
+    assert path.name.startswith("bench_env_quick_") and path.suffix == ".json"
+    assert "/reports/" in (ROOT / ".gitignore").read_text().split()
