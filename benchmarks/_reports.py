@@ -2,7 +2,7 @@
 
 Measurements are not committed: a run's JSON is a scratch file of the machine and the
 moment it was taken on, and the README's benchmark table is the only committed record
-(docs/performance.md, "How to measure").  Every script here that writes results:
+(docs/performance.md, section 5 "How to measure").  Every script here that writes results:
 
 * writes by default to ``reports/benchmarks/<script>_<YYYYmmdd-HHMMSS>.json`` (``_quick``
   before the time stamp for ``--quick`` runs), so two runs -- two trees compared back to

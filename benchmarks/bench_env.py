@@ -23,7 +23,7 @@ both sides alike:
 (e) memory growth (resident set size, ``VmRSS`` of ``/proc/self/status``)
     over 2,000 short episodes (``duration=1`` s) after 100 warm-up episodes.
 
-Two floors put the targets in perspective (round 5 of issue 8, docs/performance.md):
+Two floors put the targets in perspective (round 5 of issue 8; docs/performance.md, section 4):
 
 (f) the env's own flight alone (``alignenv.sim.flight.Flight``: the aircraft with its
     23 property reads per simulation step, its envelope check and the autopilot at

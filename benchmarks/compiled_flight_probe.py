@@ -1,7 +1,7 @@
 """Experimental probe (issue 8, round 5): what the flight costs with its loop compiled.
 
 NOT part of the package and not used by the env.  It answers one question for the
-team's decision in docs/performance.md ("Round 5"): how close to raw JSBSim does the
+team's decision in docs/performance.md (section 4, "The floors"): how close to raw JSBSim does the
 env's flight get once the per-simulation-step Python work -- 23 property reads, the
 envelope check and the autopilot law -- leaves the interpreter?
 
