@@ -386,7 +386,7 @@ def test_slave_truth_matches_numpy(scale, nk):
     functions AlignmentRun._slave_samples calls; angles around the 1e-6 rad switch to the
     series included.  Relative 1e-12 (summation order)."""
     from alignenv.nav.kinematics import lever_arm_specific_force
-    from alignenv.sensors.mounting import rodrigues_coefficients, rotate_back_pair
+    from alignenv.sensors.mounting import rotate_back_coefficients, rotate_back_pair
 
     rng = np.random.default_rng(int(scale * 1e9) % 1000)
     K = 24
@@ -398,7 +398,7 @@ def test_slave_truth_matches_numpy(scale, nk):
     r = rng.uniform(-3, 3, 3)
     C = np.linalg.qr(rng.standard_normal((3, 3)))[0]
     f_r = lever_arm_specific_force(f, w, wdot, r)
-    coef = rodrigues_coefficients(phi)
+    coef = rotate_back_coefficients(phi)
     w_ref, f_ref = rotate_back_pair(phi, coef, w + flex_r, f_r, C)
     w_s, f_s, last = nk.slave_truth(phi, flex_r, w, wdot, f, r, C)
     _close(w_s, w_ref)

@@ -22,12 +22,7 @@ from alignenv.nav import rotations
 from alignenv.nav.kinematics import IncrementIntegrator, cross, paired_increments
 from alignenv.sensors import Imu, preset
 from alignenv.sensors.flexure import Flexure, FlexureConfig
-from alignenv.sensors.mounting import (
-    _rodrigues_coefficients,
-    _rotate_back,
-    rodrigues_coefficients,
-    rotate_back_pair,
-)
+from alignenv.sensors.mounting import _rotate_back, rotate_back_coefficients, rotate_back_pair
 from alignenv.sim.aircraft import COL, N_RAW, AircraftConfig
 from alignenv.sim.autopilot import Autopilot, AutopilotConfig, Command, _LoopState
 from alignenv.units import FT, G0
@@ -110,8 +105,9 @@ def test_rotate_back_pair_equals_one_batch_at_a_time() -> None:
         th = rng.standard_normal((k, 3)) * scale
         th[0] = 0.0
         v1, v2 = rng.standard_normal((2, k, 3)) * 10.0 ** rng.uniform(-3, 2)
-        a, b, t2 = _rodrigues_coefficients(th)
-        r1, r2 = rotate_back_pair(th, rodrigues_coefficients(th), v1, v2, C)
+        t2 = (th * th).sum(axis=1)
+        a, b = rotations.rodrigues_coefficients(t2)
+        r1, r2 = rotate_back_pair(th, rotate_back_coefficients(th), v1, v2, C)
         assert np.array_equal(r1, _rotate_back(th, a, b, t2, v1) @ C)
         assert np.array_equal(r2, _rotate_back(th, a, b, t2, v2) @ C)
 

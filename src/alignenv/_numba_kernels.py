@@ -25,11 +25,11 @@ import math
 import numpy as np
 from numba import njit
 
+from alignenv.units import G0
+
 OK = 0
 S_NOT_PD = 1
 FLOOR_NEEDED = 2
-
-G0 = 9.80665
 
 
 @njit(cache=True)

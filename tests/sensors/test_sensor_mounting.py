@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 
 from alignenv.errors import ConfigError
-from alignenv.nav.rotations import dcm_from_euler, dcm_from_rotvec, rotvec_from_dcm, skew
+from alignenv.nav.rotations import (
+    dcm_from_euler,
+    dcm_from_rotvec,
+    dcm_from_rotvec_batch,
+    rotvec_from_dcm,
+    skew,
+)
 from alignenv.sensors import (
     DEFAULT_LEVER_ARM_M,
     Mounting,
@@ -18,7 +24,6 @@ from alignenv.sensors import (
     slave_true_increments,
     slave_truth_samples,
 )
-from alignenv.sensors.mounting import dcm_from_rotvec_batch
 
 G_I = np.array([0.0, 0.0, 9.80665])  # uniform gravity in a flat inertial frame (NED-like)
 

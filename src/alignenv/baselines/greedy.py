@@ -57,9 +57,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from alignenv.errors import FilterDiverged, require
+from alignenv.units import G0
 
 Array = NDArray[np.float64]
-G0 = 9.80665
 CRITERIA = ("logdet", "trace")
 
 

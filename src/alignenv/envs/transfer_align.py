@@ -29,6 +29,7 @@ from alignenv.errors import ConfigError, FilterDiverged, SimulationDiverged, req
 from alignenv.estimation.filter import MEASUREMENTS, STATE_BLOCKS, FilterConfig
 from alignenv.estimation.lipton_reference import LiptonReference
 from alignenv.estimation.pipeline import AlignmentRun, ScenarioConfig
+from alignenv.nav.earth import local_north_east
 from alignenv.sensors import (
     FlexureConfig,
     ImuErrorModel,
@@ -40,7 +41,7 @@ from alignenv.sensors.mounting import DEFAULT_LEVER_ARM_M
 from alignenv.sensors.presets import PRESETS
 from alignenv.sim.aircraft import COL, AircraftConfig, InitialConditions, available_aircraft
 from alignenv.sim.autopilot import AutopilotConfig, Command
-from alignenv.units import FT, LBF, SLUG
+from alignenv.units import FT, G0, LBF, SLUG
 
 Array = NDArray[np.float64]
 
@@ -585,7 +586,7 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         row = self.run.flight.aircraft.last.tolist()
         phi, theta, psi = row[_PHI], row[_THETA], row[_PSI]
         dpsi = psi - self._psi0
-        nz = -row[_FZ] / row[_MASS] * (LBF / SLUG) / 9.80665
+        nz = -row[_FZ] / row[_MASS] * (LBF / SLUG) / G0
         sig = np.maximum(self.run.filter.sigma_axes, 1e-12)
         vals = [math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta),
                 math.sin(dpsi), math.cos(dpsi), row[_P], row[_Q], row[_R],
@@ -625,8 +626,9 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         h["lipton"].append(float(self.reference.value().whole_angle) if lipton is None
                            else lipton)
         lat0, lon0 = self._lat0, self._lon0
-        h["north"].append((float(tb.lat[-1]) - lat0) * 6.371e6)
-        h["east"].append((float(tb.lon[-1]) - lon0) * 6.371e6 * math.cos(lat0))
+        north, east = local_north_east(float(tb.lat[-1]), float(tb.lon[-1]), lat0, lon0)
+        h["north"].append(north)
+        h["east"].append(east)
         h["bank"].append(math.degrees(float(tb.euler[-1, 0])))
         h["load_factor"].append(float(tb.load_factor[-1]))
 

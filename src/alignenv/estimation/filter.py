@@ -65,11 +65,12 @@ from alignenv.errors import FilterDiverged, require
 from alignenv.estimation.kalman import DEFAULT_MIN_REL_EIG as _DEFAULT_MIN_REL_EIG
 from alignenv.estimation.kalman import floor_covariance as _floor_covariance
 from alignenv.estimation.kalman import update_diag as _kalman_update_diag
-from alignenv.nav.kinematics import cross
+from alignenv.nav.kinematics import lever_arm_acceleration, step_delta_v
 from alignenv.nav.rotations import rodrigues_coefficients, rotvec_from_dcm, skew
 from alignenv.sensors import FlexureConfig, ImuErrorModel, navigation, tactical
 from alignenv.sensors.flexure import gm2_discrete
 from alignenv.sensors.mounting import DEFAULT_LEVER_ARM_M
+from alignenv.units import G0
 
 Array = NDArray[np.float64]
 
@@ -202,7 +203,6 @@ class TransferAlignmentFilter:
         self.dt = 1.0 / cfg.imu_rate_hz
         self.T = self.M * self.dt
         self.r = np.asarray(cfg.lever_arm_m, dtype=float)
-        self._skew_r = skew(self.r)  # X @ [r x] == cross(X, r) row-wise
         # Compiled kernels (alignenv.kernels, opt-in with ALIGNENV_KERNELS=numba), chosen at
         # construction: the numpy code below is the default and the reference.
         self._use_kernels = kernels.ACTIVE == "numba"
@@ -435,9 +435,7 @@ class TransferAlignmentFilter:
         w = dth / dt  # rate at the start of each step
         wdot = (w[1:] - w[:-1]) / dt  # (M, 3)
         w0 = w[:M]
-        # x cross r == x @ [r x] for rows x;  w x (w x r) = w (w . r) - r |w|^2.
-        ww = (w0 * w0).sum(axis=1)
-        a = wdot @ self._skew_r + (w0 @ r)[:, None] * w0 - ww[:, None] * r  # (M, 3)
+        a = lever_arm_acceleration(w0, wdot, r)  # (M, 3)
         # The steps' "before" values: (a, dth) of the previous step, the first from the
         # previous interval; written into preallocated (M, 3) buffers.
         a_before, d_before = self._a_before, self._d_before
@@ -445,14 +443,14 @@ class TransferAlignmentFilter:
         a_before[1:] = a[:-1]
         d_before[0] = self._dth_prev
         d_before[1:] = dth[: M - 1]
-        F = 1.5 * a - 0.5 * (a_before - cross(d_before, a_before))
-        dv = (F - 0.5 * cross(dth[:M], F)) * dt
+        dv = step_delta_v(a, a_before, d_before, dth[:M], dt)
         self._a_prev = a[-1]  # a is new every call (a view keeps it)
         self._dth_prev = dth[M - 1].copy()
         if not want_A:
             return dv, None
         # d(dv)/dr to first order: sum of ([wdot x] + [w x]^2) dt.
         # [w x]^2 = w w^T - |w|^2 I, summed over the steps.
+        ww = (w0 * w0).sum(axis=1)
         S = skew(wdot.sum(axis=0) * dt) + w0.T @ w0 * dt
         S.flat[::4] -= float(ww.sum()) * dt
         return dv, S
@@ -478,7 +476,7 @@ class TransferAlignmentFilter:
         sum_dth_s, sum_dv_s = sums_s[:3], sums_s[3:]
         droop = self._has_droop
         if droop:
-            n_k = -dv_m[:, 2] / (9.80665 * self.dt)  # M+1 load factors
+            n_k = -dv_m[:, 2] / (G0 * self.dt)  # M+1 load factors
             c_k = n_k[:M] - 1.0
 
         P = self._predict()

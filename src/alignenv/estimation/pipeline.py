@@ -42,7 +42,7 @@ from alignenv.sensors import (
     slave_truth_samples,
     tactical,
 )
-from alignenv.sensors.mounting import rodrigues_coefficients, rotate_back_pair
+from alignenv.sensors.mounting import rotate_back_coefficients, rotate_back_pair
 from alignenv.sim.aircraft import AircraftConfig, InitialConditions
 from alignenv.sim.autopilot import AutopilotConfig, Command
 from alignenv.sim.flight import Flight
@@ -221,7 +221,7 @@ class AlignmentRun:
             self._last_flex = (flex_a[-1].tolist(), w[-1].tolist(), tuple(last.tolist()))
             return w_s, f_s
         f_r = lever_arm_specific_force(tb.f_b, w, tb.omegadot_ib_b, self.mounting.lever_arm_m)
-        coef = rodrigues_coefficients(flex_a)
+        coef = rotate_back_coefficients(flex_a)
         if not first:
             self._correct_previous_rate(fwd[0])
         self.flex_angle = flex_a[-1].copy()

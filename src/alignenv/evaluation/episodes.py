@@ -31,6 +31,8 @@ from typing import Any
 
 import numpy as np
 
+from alignenv.nav.earth import local_north_east
+
 ENVELOPE_TERMS = ("load_factor", "altitude", "airspeed")
 DEFAULT_THRESHOLDS = (2e-3, 1e-3, 5e-4, 4e-4)
 """Time-to-threshold levels [rad].  2 and 1 mrad only separate the non-rolling flights (every
@@ -117,8 +119,9 @@ def _record(series: dict[str, list[float]], base: Any, info: dict[str, Any],
     series["misalignment"].append(float(info["misalignment"]))
     series["sigma"].append(float(info["misalignment_sigma"]))
     series["lipton"].append(float(info["lipton_reference"]))
-    series["north"].append((float(tb.lat[-1]) - lat0) * 6.371e6)
-    series["east"].append((float(tb.lon[-1]) - lon0) * 6.371e6 * math.cos(lat0))
+    north, east = local_north_east(float(tb.lat[-1]), float(tb.lon[-1]), lat0, lon0)
+    series["north"].append(north)
+    series["east"].append(east)
     series["altitude"].append(float(tb.alt[-1]) - h0)
     series["bank"].append(float(tb.euler[-1, 0]))
     series["load_factor"].append(float(tb.load_factor[-1]))

@@ -1,4 +1,4 @@
-"""WGS-84 Earth model: radii, Earth rate, transport rate, gravity.
+"""WGS-84 Earth model: radii, Earth rate, transport rate, gravity; flat-Earth north/east.
 
 Gravity is the J2 model JSBSim itself uses by default
 (``simulation/gravity-model`` = 1, ``FGInertia::GetGravityJ2``) with JSBSim's
@@ -9,6 +9,7 @@ of :mod:`alignenv.nav.strapdown` see the same field.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -30,6 +31,15 @@ OMEGA_IE = 0.00007292115
 GM = 14.0764417572e15 * FT**3
 #: Second zonal harmonic (JSBSim's value).
 J2 = 1.0826266836e-03
+#: Radius [m] of the sphere of :func:`local_north_east` (plots and telemetry only).
+LOCAL_RADIUS = 6.371e6
+
+
+def local_north_east(lat: Any, lon: Any, lat0: float, lon0: float) -> tuple[Any, Any]:
+    """North and east [m] of (*lat*, *lon*) from (*lat0*, *lon0*) [rad] on a flat Earth:
+    ``north = (lat - lat0) R``, ``east = (lon - lon0) R cos(lat0)`` with the sphere
+    radius ``R`` = :data:`LOCAL_RADIUS` (track plots and telemetry; floats or arrays)."""
+    return (lat - lat0) * LOCAL_RADIUS, (lon - lon0) * LOCAL_RADIUS * math.cos(lat0)
 
 
 def radii(lat: float) -> tuple[float, float]:

@@ -1,6 +1,7 @@
 """Rigid-body kinematics shared by the simulation, sensor and estimation layers (numpy only).
 
 * :func:`lever_arm_specific_force`: the specific force at a body-fixed point;
+* :func:`step_delta_v`: the velocity increment of one step of JSBSim's discrete flight;
 * :class:`IncrementIntegrator`: ideal IMU increments of JSBSim's discrete flight.
 """
 
@@ -77,6 +78,27 @@ def lever_arm_specific_force(f: Array, omega: Array, omegadot: Array, r: Array) 
     return f + cross(wd, r) + cross(w, cross(w, r))
 
 
+def lever_arm_acceleration(omega: Array, omegadot: Array, r: Array) -> Array:
+    """Acceleration of body point *r* relative to the origin,
+    ``omegadot x r + omega x (omega x r)``: :func:`lever_arm_specific_force` with ``f = 0``."""
+    return lever_arm_specific_force(0.0, omega, omegadot, r)
+
+
+def step_delta_v(f_start: Array, f_before: Array, dth_before: Array, dth: Array,
+                 dt: float) -> Array:
+    """Velocity increment of each step of JSBSim's discrete flight (:class:`IncrementIntegrator`)::
+
+        F_k  = 1.5 f_k - 0.5 C_{b_k b_{k-1}} f_{k-1},   C_{b_k b_{k-1}} f ~= f - dtheta_{k-1} x f
+        dv_k = (F_k - dtheta_k x F_k / 2) dt
+
+    Row-wise on (..., 3) arrays: *f_start* the specific force at the start of the
+    step, *f_before* and *dth_before* the specific force and angle increment of
+    the step before, *dth* the step's angle increment.
+    """
+    F = 1.5 * f_start - 0.5 * (f_before - cross(dth_before, f_before))
+    return (F - 0.5 * cross(dth, F)) * dt
+
+
 class IncrementIntegrator:
     """Ideal IMU increments (delta-theta, delta-v) consistent with JSBSim's discrete flight.
 
@@ -136,8 +158,7 @@ class IncrementIntegrator:
         dth_before[1:] = dth[:-1]
         f_start = fa[1:-1]
         f_before = fa[:-2]
-        F = 1.5 * f_start - 0.5 * (f_before - cross(dth_before, f_before))
-        dv = (F - 0.5 * cross(dth, F)) * dt
+        dv = step_delta_v(f_start, f_before, dth_before, dth, dt)
         self._omega_prev = w[-1].copy()
         self._f_prev2 = fa[-2].copy()
         self._f_prev = fa[-1].copy()
@@ -192,8 +213,7 @@ def paired_increments(ia: IncrementIntegrator, ib: IncrementIntegrator, omega_a:
     dth_before[:, 1:] = dth[:, :-1]
     f_start = fa[:, 1:-1]
     f_before = fa[:, :-2]
-    F = 1.5 * f_start - 0.5 * (f_before - cross(dth_before, f_before))
-    dv = (F - 0.5 * cross(dth, F)) * dt
+    dv = step_delta_v(f_start, f_before, dth_before, dth, dt)
     for i, integ in enumerate((ia, ib)):
         integ._omega_prev = w[i, -1].copy()
         integ._f_prev2 = fa[i, -2].copy()

@@ -13,9 +13,12 @@ batched say so.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from alignenv.theory.rotations import whole_angle as _theory_whole_angle
 
 Array = NDArray[np.float64]
 
@@ -39,14 +42,38 @@ def skew(v: Array) -> Array:
     )
 
 
-def rodrigues_coefficients(th2: float) -> tuple[float, float]:
-    """``(sin th / th, (1 - cos th) / th^2)`` for ``th2 = th^2``, so that
-    ``exp([phi x]) = I + a [phi x] + b [phi x]^2``; 4th-order series below 1e-6 rad
-    keep double precision for tiny angles."""
-    if th2 < 1e-12:
-        return (1.0 - th2 / 6.0 + th2 * th2 / 120.0, 0.5 - th2 / 24.0 + th2 * th2 / 720.0)
-    th = math.sqrt(th2)
-    return math.sin(th) / th, (1.0 - math.cos(th)) / th2
+#: Below this squared angle (1e-6 rad) the Rodrigues coefficients are 4th-order series.
+_SMALL_TH2 = 1e-12
+
+
+def rodrigues_coefficients(th2: Any) -> tuple[Any, Any]:
+    """Rodrigues' coefficients ``a = sin t / t`` and ``b = (1 - cos t) / t^2`` of
+    ``exp([phi x]) = I + a [phi x] + b [phi x]^2`` for ``th2 = t^2 = |phi|^2``.
+
+    *th2* is one squared angle (a float: the result is two floats) or an array
+    of them (elementwise).  Below 1e-6 rad the 4th-order series
+    ``a = 1 - t^2/6 + t^4/120``, ``b = 1/2 - t^2/24 + t^4/720`` keep double
+    precision for tiny angles.
+    """
+    if isinstance(th2, float):
+        if th2 < _SMALL_TH2:
+            return _rodrigues_series(th2)
+        th = math.sqrt(th2)
+        return math.sin(th) / th, (1.0 - math.cos(th)) / th2
+    th2 = np.asarray(th2, dtype=float)
+    th = np.sqrt(th2)
+    small = th2 < _SMALL_TH2
+    if not small.any():
+        return np.sin(th) / th, (1.0 - np.cos(th)) / th2
+    safe = np.where(small, 1.0, th)
+    a_series, b_series = _rodrigues_series(th2)
+    a = np.where(small, a_series, np.sin(safe) / safe)
+    b = np.where(small, b_series, (1.0 - np.cos(safe)) / np.where(small, 1.0, th2))
+    return a, b
+
+
+def _rodrigues_series(th2: Any) -> tuple[Any, Any]:
+    return 1.0 - th2 / 6.0 + th2 * th2 / 120.0, 0.5 - th2 / 24.0 + th2 * th2 / 720.0
 
 
 def dcm_from_rotvec(phi: Array) -> Array:
@@ -63,6 +90,17 @@ def dcm_from_rotvec(phi: Array) -> Array:
         K = skew(phi)
     a, b = rodrigues_coefficients(th2)
     return _EYE3 + a * K + b * (K @ K)
+
+
+def dcm_from_rotvec_batch(phi: Array) -> Array:
+    """:func:`dcm_from_rotvec` for a batch ``(K, 3)`` of rotation vectors -> ``(K, 3, 3)``."""
+    phi = np.asarray(phi, dtype=float)
+    th2 = np.einsum("ki,ki->k", phi, phi)
+    a, b = rodrigues_coefficients(th2)
+    K = np.zeros(phi.shape[:-1] + (3, 3))
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -phi[..., 2], phi[..., 1], -phi[..., 0]
+    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = phi[..., 2], -phi[..., 1], phi[..., 0]
+    return np.eye(3) + a[..., None, None] * K + b[..., None, None] * (K @ K)
 
 
 def rotvec_from_dcm(C: Array) -> Array:
@@ -88,17 +126,10 @@ def rotvec_from_dcm(C: Array) -> Array:
 
 
 def whole_angle(C: Array) -> float:
-    """Whole angle of a rotation from its trace, ``tr C = 1 + 2 cos Phi`` (Lipton eq. 2.4-15).
-
-    Uses ``atan2(|vee(C - C^T)|/2, (tr C - 1)/2)`` which equals the trace form
-    but keeps full precision for small angles.
-    """
-    C = np.asarray(C, dtype=float)
-    (c00, c01, c02), (c10, c11, c12), (c20, c21, c22) = _elements(C)
-    c = 0.5 * (c00 + c11 + c22 - 1.0)
-    w = np.array([c21 - c12, c02 - c20, c10 - c01])
-    # = np.linalg.norm(w), which is sqrt(w.dot(w)) for a float vector
-    return math.atan2(0.5 * math.sqrt(float(w.dot(w))), c)
+    """Whole angle of a rotation, ``tr C = 1 + 2 cos Phi`` (Lipton eq. 2.4-15):
+    :func:`alignenv.theory.rotations.whole_angle` without its rotation-matrix check
+    (the matrices here are rotations by construction)."""
+    return _theory_whole_angle(C, check=False)
 
 
 def dcm_from_euler(phi: float, theta: float, psi: float) -> Array:

@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 
 from alignenv.errors import require
 from alignenv.nav.kinematics import cross, lever_arm_specific_force
-from alignenv.nav.rotations import dcm_from_rotvec
+from alignenv.nav.rotations import dcm_from_rotvec, rodrigues_coefficients
 
 from .increments import integrate_increments
 
@@ -46,7 +46,6 @@ __all__ = [
     "DEFAULT_LEVER_ARM_M",
     "Mounting",
     "MountingConfig",
-    "dcm_from_rotvec_batch",
     "lever_arm_specific_force",
     "slave_true_increments",
     "slave_truth_samples",
@@ -133,22 +132,6 @@ class Mounting:
         self.lever_arm_m = np.asarray(cfg.lever_arm_m, dtype=float).copy()
 
 
-def dcm_from_rotvec_batch(phi: Array) -> Array:
-    """Rodrigues' formula for a batch ``(K, 3)`` of rotation vectors -> ``(K, 3, 3)``."""
-    phi = np.asarray(phi, dtype=float)
-    th2 = np.einsum("ki,ki->k", phi, phi)
-    th = np.sqrt(th2)
-    small = th2 < 1e-12
-    safe = np.where(small, 1.0, th)
-    a = np.where(small, 1.0 - th2 / 6.0 + th2 * th2 / 120.0, np.sin(safe) / safe)
-    b = np.where(small, 0.5 - th2 / 24.0 + th2 * th2 / 720.0,
-                 (1.0 - np.cos(safe)) / np.where(small, 1.0, th2))
-    K = np.zeros(phi.shape[:-1] + (3, 3))
-    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -phi[..., 2], phi[..., 1], -phi[..., 0]
-    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = phi[..., 2], -phi[..., 1], phi[..., 0]
-    return np.eye(3) + a[..., None, None] * K + b[..., None, None] * (K @ K)
-
-
 def slave_truth_samples(omega_ib_m: Array, omegadot_ib_m: Array, f_m: Array, C_ms: Array,
                         lever_arm_m: Array, flex_angle_m: Array | None = None,
                         flex_rate_m: Array | None = None) -> tuple[Array, Array]:
@@ -183,13 +166,15 @@ def slave_truth_samples(omega_ib_m: Array, omegadot_ib_m: Array, f_m: Array, C_m
     w_s = w if flex_rate_m is None else w + np.asarray(flex_rate_m, dtype=float)
     # C_sm(t) v = C_sm exp(-[theta x]) v; exp(-[theta x]) v by Rodrigues on the vectors
     # (v - a theta x v + b theta x (theta x v)), no (K, 3, 3) matrices.
-    return rotate_back_pair(th, rodrigues_coefficients(th), w_s, f_r, C)
+    return rotate_back_pair(th, rotate_back_coefficients(th), w_s, f_r, C)
 
 
-def rodrigues_coefficients(phi: Array) -> tuple[Array, Array, Array]:
-    """``sin(t)/t``, ``(1 - cos t)/t^2`` and ``t^2`` per row of *phi* (K, 3), each as a
-    (K, 1) column (series below 1e-6 rad), for :func:`rotate_back_pair`."""
-    a, b, th2 = _rodrigues_coefficients(phi)
+def rotate_back_coefficients(phi: Array) -> tuple[Array, Array, Array]:
+    """The Rodrigues coefficients ``sin(t)/t``, ``(1 - cos t)/t^2``
+    (:func:`~alignenv.nav.rotations.rodrigues_coefficients`) and ``t^2`` per row of
+    *phi* (K, 3), each as a (K, 1) column, for :func:`rotate_back_pair`."""
+    th2 = (phi * phi).sum(axis=-1)
+    a, b = rodrigues_coefficients(th2)
     return a[:, None], b[:, None], th2[:, None]
 
 
@@ -197,7 +182,7 @@ def rotate_back_pair(phi: Array, coef: tuple[Array, Array, Array], v1: Array, v2
                      C: Array) -> tuple[Array, Array]:
     """``(exp([phi x])^T v) @ C`` row-wise for two (K, 3) batches *v1*, *v2* sharing the
     rotation vectors *phi* (K, 3), in one pass: ``v - a phi x v + b (phi (phi . v) - v |phi|^2)``
-    with *coef* from :func:`rodrigues_coefficients` (the same arithmetic per element as one
+    with *coef* from :func:`rotate_back_coefficients` (the same arithmetic per element as one
     batch at a time)."""
     a, b, th2 = coef
     k = phi.shape[0]
@@ -212,21 +197,6 @@ def rotate_back_pair(phi: Array, coef: tuple[Array, Array, Array], v1: Array, v2
         return out[0] @ C, out[1] @ C
     rot = out.reshape(2 * k, 3) @ C
     return rot[:k], rot[k:]
-
-
-def _rodrigues_coefficients(phi: Array) -> tuple[Array, Array, Array]:
-    """``sin(t)/t`` and ``(1 - cos t)/t^2`` per row (series below 1e-6 rad), and ``t^2``."""
-    th2 = (phi * phi).sum(axis=-1)
-    small = th2 < 1e-12
-    if not small.any():
-        th = np.sqrt(th2)
-        return np.sin(th) / th, (1.0 - np.cos(th)) / th2, th2
-    th = np.sqrt(th2)
-    safe = np.where(small, 1.0, th)
-    a = np.where(small, 1.0 - th2 / 6.0 + th2 * th2 / 120.0, np.sin(safe) / safe)
-    b = np.where(small, 0.5 - th2 / 24.0 + th2 * th2 / 720.0,
-                 (1.0 - np.cos(safe)) / np.where(small, 1.0, th2))
-    return a, b, th2
 
 
 def _rotate_back(phi: Array, a: Array, b: Array, th2: Array, v: Array) -> Array:

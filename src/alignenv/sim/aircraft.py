@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from alignenv.errors import SimulationDiverged, require
-from alignenv.units import FT, LBF, SLUG
+from alignenv.units import FT, G0, LBF, SLUG
 
 Array = NDArray[np.float64]
 
@@ -59,7 +59,7 @@ COL = {name.split("/")[-1]: i for i, name in enumerate(RAW_FIELDS)}
 N_RAW = len(RAW_FIELDS)
 _ALT, _VT, _FZ, _MASS = COL["geod-alt-ft"], COL["vtrue-fps"], COL["fbz-total-lbs"], \
     COL["mass-slugs"]
-_FS = LBF / (SLUG * 9.80665)
+_FS = LBF / (SLUG * G0)
 
 #: Default initial conditions per aircraft (SI): a cruise point inside the envelope.
 #: f16: 5000 m, 220 m/s TAS (Mach ~0.69); c172p: 1500 m, 55 m/s TAS (~107 kt).
@@ -536,7 +536,7 @@ class Aircraft:
         if vt.max() > env.max_airspeed:
             raise SimulationDiverged(
                 "airspeed_envelope", f"airspeed {vt.max():.1f} m/s above {env.max_airspeed} m/s")
-        fz = rows[:, COL["fbz-total-lbs"]] / rows[:, COL["mass-slugs"]] * (LBF / (SLUG * 9.80665))
+        fz = rows[:, COL["fbz-total-lbs"]] / rows[:, COL["mass-slugs"]] * _FS
         if np.abs(fz).max() > env.max_load_factor:
             raise SimulationDiverged(
                 "load_factor_envelope",

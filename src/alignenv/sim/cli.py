@@ -166,11 +166,11 @@ def _plot(tb: Any, path: Any, title: str) -> None:
     import matplotlib.pyplot as plt
     import numpy as np
 
+    from alignenv.nav.earth import local_north_east
+
     t = tb.t - tb.t[0]
     fig, ax = plt.subplots(2, 2, figsize=(10, 6))
-    lat0, lon0 = tb.lat[0], tb.lon[0]
-    north = (tb.lat - lat0) * 6.371e6
-    east = (tb.lon - lon0) * 6.371e6 * math.cos(lat0)
+    north, east = local_north_east(tb.lat, tb.lon, tb.lat[0], tb.lon[0])
     ax[0, 0].plot(east / 1e3, north / 1e3)
     ax[0, 0].set(xlabel="east [km]", ylabel="north [km]", title="ground track")
     ax[0, 0].axis("equal")

@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from alignenv.nav import earth
 from alignenv.nav.kinematics import IncrementIntegrator, lever_arm_specific_force
 from alignenv.sim.aircraft import COL
-from alignenv.units import FT, LBF, SLUG
+from alignenv.units import FT, G0, LBF, SLUG
 
 Array = NDArray[np.float64]
 
@@ -129,7 +129,7 @@ class TruthBatch:
     def load_factor(self) -> Array:
         lf = self.__dict__.get("_load_factor")
         if lf is None:
-            lf = self.__dict__["_load_factor"] = -self.f_b[:, 2] / 9.80665
+            lf = self.__dict__["_load_factor"] = -self.f_b[:, 2] / G0
         return lf
 
     def earth_rate_b(self) -> Array:

@@ -14,6 +14,7 @@ matrices ``L(theta_1)`` about axis 1, ``M(theta_2)`` about axis 2 and
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -43,13 +44,18 @@ __all__ = [
 ]
 
 
-def whole_angle(R: Any) -> Any:
+def whole_angle(R: Any, *, check: bool = True) -> Any:
     """Whole angle Phi of a rotation matrix, eq. 2.4-15: ``tr R = 1 + 2 cos Phi``.
 
     Parameters
     ----------
     R : (..., 3, 3) array
         Proper rotation matrices (orthogonal, det +1, checked to 1e-6).
+    check : bool
+        Validate *R* as rotation matrices (:class:`~alignenv.errors.ConfigError`
+        otherwise).  ``False`` skips the check: the per-step error metric of the
+        navigation layers (:func:`alignenv.nav.rotations.whole_angle`), whose
+        matrices are rotations by construction.
 
     Returns
     -------
@@ -60,9 +66,16 @@ def whole_angle(R: Any) -> Any:
     Evaluated as ``atan2(|vee(R - R^T)| / 2, (tr R - 1) / 2)``, which equals
     ``arccos((tr R - 1) / 2)`` for a rotation (``|vee(R - R^T)| = 2 sin Phi``)
     but keeps full precision for small angles, where ``arccos`` near 1 loses
-    half of the significant digits.
+    half of the significant digits.  One matrix is evaluated on Python floats
+    (the per-step path; ``math.atan2`` and ``numpy.arctan2`` may differ in the
+    last bit), a stack with numpy.
     """
-    R = ck.rotation(R)
+    R = ck.rotation(R) if check else np.asarray(R, dtype=float)
+    if R.shape == (3, 3):
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+        cos_phi = 0.5 * (r00 + r11 + r22 - 1.0)
+        w = np.array([r21 - r12, r02 - r20, r10 - r01])  # vee(R - R^T) = 2 sin(Phi) axis
+        return math.atan2(0.5 * math.sqrt(float(w.dot(w))), cos_phi)
     tr = np.trace(R, axis1=-2, axis2=-1)
     w = np.stack(
         [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]],
