@@ -37,8 +37,11 @@ candidate autopilot actions ``[bank, load, speed]``.  For each it
 The first candidate with the lowest score is flown for one agent step, then
 the choice is made again (receding horizon).  Envelope guards: a candidate
 whose predicted load factor exceeds ``max_load_factor`` is dropped, and when
-the altitude change (observation element 10, times 500 m) is beyond
-``altitude_guard`` only loads that return towards the start altitude remain.
+the altitude change since reset (decoded from the observation,
+:func:`alignenv.observation.altitude_change`) is beyond ``altitude_guard`` only
+loads that return towards the start altitude remain.  The start airspeed (the
+reference of the speed command) and the step count are decoded from the
+observation alike (:mod:`alignenv.observation`).
 
 The policy needs the env (``make_baseline("greedy_information", env=env)``)
 and reads ``env.unwrapped.run.filter`` and ``env.unwrapped.run.truth``; it
@@ -56,6 +59,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from alignenv import observation
 from alignenv.errors import FilterDiverged, require
 from alignenv.units import G0
 
@@ -154,16 +158,17 @@ class GreedyInformationPolicy:
         return self
 
     # ------------------------------------------------------------- prediction
-    def _flight(self, cands: Array, tb: Any, obs: Array, n_samples: int,
+    def _flight(self, cands: Array, tb: Any, airspeed_change: float, n_samples: int,
                 dt: float) -> tuple[Array, Array]:
-        """Predicted body rates and specific force (K, N, 3) for candidates (K, 3)."""
+        """Predicted body rates and specific force (K, N, 3) for candidates (K, 3);
+        *airspeed_change* [m/s] since reset gives the start airspeed ``v0``."""
         K = cands.shape[0]
         phi = np.full(K, float(tb.euler[-1, 0]))
         theta = np.full(K, float(tb.euler[-1, 1]))
         p = np.full(K, float(tb.omega_ib_b[-1, 0]))
         n = np.full(K, float(tb.load_factor[-1]))
         V = np.full(K, max(float(tb.airspeed[-1]), 1.0))
-        v0 = float(tb.airspeed[-1]) - 50.0 * float(obs[9])
+        v0 = float(tb.airspeed[-1]) - airspeed_change
         phi_c = cands[:, 0] * self.max_bank
         off = cands[:, 1] * self.max_load_factor_offset
         v_c = v0 + cands[:, 2] * self.max_airspeed_offset
@@ -194,10 +199,10 @@ class GreedyInformationPolicy:
         base = self._require_env()
         run = base.run
         filt, tb = run.filter, run.truth
-        o = np.zeros(16) if obs is None else np.asarray(obs, dtype=float).reshape(-1)
+        dv = 0.0 if obs is None else observation.airspeed_change(obs)
         dt = filt.dt
         N = max(1, int(round(self.horizon / dt)))
-        w, f = self._flight(self.candidates, tb, o, N, dt)
+        w, f = self._flight(self.candidates, tb, dv, N, dt)
         C_sm = filt.C_ms_est.T
         r_arm = np.asarray(filt.r, dtype=float)
         wdot = np.gradient(w, dt, axis=1) if N > 1 else np.zeros_like(w)
@@ -243,14 +248,15 @@ class GreedyInformationPolicy:
             return a[None, :], state
         if o.ndim != 1:
             raise ValueError(f"obs has shape {o.shape}; expected (obs_dim,) or (1, obs_dim)")
-        step = int(round(float(o[-1]) * getattr(self._require_env(), "max_steps", 0)))
+        ob = observation.decode(o)
+        step = int(round(ob.time_fraction * getattr(self._require_env(), "max_steps", 0)))
         if self.replan_every > 1 and self._held is not None and step > self._held[0] \
                 and step - self._held[0] < self.replan_every:
             return self._held[1].copy(), state
         cands, P = self.predicted_covariances(o)
         score = self._score(P)
         score = np.where(self._n_max > self.max_load_factor, np.inf, score)
-        dh = 500.0 * float(o[10])
+        dh = ob.altitude_change
         if dh > self.altitude_guard:
             score = np.where(cands[:, 1] > 0, np.inf, score)
         elif dh < -self.altitude_guard:

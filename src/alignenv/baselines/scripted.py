@@ -8,9 +8,10 @@ airspeed ``v0 + speed * max_airspeed_offset`` (30 m/s)).
 
 Time
 ----
-The observation's last element is the fraction of the episode elapsed at
-the start of the agent step, so the schedule time is
-``t = obs[-1] * duration + lead``.  ``duration`` must be the env's episode
+The observation's ``time_fraction`` element (index 15, see
+:mod:`alignenv.observation`) is the fraction of the episode elapsed at the
+start of the agent step, so the schedule time is
+``t = time_fraction * duration + lead``.  ``duration`` must be the env's episode
 length (``make_baseline(name, env=env)`` reads it, and the action scaling,
 from the env); ``lead`` (default half an agent step, 0.1 s) evaluates the
 schedule in the middle of the interval over which the env holds the action.
@@ -44,6 +45,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from alignenv.errors import require
+from alignenv.observation import time_fraction
 from alignenv.sim import maneuvers
 from alignenv.sim.autopilot import Command
 
@@ -87,8 +89,9 @@ class ScheduledPolicy:
 
     # -- the SB3 interface
     def time_of(self, obs: Array) -> Array:
-        """Schedule time [s] for each observation row (time fraction is the last element)."""
-        return np.asarray(obs, dtype=float)[..., -1] * self.duration + self.lead
+        """Schedule time [s] for each observation row (its time fraction,
+        :func:`alignenv.observation.time_fraction`)."""
+        return time_fraction(obs) * self.duration + self.lead
 
     def action_of(self, cmd: Command) -> Array:
         """The [-1, 1] action that asks the env's autopilot for *cmd* (see the module docs)."""

@@ -30,6 +30,9 @@ from alignenv.estimation.filter import MEASUREMENTS, STATE_BLOCKS, FilterConfig
 from alignenv.estimation.lipton_reference import LiptonReference
 from alignenv.estimation.pipeline import AlignmentRun, ScenarioConfig
 from alignenv.nav.earth import local_north_east
+from alignenv.observation import OBS_BOUND, encode, obs_size
+from alignenv.observation import OBS_FIELDS as OBS_FIELDS  # re-exported (the old home)
+from alignenv.observation import bounded_float32 as _bounded_float32  # noqa: F401 (tests)
 from alignenv.sensors import (
     FlexureConfig,
     ImuErrorModel,
@@ -95,13 +98,7 @@ def _names(field: str, value: object, allowed: tuple[str, ...], non_empty: bool)
                                                   for v in value)
     require(ok and (len(value) > 0 or not non_empty), field, value,  # type: ignore[arg-type]
             f"a {'non-empty ' if non_empty else ''}tuple of names from {', '.join(allowed)}")
-#: Observation layout (name, size); see the class docstring for the scaling.
-OBS_FIELDS: tuple[tuple[str, int], ...] = (
-    ("sin_cos_roll", 2), ("sin_cos_pitch", 2), ("sin_cos_heading_change", 2),
-    ("body_rates", 3), ("airspeed_change", 1), ("altitude_change", 1),
-    ("load_factor", 1), ("log_sigma_axes", 3), ("time_fraction", 1),
-)
-OBS_BOUND = 10.0
+# The observation's layout, scalings and encoding: alignenv.observation (OBS_FIELDS).
 _PHI, _THETA, _PSI = COL["phi-rad"], COL["theta-rad"], COL["psi-rad"]
 _P, _Q, _R = COL["pi-rad_sec"], COL["qi-rad_sec"], COL["ri-rad_sec"]
 _VT, _ALT, _FZ, _MASS = COL["vtrue-fps"], COL["geod-alt-ft"], COL["fbz-total-lbs"], \
@@ -116,25 +113,6 @@ def _clip_unit(vals: list[float]) -> list[float]:
         x = x if x > -1.0 else -1.0
         out.append(x if x < 1.0 else 1.0)
     return out
-
-
-def _bounded_float32(vals: list[float], bound: float = OBS_BOUND) -> NDArray[np.float32]:
-    """The float64 *vals* as float32, NaN -> 0, clipped to [-bound, bound].
-
-    Equal to casting first, then ``np.nan_to_num(nan=0, posinf=bound, neginf=-bound)``
-    and ``np.clip`` on the float32 array (what the observation did before): the cast is
-    monotonic and *bound* is a float32, so clipping and casting commute, and a float64
-    beyond the float32 range (inf after the cast, then *bound*) is clipped to *bound*
-    here.  One array construction instead of a dozen numpy calls on 16 values.
-    """
-    out = []
-    for x in vals:
-        if x != x:
-            out.append(0.0)
-        else:
-            x = x if x > -bound else -bound
-            out.append(x if x < bound else bound)
-    return np.array(out, dtype=np.float32)
 
 
 def _flexure(value: str | FlexureConfig) -> FlexureConfig:
@@ -395,7 +373,7 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         n_act = 3 if act.mode == "autopilot" else 4
         self._n_act = n_act
         self.action_space = spaces.Box(-1.0, 1.0, (n_act,), dtype=np.float32)
-        self.obs_size = sum(n for _, n in OBS_FIELDS) + (3 if include_estimate else 0)
+        self.obs_size = obs_size(include_estimate)
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (self.obs_size,),
                                             dtype=np.float32)
         self._prior = np.asarray(sig)
@@ -581,21 +559,19 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     # ------------------------------------------------------------ observation
     def _observation(self) -> NDArray[np.float32]:
-        # The values in float64 on Python floats (the same IEEE operations as on numpy
-        # scalars), then one bounded cast to float32 (_bounded_float32).
+        # The JSBSim row's values in SI on Python floats; alignenv.observation.encode
+        # scales them and casts once to float32.
         row = self.run.flight.aircraft.last.tolist()
-        phi, theta, psi = row[_PHI], row[_THETA], row[_PSI]
-        dpsi = psi - self._psi0
         nz = -row[_FZ] / row[_MASS] * (LBF / SLUG) / G0
-        sig = np.maximum(self.run.filter.sigma_axes, 1e-12)
-        vals = [math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta),
-                math.sin(dpsi), math.cos(dpsi), row[_P], row[_Q], row[_R],
-                (row[_VT] * FT - self._v0) / 50.0, (row[_ALT] * FT - self._h0) / 500.0,
-                (nz - 1.0) / 3.0, *(np.log(sig / self._prior) / math.log(1000.0)).tolist(),
-                self._steps / self.max_steps]
-        if self.options.episode.include_estimate:
-            vals += (self.run.filter.misalignment_estimate / self._prior).tolist()
-        return _bounded_float32(vals)
+        filt = self.run.filter
+        return encode(roll=row[_PHI], pitch=row[_THETA], heading_change=row[_PSI] - self._psi0,
+                      body_rates=(row[_P], row[_Q], row[_R]),
+                      airspeed_change=row[_VT] * FT - self._v0,
+                      altitude_change=row[_ALT] * FT - self._h0, load_factor=nz,
+                      sigma_axes=filt.sigma_axes, prior_sigma=self._prior,
+                      time_fraction=self._steps / self.max_steps,
+                      estimate=(filt.misalignment_estimate
+                                if self.options.episode.include_estimate else None))
 
     def _info(self, terms: dict[str, float], action_clipped: float, err: float | None = None,
               sigma: float | None = None, lipton: float | None = None) -> dict[str, Any]:
