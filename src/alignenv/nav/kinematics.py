@@ -58,7 +58,7 @@ def _skew_r(r: Array) -> Array:
     return Sr
 
 
-def lever_arm_specific_force(f: Array, omega: Array, omegadot: Array, r: Array) -> Array:
+def lever_arm_specific_force(f: Array | float, omega: Array, omegadot: Array, r: Array) -> Array:
     """Specific force at body point *r*: ``f + omegadot x r + omega x (omega x r)``.
 
     All arguments in body axes; *f*, *omega*, *omegadot* may be (3,) or (N, 3).
