@@ -90,7 +90,10 @@ def test_default_is_numpy_when_unset():
 
 
 def test_invalid_value_names_variable_and_allowed_values():
-    r = _run({kernels.ENV_VAR: "cuda"}, "import alignenv")
+    # registration is lazy, so the variable is read where the kernels are first needed:
+    # making an env (a bare ``import alignenv`` stays light and reads nothing)
+    r = _run({kernels.ENV_VAR: "cuda"},
+             "import gymnasium as gym, alignenv; gym.make('alignenv/TransferAlign-v0')")
     assert r.returncode != 0
     assert "ConfigError" in r.stderr and "ALIGNENV_KERNELS='cuda'" in r.stderr
     assert "'numpy'" in r.stderr and "'numba'" in r.stderr
