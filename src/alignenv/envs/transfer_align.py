@@ -29,7 +29,6 @@ from alignenv.errors import ConfigError, FilterDiverged, SimulationDiverged, req
 from alignenv.estimation.filter import MEASUREMENTS, STATE_BLOCKS, FilterConfig
 from alignenv.estimation.lipton_reference import LiptonReference
 from alignenv.estimation.pipeline import AlignmentRun, ScenarioConfig
-from alignenv.nav.earth import local_north_east
 from alignenv.observation import OBS_BOUND, encode, obs_size
 from alignenv.observation import OBS_FIELDS as OBS_FIELDS  # re-exported (the old home)
 from alignenv.observation import bounded_float32 as _bounded_float32  # noqa: F401 (tests)
@@ -44,6 +43,7 @@ from alignenv.sensors.mounting import DEFAULT_LEVER_ARM_M
 from alignenv.sensors.presets import PRESETS
 from alignenv.sim.aircraft import COL, AircraftConfig, InitialConditions, available_aircraft
 from alignenv.sim.autopilot import AutopilotConfig, Command
+from alignenv.telemetry import Telemetry
 from alignenv.units import FT, G0, LBF, SLUG
 
 Array = NDArray[np.float64]
@@ -166,7 +166,15 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     (load factor - 1) / 3; ``log(sigma_i / prior_i) / log(1000)`` for the
     filter's per-axis 1-sigma; fraction of the episode elapsed; optionally the
     estimate / prior.  Never the true misalignment; never NaN (clipped to the
-    bounds).
+    bounds).  The layout, the scalings, :func:`~alignenv.observation.encode` and
+    :func:`~alignenv.observation.decode` live in :mod:`alignenv.observation`.
+
+    Telemetry
+    ---------
+    ``env.telemetry`` (:class:`alignenv.telemetry.Telemetry`) keeps the episode's
+    per-agent-step series (time, true error, 1-sigma, Lipton reference, track,
+    altitude, bank, load factor, airspeed): ``render()`` draws it and the evaluation's
+    ``EpisodeResult.series`` is a copy of it.
 
     Rewards
     -------
@@ -377,7 +385,9 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (self.obs_size,),
                                             dtype=np.float32)
         self._prior = np.asarray(sig)
-        self._history: dict[str, list[float]] = {}
+        #: The per-agent-step telemetry of the current episode (alignenv.telemetry): the
+        #: render history, the evaluation's series and the export's custom properties.
+        self.telemetry = Telemetry()
         self._renderer: Any = None
         self._episode: dict[str, Any] | None = None
         self._actions: list[Array] = []
@@ -461,16 +471,13 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._h0 = float(self._start.alt[0])
         self._v0 = float(self._start.airspeed[0])
         self._psi0 = float(self._start.euler[0, 2])
-        self._lat0, self._lon0 = float(self._start.lat[0]), float(self._start.lon[0])
         # Each filter-derived value once (the properties are pure), as in step().
         sigma, err = self.run.filter.sigma, self.run.misalignment_error
         self._rstate = RewardState(sigma=sigma, error=err, sigma0=sigma, error0=max(err, 1e-9))
         self._terminated_reason: str | None = None
-        self._history = {k: [] for k in ("t", "misalignment", "sigma", "lipton", "north",
-                                         "east", "bank", "load_factor")}
         err, sigma = float(err), float(sigma)
         lipton = float(self.reference.value().whole_angle)
-        self._record(err, sigma, lipton)
+        self.telemetry.start(self.run, err, sigma, lipton)
         out = self._observation(), self._info({name: 0.0 for name in reward_terms_names()},
                                               0.0, err, sigma, lipton)
         self._refusal = None
@@ -594,19 +601,13 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     # ------------------------------------------------------------- rendering
     def _record(self, err: float | None = None, sigma: float | None = None,
                 lipton: float | None = None) -> None:
-        h = self._history
-        tb = self.run.truth
-        h["t"].append(float(self.run.time))
-        h["misalignment"].append(float(self.run.misalignment_error) if err is None else err)
-        h["sigma"].append(float(self.run.filter.sigma) if sigma is None else sigma)
-        h["lipton"].append(float(self.reference.value().whole_angle) if lipton is None
-                           else lipton)
-        lat0, lon0 = self._lat0, self._lon0
-        north, east = local_north_east(float(tb.lat[-1]), float(tb.lon[-1]), lat0, lon0)
-        h["north"].append(north)
-        h["east"].append(east)
-        h["bank"].append(math.degrees(float(tb.euler[-1, 0])))
-        h["load_factor"].append(float(tb.load_factor[-1]))
+        """One agent step into :attr:`telemetry` (the values computed once per step)."""
+        self.telemetry.record(self.run, err, sigma, lipton)
+
+    @property
+    def _history(self) -> dict[str, list[float]]:
+        """What :meth:`render` draws: :meth:`Telemetry.render_history` (bank in degrees)."""
+        return self.telemetry.render_history()
 
     def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode is None:

@@ -16,6 +16,9 @@ Metrics of an episode (:class:`EpisodeResult`; angles in radians):
   = final misalignment / reference;
 * ``time_to_<x>mrad`` -- the first time [s] after which the true error stays
   at or below the threshold to the episode's end (``None``: never);
+* ``series`` -- the env's per-agent-step telemetry of the episode
+  (:class:`alignenv.telemetry.Telemetry`, keys :data:`SERIES_KEYS`: the same
+  recorder draws the env's render and feeds ``--export``'s custom properties);
 * ``return`` -- the sum of rewards; ``envelope_violations`` -- the number of
   steps with a negative ``load_factor``, ``altitude`` or ``airspeed`` reward
   term; ``termination_reason`` -- ``info["termination_reason"]``, or
@@ -31,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from alignenv.nav.earth import local_north_east
+from alignenv.telemetry import SERIES_KEYS as SERIES_KEYS  # the keys of EpisodeResult.series
 
 ENVELOPE_TERMS = ("load_factor", "altitude", "airspeed")
 DEFAULT_THRESHOLDS = (2e-3, 1e-3, 5e-4, 4e-4)
@@ -39,8 +42,6 @@ DEFAULT_THRESHOLDS = (2e-3, 1e-3, 5e-4, 4e-4)
 rolling maneuver is below 1 mrad within ~0.5 s on v0); 0.5 and 0.4 mrad lie at the error
 floor the maneuvers reach and separate them by the fraction of episodes that get there
 (60 s, 10 seeds: 40-80 % at 0.5 mrad, 20-70 % at 0.4 mrad)."""
-SERIES_KEYS = ("t", "misalignment", "sigma", "lipton", "north", "east", "altitude", "bank",
-               "load_factor", "airspeed")
 
 
 def threshold_key(th: float) -> str:
@@ -68,7 +69,7 @@ class EpisodeResult:
     duration: float
     series: dict[str, list[float]] = field(default_factory=dict, repr=False)
     #: The episode's truth and IMU increments when run with ``record=True``
-    #: (:class:`alignenv.evaluation.export.EpisodeRecorder`), else None.
+    #: (:class:`alignenv.evaluation.export.IncrementRecorder`), else None.
     recording: Any = field(default=None, repr=False, compare=False)
 
     def to_dict(self, with_series: bool = False) -> dict[str, Any]:
@@ -111,23 +112,6 @@ def time_to_threshold(t: Sequence[float], err: Sequence[float], th: float) -> fl
     return float(t[above[-1] + 1])
 
 
-def _record(series: dict[str, list[float]], base: Any, info: dict[str, Any],
-            start: tuple[float, float, float]) -> None:
-    tb = base.run.truth
-    lat0, lon0, h0 = start
-    series["t"].append(float(info["time"]))
-    series["misalignment"].append(float(info["misalignment"]))
-    series["sigma"].append(float(info["misalignment_sigma"]))
-    series["lipton"].append(float(info["lipton_reference"]))
-    north, east = local_north_east(float(tb.lat[-1]), float(tb.lon[-1]), lat0, lon0)
-    series["north"].append(north)
-    series["east"].append(east)
-    series["altitude"].append(float(tb.alt[-1]) - h0)
-    series["bank"].append(float(tb.euler[-1, 0]))
-    series["load_factor"].append(float(tb.load_factor[-1]))
-    series["airspeed"].append(float(tb.airspeed[-1]))
-
-
 def run_episode(env: Any, policy: Any, seed: int,
                 thresholds: Sequence[float] = DEFAULT_THRESHOLDS,
                 deterministic: bool = True, record: bool = False) -> EpisodeResult:
@@ -139,9 +123,9 @@ def run_episode(env: Any, policy: Any, seed: int,
     """
     base = env.unwrapped
     if record:
-        from alignenv.evaluation.export import EpisodeRecorder
+        from alignenv.evaluation.export import IncrementRecorder
 
-        rec = EpisodeRecorder()
+        rec = IncrementRecorder()
         rec.meta = {"seed": int(seed), "env_id": getattr(getattr(env, "spec", None), "id",
                                                          None),
                     "env_kwargs": getattr(base, "_kwargs", None)}
@@ -154,10 +138,6 @@ def run_episode(env: Any, policy: Any, seed: int,
         res.recording = rec
         return res
     obs, info = env.reset(seed=int(seed))
-    tb = base.run.truth
-    start = (float(tb.lat[-1]), float(tb.lon[-1]), float(tb.alt[-1]))
-    series: dict[str, list[float]] = {k: [] for k in SERIES_KEYS}
-    _record(series, base, info, start)
     initial = float(info["misalignment"])
     state = None
     episode_start = np.ones((1,), dtype=bool)
@@ -173,11 +153,13 @@ def run_episode(env: Any, policy: Any, seed: int,
         terms = info.get("reward_terms", {})
         if any(float(terms.get(k, 0.0)) < 0.0 for k in ENVELOPE_TERMS):
             violations += 1
-        _record(series, base, info, start)
         if terminated or truncated:
             if terminated:
                 reason = str(info.get("termination_reason", "terminated"))
             break
+    # The series of the episode: what the env's telemetry recorded at reset and after
+    # every step (alignenv.telemetry; the same values as each step's info).
+    series = base.telemetry.series()
     final = float(info["misalignment"])
     tilt, heading = _tilt_heading(base, info["misalignment_axes"])
     ref = float(info["lipton_reference"])
@@ -203,7 +185,7 @@ def evaluate(env: Any, policy: Any, seeds: Sequence[int],
     redrawn on a terminal, a plain line every ~10 s otherwise, see :mod:`alignenv.progress`)."""
     from alignenv.progress import progress_bar
 
-    out = []
+    out: list[EpisodeResult] = []
     for s in progress_bar(list(seeds), desc=desc, unit="ep", disable=not progress):
         res = run_episode(env, policy, s, thresholds, record=len(out) < record)
         out.append(res)

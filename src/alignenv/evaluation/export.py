@@ -2,11 +2,18 @@
 
 Formats, keys, units and frames are documented in ``docs/export.md``.
 
-* :class:`EpisodeRecorder` -- the optional recorder the alignment pipeline calls when
-  one is attached (``AlignmentRun.recorder``; off by default, so episodes stay as fast
-  and bit-identical): it keeps the truth batches and both IMUs' increments that the
-  pipeline computes anyway.  :func:`alignenv.evaluation.episodes.run_episode` attaches
-  one with ``record=True`` and returns it as ``EpisodeResult.recording``.
+* :class:`IncrementRecorder` (formerly ``EpisodeRecorder``, still an alias) -- the
+  optional recorder the alignment pipeline calls when one is attached
+  (``AlignmentRun.recorder``; off by default, so episodes stay as fast and
+  bit-identical): it keeps the truth batches (every simulation row) and both IMUs'
+  increments (every IMU interval) that the pipeline computes anyway.
+  :func:`alignenv.evaluation.episodes.run_episode` attaches one with ``record=True`` and
+  returns it as ``EpisodeResult.recording``.  The per-agent-step values (misalignment,
+  1-sigma, Lipton reference, ...) are not recorded here: they are the env's telemetry
+  (:class:`alignenv.telemetry.Telemetry`, always on, also the render history and the
+  evaluation's series), which reaches the files as ``EpisodeResult.series``.  Two
+  recorders because they differ in rate and cost: the telemetry is a few floats per
+  agent step, this one whole arrays per simulation batch, only when exporting.
 * :func:`acmi_text` / :func:`npz_arrays` -- the two files' content;
   :func:`export_episode` writes both through :func:`alignenv.outputs.write_or_fallback`.
 * :func:`add_export_arguments`, :func:`export_plan`, :func:`export_results` -- the
@@ -47,10 +54,10 @@ ACMI_NAMES = {"f16": "F-16C", "c172p": "C172", "f15": "F-15C", "f22": "F-22A"}
 
 
 # ------------------------------------------------------------------ recording
-class EpisodeRecorder:
+class IncrementRecorder:
     """What one episode of :class:`~alignenv.estimation.pipeline.AlignmentRun` computed.
 
-    Attach it with ``run.recorder = EpisodeRecorder()`` before ``reset``; the run calls
+    Attach it with ``run.recorder = IncrementRecorder()`` before ``reset``; the run calls
     :meth:`start` at every reset (which clears it) and :meth:`add` for every batch of
     simulation rows, with the truth batch and the master's and slave's increments
     ``(dtheta, dv, dtheta_true, dv_true)`` (measured, then error-free), each (K, 3) in
@@ -143,8 +150,12 @@ class EpisodeRecorder:
         return out
 
 
+#: The former name of :class:`IncrementRecorder`.
+EpisodeRecorder = IncrementRecorder
+
+
 # ------------------------------------------------------------------------ npz
-def npz_arrays(rec: EpisodeRecorder, series: Mapping[str, Sequence[float]] | None = None,
+def npz_arrays(rec: IncrementRecorder, series: Mapping[str, Sequence[float]] | None = None,
                meta: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """The arrays of the ``.npz`` (keys, units and frames in ``docs/export.md``)."""
     import numpy as np
@@ -201,7 +212,7 @@ def _escape(value: str) -> str:
     return str(value).replace("\\", "/").replace(",", "\\,").replace("\n", " ")
 
 
-def acmi_text(rec: EpisodeRecorder, series: Mapping[str, Sequence[float]] | None = None,
+def acmi_text(rec: IncrementRecorder, series: Mapping[str, Sequence[float]] | None = None,
               rate_hz: float = DEFAULT_ACMI_RATE_HZ, title: str | None = None,
               pilot: str | None = None) -> str:
     """The episode as TacView ACMI 2.1 text (see ``docs/export.md``).
@@ -209,7 +220,7 @@ def acmi_text(rec: EpisodeRecorder, series: Mapping[str, Sequence[float]] | None
     One aircraft object (id :data:`OBJECT_ID`); a frame ``#t`` every ``1/rate_hz`` s of
     truth (and the last row), ``t`` from the episode start.  The custom properties
     ``Misalignment_mrad``, ``Sigma_mrad`` and ``Lipton_mrad`` come from *series* (the
-    episode's ``info`` at each agent step) and are written at the first frame at or
+    env's per-agent-step telemetry, ``EpisodeResult.series``) and are written at the first frame at or
     after each of its times.
     """
     import numpy as np
@@ -273,9 +284,9 @@ def acmi_text(rec: EpisodeRecorder, series: Mapping[str, Sequence[float]] | None
 
 
 # --------------------------------------------------------------------- export
-def _recording(result_or_recording: Any) -> tuple[EpisodeRecorder, dict[str, Any], dict]:
+def _recording(result_or_recording: Any) -> tuple[IncrementRecorder, dict[str, Any], dict]:
     rec = getattr(result_or_recording, "recording", result_or_recording)
-    if not isinstance(rec, EpisodeRecorder) or not rec.started:
+    if not isinstance(rec, IncrementRecorder) or not rec.started:
         raise ValueError("nothing to export: run the episode with run_episode(..., record=True)")
     series = dict(getattr(result_or_recording, "series", {}) or {})
     meta: dict[str, Any] = {}
@@ -295,7 +306,7 @@ def export_episode(result_or_recording: Any, stem: str | Path, *, acmi: bool = T
                    meta: Mapping[str, Any] | None = None) -> dict[str, Path]:
     """Write ``<stem>.acmi`` and ``<stem>.npz`` (or *acmi_path*, *npz_path*) of a recorded
     episode: an :class:`~alignenv.evaluation.episodes.EpisodeResult` of
-    ``run_episode(..., record=True)`` or an :class:`EpisodeRecorder`.
+    ``run_episode(..., record=True)`` or an :class:`IncrementRecorder`.
 
     The caller checks the paths first (:func:`alignenv.outputs.check_output_file`); the
     writes go through :func:`~alignenv.outputs.write_or_fallback`.  Returns the paths
@@ -395,7 +406,7 @@ def export_results(args: Any, results: Mapping[str, tuple[Sequence[Any], Any]]) 
     return written
 
 
-__all__ = ["ACMI_NAMES", "DEFAULT_ACMI_RATE_HZ", "EpisodeRecorder", "NPZ_FORMAT",
-           "NPZ_VERSION", "REFERENCE_TIME", "acmi_text", "add_export_arguments",
+__all__ = ["ACMI_NAMES", "DEFAULT_ACMI_RATE_HZ", "EpisodeRecorder", "IncrementRecorder",
+           "NPZ_FORMAT", "NPZ_VERSION", "REFERENCE_TIME", "acmi_text", "add_export_arguments",
            "export_episode", "export_plan", "export_results", "export_stems", "npz_arrays",
            "write_npz"]
