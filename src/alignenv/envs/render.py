@@ -9,7 +9,11 @@ from matplotlib.figure import Figure
 
 def render_frame(h: dict[str, list[float]], size: tuple[float, float] = (9.0, 3.2),
                  dpi: int = 80) -> np.ndarray:
-    """An RGB frame (H, W, 3) uint8: attitude, ground track, misalignment history."""
+    """An RGB frame (H, W, 3) uint8: attitude, ground track, misalignment history.
+
+    *h* is the env's :meth:`alignenv.telemetry.Telemetry.render_history` (the keys of
+    :data:`alignenv.telemetry.RENDER_KEYS`; bank in degrees, angles otherwise in rad).
+    """
     fig = Figure(figsize=size, dpi=dpi)
     canvas = FigureCanvasAgg(fig)
     ax1, ax2, ax3 = fig.subplots(1, 3)
