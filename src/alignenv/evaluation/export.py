@@ -220,8 +220,8 @@ def acmi_text(rec: IncrementRecorder, series: Mapping[str, Sequence[float]] | No
     One aircraft object (id :data:`OBJECT_ID`); a frame ``#t`` every ``1/rate_hz`` s of
     truth (and the last row), ``t`` from the episode start.  The custom properties
     ``Misalignment_mrad``, ``Sigma_mrad`` and ``Lipton_mrad`` come from *series* (the
-    env's per-agent-step telemetry, ``EpisodeResult.series``) and are written at the first frame at or
-    after each of its times.
+    env's per-agent-step telemetry, ``EpisodeResult.series``) and are written at the
+    first frame at or after each of its times.
     """
     import numpy as np
 
