@@ -59,7 +59,6 @@ class Case:
     before_work: bool = False          # refused within BEFORE_WORK_S
     empty_dir: bool = False            # the {tmp}/out directory must stay empty
     setup: Callable[[Path], object] | None = None
-    owner: str = ""                    # whose work makes it pass (for the report)
 
 
 def _format(argv: list[str], tmp: Path) -> list[str]:
@@ -235,85 +234,82 @@ EV = [*ALIGNENV, "evaluate", "--policy", "baseline:s_turn", "--episodes", "1", "
 CASES: list[Case] = [
     # -- outputs checked before the work
     Case("evaluate --out /etc/passwd", [*EV, "--out", "/etc/passwd"], names=("--out",
-         "/etc/passwd"), before_work=True, owner="H1"),
+         "/etc/passwd"), before_work=True),
     Case("evaluate --out existing report", [*EV, "--out", "{tmp}/rep"],
-         names=("--out", "report.md", "--overwrite"), before_work=True, owner="H1",
+         names=("--out", "report.md", "--overwrite"), before_work=True,
          setup=lambda t: _touch(t / "rep" / "report.md")),
     Case("evaluate --json existing file", [*EV, "--json", "{tmp}/exists.json"],
-         names=("--json", "--overwrite"), before_work=True, owner="H1",
+         names=("--json", "--overwrite"), before_work=True,
          setup=lambda t: _touch(t / "exists.json")),
     # The issue's /nonexistent/dir/f.png can be created when run as root; a directory
     # under a regular file cannot be created by anyone.
     Case("fly --plot under a regular file", [*ALIGNENV, "fly", "--plot",
          "{tmp}/a_file/dir/f.png", "--duration", "2"], names=("--plot", "a_file"),
-         before_work=True, owner="H5", setup=lambda t: _touch(t / "a_file")),
+         before_work=True, setup=lambda t: _touch(t / "a_file")),
     Case("fly --plot existing file", [*ALIGNENV, "fly", "--plot", "{tmp}/f.png",
-         "--duration", "2"], names=("--plot", "--overwrite"), before_work=True, owner="H5",
+         "--duration", "2"], names=("--plot", "--overwrite"), before_work=True,
          setup=lambda t: _touch(t / "f.png")),
     # -- evaluate / compare options
     Case("evaluate --env-kwargs typo", [*EV, "--env-kwargs", '{"durration": 20}'],
-         names=("durration", "duration", "allowed"), before_work=True, owner="H1+H2"),
+         names=("durration", "duration", "allowed"), before_work=True),
     Case("evaluate --env-kwargs bad JSON", [*EV, "--env-kwargs", "{duration: 20}"],
-         names=("--env-kwargs", "JSON"), before_work=True, owner="H1"),
+         names=("--env-kwargs", "JSON"), before_work=True),
     Case("evaluate --env-kwargs not an object", [*EV, "--env-kwargs", "[20]"],
-         names=("--env-kwargs", "object"), before_work=True, owner="H1"),
+         names=("--env-kwargs", "object"), before_work=True),
     Case("evaluate --env-kwargs duration=-5", [*EV, "--env-kwargs", '{"duration": -5}'],
-         names=("duration", "allowed"), before_work=True, owner="H1+H2"),
+         names=("duration", "allowed"), before_work=True),
     Case("evaluate --thresholds -1", [*EV, "--thresholds", "-1"],
-         names=("--thresholds", "0 < RAD < 1"), before_work=True, owner="H1"),
+         names=("--thresholds", "0 < RAD < 1"), before_work=True),
     Case("evaluate --thresholds nan", [*EV, "--thresholds", "nan"],
-         names=("--thresholds", "finite"), before_work=True, owner="H1"),
+         names=("--thresholds", "finite"), before_work=True),
     Case("evaluate --episodes 0", [*EV, "--episodes", "0"], names=("--episodes", ">= 1"),
-         before_work=True, owner="H1"),
+         before_work=True),
     Case("evaluate --seed -1", [*EV, "--seed", "-1"], names=("--seed", ">= 0"),
-         before_work=True, owner="H1"),
+         before_work=True),
     Case("evaluate unknown baseline", [*ALIGNENV, "evaluate", "--policy", "baseline:s-turn",
          "--episodes", "1"], names=("s-turn", "s_turn", "straight_and_level"),
-         before_work=True, owner="H1"),
+         before_work=True),
     Case("evaluate unknown baseline parameter", [*ALIGNENV, "evaluate", "--policy",
          "baseline:s_turn?banking=1", "--episodes", "1"], names=("banking", "bank"),
-         before_work=True, owner="H1"),
+         before_work=True),
     Case("evaluate missing model file", [*ALIGNENV, "evaluate", "--policy",
-         "{tmp}/nothing.zip", "--episodes", "1"], names=("nothing.zip",), before_work=True,
-         owner="H1"),
+         "{tmp}/nothing.zip", "--episodes", "1"], names=("nothing.zip",), before_work=True),
     Case("evaluate unknown env id", [*EV, "--env", "alignenv/TransferAlign-v9"],
-         names=("--env", "alignenv/TransferAlign-v0"), before_work=True, owner="H1"),
+         names=("--env", "alignenv/TransferAlign-v0"), before_work=True),
     Case("compare --out /etc/passwd", [*ALIGNENV, "compare", "--policies",
          "baseline:s_turn", "baseline:wing_rock", "--episodes", "1", "--out", "/etc/passwd"],
-         names=("--out",), before_work=True, owner="H1"),
+         names=("--out",), before_work=True),
     Case("evaluate 3-action model on the 4-action Stick env", [
          *ALIGNENV, "evaluate", "--policy", "{tmp}/three_actions.zip", "--env", STICK_ID,
          "--episodes", "1", "--no-progress"], names=("(3,)", "(4,)", "actions"),
-         before_work=True, slow=True, setup=make_three_action_model, owner="H1"),
+         before_work=True, slow=True, setup=make_three_action_model),
     # -- the stale sub-command and the theory flags
-    Case("alignenv run (removed)", [*ALIGNENV, "run"], names=("run", "evaluate"),
-         owner="H1"),
+    Case("alignenv run (removed)", [*ALIGNENV, "run"], names=("run", "evaluate")),
     Case("theory --alpha-sa -1", [*ALIGNENV, "theory", "--alpha-sa", "-1"],
-         names=("--alpha-sa", ">= 0"), owner="H1"),
+         names=("--alpha-sa", ">= 0")),
     Case("theory --latitude 90", [*ALIGNENV, "theory", "--latitude", "90"],
-         names=("--latitude", "(-90, 90)"), owner="H1"),
-    Case("theory --triad 1,2", [*ALIGNENV, "theory", "--triad", "1,2"], names=("--triad",),
-         owner="H1"),
+         names=("--latitude", "(-90, 90)")),
+    Case("theory --triad 1,2", [*ALIGNENV, "theory", "--triad", "1,2"], names=("--triad",)),
     # -- training configuration, refused before any directory, worker or training
     Case("train.py --set hyperparams.learning_rate=-1", [
          *TRAIN, "--set", "hyperparams.learning_rate=-1", "--out", "{tmp}/out"],
-         names=("learning_rate",), before_work=True, empty_dir=True, owner="H3"),
+         names=("learning_rate",), before_work=True, empty_dir=True),
     Case("train.py --set hyperparams.lr=1e-4", [
          *TRAIN, "--set", "hyperparams.lr=1e-4", "--out", "{tmp}/out"],
-         names=("lr", "learning_rate"), before_work=True, empty_dir=True, owner="H3"),
+         names=("lr", "learning_rate"), before_work=True, empty_dir=True),
     Case("train.py --set env_kwargs.duration=-5", [
          *TRAIN, "--set", "env_kwargs.duration=-5", "--out", "{tmp}/out"],
-         names=("duration",), before_work=True, empty_dir=True, slow=True, owner="H3"),
+         names=("duration",), before_work=True, empty_dir=True, slow=True),
     # -- the env itself (in this process)
-    Case("gym.make(reward={'foo': 1})", func=env_reward_key, owner="H2"),
-    Case("gym.make(duration='60')", func=env_duration_str, owner="H2"),
-    Case("gym.make(durration=20)", func=env_kwarg_typo, owner="H2"),
-    Case("env.step('left')", func=env_step_string, owner="H2"),
-    Case("env.reset(options=[1, 2])", func=env_reset_options_list, owner="H2"),
-    Case("env.reset(options={'heading': 90})", func=env_reset_heading_90, owner="H2"),
-    Case("env.step after truncation", func=env_step_after_truncation, owner="H2"),
-    Case("env.step after a failed reset", func=env_step_after_failed_reset, owner="H2"),
-    Case("out-of-range action reported in info", func=env_action_clipped, owner="H2"),
+    Case("gym.make(reward={'foo': 1})", func=env_reward_key),
+    Case("gym.make(duration='60')", func=env_duration_str),
+    Case("gym.make(durration=20)", func=env_kwarg_typo),
+    Case("env.step('left')", func=env_step_string),
+    Case("env.reset(options=[1, 2])", func=env_reset_options_list),
+    Case("env.reset(options={'heading': 90})", func=env_reset_heading_90),
+    Case("env.step after truncation", func=env_step_after_truncation),
+    Case("env.step after a failed reset", func=env_step_after_failed_reset),
+    Case("out-of-range action reported in info", func=env_action_clipped),
 ]
 
 
@@ -349,9 +345,12 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'case':<{width}}  result   time  message / problem")
     rows = []
     for c in cases:
-        r = run_case(c)
+        try:
+            r = run_case(c)
+        except Exception as exc:  # a crash of the case is a failure of the case, not of the run
+            r = Result(False, f"crashed: {type(exc).__name__}: {exc}")
         rows.append({"case": c.name, "ok": r.ok, "seconds": round(r.seconds, 2),
-                     "detail": r.detail, "owner": c.owner})
+                     "detail": r.detail})
         print(f"{c.name:<{width}}  {'pass' if r.ok else 'FAIL':<6} {r.seconds:5.1f}s  "
               f"{' '.join(r.detail.split())[:160]}", flush=True)
     n_fail = sum(not r["ok"] for r in rows)
