@@ -50,11 +50,10 @@ from tqdm import tqdm
 
 from alignenv.estimation.filter import FilterConfig
 from alignenv.estimation.lipton_reference import LiptonReference
-from alignenv.estimation.pipeline import AlignmentRun, ScenarioConfig
 from alignenv.nav.rotations import rotvec_from_dcm
+from alignenv.scenario import AlignmentRun, ScenarioConfig
 from alignenv.sensors import FlexureConfig, MasterInsConfig, MountingConfig, navigation, tactical
-from alignenv.sim.aircraft import N_RAW, AircraftConfig
-from alignenv.sim.flight import Flight
+from alignenv.sim.flight import record_flight
 from alignenv.sim.maneuvers import (
     CoordinatedTurn,
     Schedule,
@@ -77,19 +76,6 @@ FILTERS: dict[str, tuple[str, ...]] = {
     "bias states": ("accel_bias", "gyro_bias"),
     "no bias states": (),
 }
-
-
-def record_flight(schedule: Schedule, duration: float, seed: int = 0) -> tuple[np.ndarray,
-                                                                               np.ndarray]:
-    """(first_row, rows) of an f16 flight of *duration* s along *schedule*."""
-    fl = Flight(AircraftConfig("f16"))
-    first = fl.reset(np.random.default_rng(seed)).copy()
-    n = int(round(duration * fl.autopilot.config.rate_hz))
-    rows = np.empty((n * fl.substeps, N_RAW))
-    t0 = fl.aircraft.time
-    for i in range(n):
-        rows[i * fl.substeps:(i + 1) * fl.substeps] = fl.step(schedule(fl.aircraft.time - t0))
-    return first, rows
 
 
 def scenario(states: tuple[str, ...]) -> ScenarioConfig:

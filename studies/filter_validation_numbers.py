@@ -1,45 +1,37 @@
 """The numbers behind the filter's validation tests (tests/estimation/test_filter_validation.py).
 
 The tests assert bounds; this script prints the measured values they check,
-with the tests' own scenarios, flights and seeds, for docs/estimation.md:
+with the tests' own scenarios, flights and seeds (``studies/_common.py``), for
+docs/estimation.md:
 
 * Lipton single vector (straight and level 20 s, 200 seeds): RMS error normal
   to f against sqrt(alpha_m^2 + alpha_s^2) of the cone model (and of the
   thesis' published Table 2-2 beside it), and the RMS about f against the prior;
-* consistency (wing rock 60 s, 100 runs): fraction of update times at which
-  the average NEES of mu and the average NIS lie in their two-sided 95 %
-  chi-square intervals, and the percentiles of both averages -- over the
-  update times the test checks (its ``n_up = rows // chunk - 1``, the first
-  29 of the 599 updates) and over all 599;
+* consistency (wing rock 60 s, 100 runs): fraction of the update times (all
+  599, as the test) at which the average NEES of mu and the average NIS lie in
+  their two-sided 95 % chi-square intervals, and the percentiles of both averages;
 * robustness (wing rock + turn + S-turn 120 s, unmodelled flexure and a 5 cm
   lever-arm error, 3 seeds): final error, its ratio to the initial error and
   the smallest eigenvalue of P seen.
 
-    python studies/filter_validation_numbers.py        # from the repository root, ~1 min
+    python studies/filter_validation_numbers.py        # ~1 min
+    python studies/filter_validation_numbers.py lipton  # one part (lipton, consistency, robustness)
 """
 
 from __future__ import annotations
 
 import math
 import sys
-from pathlib import Path
 
 import numpy as np
+from _common import CHUNK, accel_triad_alpha_ms, lipton_scenario, record, replay
 from scipy import stats
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from tests.estimation.flights import lipton_scenario, record  # noqa: E402
-from tests.estimation.test_filter_validation import (  # noqa: E402
-    _alpha_ms_triad,
-    _replay,
-)
-
-from alignenv.estimation.filter import FilterConfig  # noqa: E402
-from alignenv.estimation.pipeline import AlignmentRun, ScenarioConfig  # noqa: E402
-from alignenv.nav.rotations import rotvec_from_dcm  # noqa: E402
-from alignenv.sensors import FlexureConfig, MasterInsConfig, tactical  # noqa: E402
-from alignenv.theory import direction_error_ms, vector_match_ms  # noqa: E402
+from alignenv.estimation.filter import FilterConfig
+from alignenv.nav.rotations import rotvec_from_dcm
+from alignenv.scenario import AlignmentRun, ScenarioConfig
+from alignenv.sensors import FlexureConfig, MasterInsConfig, tactical
+from alignenv.theory import vector_match_ms
 
 
 def lipton_single_vector() -> None:
@@ -49,7 +41,7 @@ def lipton_single_vector() -> None:
     perp2, par, sig_par = [], [], []
     f_b = None
     for seed in range(200):
-        _replay(run, first, rows, seed)
+        replay(run, first, rows, seed)
         f_b = run.truth.f_b[-1]
         f_s = run.mounting.C_ms_true.T @ f_b
         u = f_s / np.linalg.norm(f_s)
@@ -58,14 +50,9 @@ def lipton_single_vector() -> None:
         perp2.append(float(e @ e - (e @ u) ** 2))
         sig_par.append(math.sqrt(u @ run.filter.P_mu @ u))
     assert f_b is not None
-    phi = math.sqrt(vector_match_ms(_alpha_ms_triad(cfg.slave, f_b),
-                                    _alpha_ms_triad(cfg.slave, f_b)))
-    acc = cfg.slave.accel
-    u = f_b / np.linalg.norm(f_b)
-    a_thesis = float(direction_error_ms(
-        "magnitude", 3, sigma_bias=acc.bias_sigma, sigma_scale=acc.scale_factor_sigma,
-        magnitude=float(np.linalg.norm(f_b)), alpha_sa_ms=acc.axis_rms ** 2,
-        psi=np.arccos(np.clip(np.abs(u), -1.0, 1.0)), sensitive_axis_model="thesis"))
+    phi = math.sqrt(vector_match_ms(accel_triad_alpha_ms(cfg.slave, f_b),
+                                    accel_triad_alpha_ms(cfg.slave, f_b)))
+    a_thesis = accel_triad_alpha_ms(cfg.slave, f_b, "thesis")
     phi_thesis = math.sqrt(2.0 * a_thesis)
     rms_perp = math.sqrt(float(np.mean(perp2)))
     rms_par = math.sqrt(float(np.mean(np.square(par))))
@@ -77,9 +64,8 @@ def lipton_single_vector() -> None:
           f"min {math.degrees(min(sig_par)):.3f} deg")
 
 
-def consistency(all_updates: bool = False) -> None:
-    """As the test; with *all_updates*, over every update of the 60 s rather than the first
-    ``rows // chunk - 1`` (= 29) updates the test's ``n_up`` counts."""
+def consistency() -> None:
+    """As the test: NEES of mu and NIS averaged over 100 runs at every update of the 60 s."""
     first, rows = record("wing_rock", 60.0)
     slave = tactical().only("bias", "noise", "bias_instability")
     master = tactical().only("noise").without("noise").perfect()
@@ -88,17 +74,15 @@ def consistency(all_updates: bool = False) -> None:
         filter=FilterConfig(states=("accel_bias", "gyro_bias"), slave_model=slave,
                             master_model=master))
     run = AlignmentRun(cfg)
-    n_runs, chunk = 100, 240
-    n_up = rows.shape[0] // chunk - 1
-    if all_updates:
-        n_up = (rows.shape[0] - 1) // run.filter.M
+    n_runs = 100
+    n_up = (rows.shape[0] - 1) // run.filter.M  # every update of the flight
     nees = np.zeros(n_up)
     nis = np.zeros(n_up)
     for seed in range(n_runs):
         run.reset_sensors(np.random.default_rng(1000 + seed), first)
         k = 0
-        for j in range(0, rows.shape[0], chunk):
-            run.process_rows(rows[j:j + chunk])
+        for j in range(0, rows.shape[0], CHUNK):
+            run.process_rows(rows[j:j + CHUNK])
             for u in run.updates:
                 if k < n_up:
                     e = rotvec_from_dcm(u.C_ms_est.T @ run.mounting.C_ms_true)
@@ -109,7 +93,7 @@ def consistency(all_updates: bool = False) -> None:
     nis /= n_runs
     lo, hi = stats.chi2.ppf([0.025, 0.975], 3 * n_runs) / n_runs
     lo_z, hi_z = stats.chi2.ppf([0.025, 0.975], 6 * n_runs) / n_runs
-    print(f"Consistency, wing rock 60 s, {n_runs} runs, first {n_up} updates")
+    print(f"Consistency, wing rock 60 s, {n_runs} runs, all {n_up} updates")
     print(f"  NEES(mu) average inside [{lo:.3f}, {hi:.3f}] at "
           f"{np.mean((nees > lo) & (nees < hi)):.3f} of the times; 5/50/95 % "
           f"{np.round(np.percentile(nees, [5, 50, 95]), 3)}; mean {nees.mean():.3f} (dof 3)")
@@ -127,8 +111,8 @@ def robustness() -> None:
     for seed in range(3):
         run.reset_sensors(np.random.default_rng(seed), first)
         lam = math.inf
-        for j in range(0, rows.shape[0], 240):
-            run.process_rows(rows[j:j + 240])
+        for j in range(0, rows.shape[0], CHUNK):
+            run.process_rows(rows[j:j + CHUNK])
             lam = min(lam, float(np.linalg.eigvalsh(run.filter.P).min()))
         print(f"  seed {seed}: final error {run.misalignment_error * 1e3:.3f} mrad "
               f"({run.misalignment_error / run.initial_error:.4f} of the initial "
@@ -136,8 +120,14 @@ def robustness() -> None:
               f"mrad, min eig P {lam:.2e}")
 
 
+PARTS = {"lipton": lipton_single_vector, "consistency": consistency,
+         "robustness": robustness}
+
 if __name__ == "__main__":
-    lipton_single_vector()
-    consistency()
-    consistency(all_updates=True)
-    robustness()
+    names = sys.argv[1:] or list(PARTS)
+    if any(n not in PARTS for n in names) or "-h" in names or "--help" in names:
+        print(__doc__)
+        print(f"usage: python studies/filter_validation_numbers.py [{' | '.join(PARTS)} ...]")
+        sys.exit(0 if {"-h", "--help"} & set(names) else 2)
+    for name in names:
+        PARTS[name]()

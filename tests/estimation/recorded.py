@@ -1,8 +1,9 @@
 """Recorded JSBSim flights for schedules that ``flights.SCHEDULES`` does not name.
 
-The recorder behind :func:`tests.estimation.flights.record` (f16, one flight per
-schedule, replayed for every seed), keyed by the schedule object itself, so a
-test can fly any :mod:`alignenv.sim.maneuvers` schedule.
+The recorder behind :func:`tests.estimation.flights.record`: the library's
+:func:`alignenv.sim.flight.record_flight` (f16), cached per (schedule, duration,
+seed) and read-only, so every test replays one flight per schedule for all its
+seeds and any :mod:`alignenv.sim.maneuvers` schedule (hashable) can be flown.
 """
 
 from __future__ import annotations
@@ -11,8 +12,7 @@ import functools
 
 import numpy as np
 
-from alignenv.sim.aircraft import N_RAW, AircraftConfig
-from alignenv.sim.flight import Flight
+from alignenv.sim.flight import record_flight
 from alignenv.sim.maneuvers import Schedule
 
 
@@ -20,13 +20,7 @@ from alignenv.sim.maneuvers import Schedule
 def record_schedule(schedule: Schedule, duration: float,
                     seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """(first_row, rows) of an f16 flight of *duration* s along *schedule* (hashable)."""
-    fl = Flight(AircraftConfig("f16"))
-    first = fl.reset(np.random.default_rng(seed)).copy()
-    n = int(round(duration * fl.autopilot.config.rate_hz))
-    rows = np.empty((n * fl.substeps, N_RAW))
-    t0 = fl.aircraft.time
-    for i in range(n):
-        rows[i * fl.substeps:(i + 1) * fl.substeps] = fl.step(schedule(fl.aircraft.time - t0))
+    first, rows = record_flight(schedule, duration, seed)
     rows.setflags(write=False)
     first.setflags(write=False)
     return first, rows

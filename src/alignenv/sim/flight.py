@@ -67,6 +67,11 @@ class Flight:
 
         Returns the truth of every simulation step including the initial state.
         """
+        return TruthBatch.from_rows(self.fly_rows(schedule, duration))
+
+    def fly_rows(self, schedule: Schedule, duration: float) -> np.ndarray:
+        """The raw rows of :meth:`fly`: ``(n * substeps + 1, N_RAW)``, the current state
+        first, then every simulation step of the *n* = duration / dt autopilot intervals."""
         require(duration > 0, "duration", duration, "> 0 s")
         dt_ap = self.autopilot.dt
         n = int(round(duration / dt_ap))
@@ -76,4 +81,20 @@ class Flight:
         for i in range(n):
             cmd = schedule(float(self.aircraft.time) - t0)
             rows[1 + i * self.substeps: 1 + (i + 1) * self.substeps] = self.step(cmd)
-        return TruthBatch.from_rows(rows)
+        return rows
+
+
+def record_flight(schedule: Schedule, duration: float, seed: int = 0,
+                  config: AircraftConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``(first_row, rows)`` of a new flight of *duration* s along *schedule*.
+
+    The aircraft (*config*, default the f16) is reset with ``default_rng(seed)``;
+    *first_row* is its first raw row and *rows* ``(n * substeps, N_RAW)`` the raw rows
+    of every simulation step after it.  A flight does not depend on the sensors, so a
+    Monte Carlo study flies once and replays the rows for every sensor seed
+    (``AlignmentRun.reset_sensors(rng, first_row)`` + ``process_rows(rows)``).
+    """
+    fl = Flight(config or AircraftConfig("f16"))
+    fl.reset(np.random.default_rng(seed))
+    rows = fl.fly_rows(schedule, duration)
+    return rows[0], rows[1:]
