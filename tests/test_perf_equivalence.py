@@ -22,7 +22,7 @@ from alignenv.nav import rotations
 from alignenv.nav.kinematics import IncrementIntegrator, cross, paired_increments
 from alignenv.sensors import Imu, preset
 from alignenv.sensors.flexure import Flexure, FlexureConfig
-from alignenv.sensors.mounting import _rotate_back, rotate_back_coefficients, rotate_back_pair
+from alignenv.sensors.mounting import rotate_back_coefficients, rotate_back_pair
 from alignenv.sim.aircraft import COL, N_RAW, AircraftConfig
 from alignenv.sim.autopilot import Autopilot, AutopilotConfig, Command, _LoopState
 from alignenv.units import FT, G0
@@ -95,6 +95,15 @@ def test_flexure_angles_equal_sample(cfg: FlexureConfig) -> None:
         assert np.array_equal(a.x, b.x)
     with pytest.raises(ConfigError):
         a.angles(np.array([1.0, np.nan]))
+
+
+def _rotate_back(phi: np.ndarray, a: np.ndarray, b: np.ndarray, th2: np.ndarray,
+                 v: np.ndarray) -> np.ndarray:
+    """The numpy oracle: ``exp([phi x])^T v`` row-wise,
+    ``v - a phi x v + b (phi (phi . v) - v |phi|^2)``, one batch at a time."""
+    pv = (phi * v).sum(axis=1)
+    return v - a[:, None] * cross(phi, v) + b[:, None] * (phi * pv[:, None]
+                                                          - v * th2[:, None])
 
 
 def test_rotate_back_pair_equals_one_batch_at_a_time() -> None:
@@ -380,8 +389,8 @@ def test_reward_mean_excess_is_np_mean(lim: float) -> None:
 
 
 def test_seed_words_as_uint32_array_give_the_same_streams() -> None:
-    """pipeline._streams and Imu.reset seed from a uint32 array of the four drawn words."""
-    from alignenv.estimation.pipeline import _streams
+    """scenario.run._streams and Imu.reset seed from a uint32 array of the four drawn words."""
+    from alignenv.scenario.run import _streams
 
     rng = np.random.default_rng(16)
     cases = [[0, 0, 0, 0], [2**32 - 1] * 4, [0, 1, 0, 2**31]]

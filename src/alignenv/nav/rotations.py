@@ -1,9 +1,8 @@
-"""Rotation helpers: DCMs, rotation vectors, quaternions (scalar first), Euler angles.
+"""Rotation helpers: DCMs, rotation vectors, Euler angles.
 
-Conventions (see :mod:`alignenv`): ``C_ab`` maps frame-b vectors to frame a;
-``q_ab`` is the scalar-first quaternion of the same rotation.  Euler angles are
-the aerospace 3-2-1 (yaw psi, pitch theta, roll phi) sequence from NED to body,
-so ``C_nb = R3(psi)^T R2(theta)^T R1(phi)^T``.
+Conventions (see :mod:`alignenv`): ``C_ab`` maps frame-b vectors to frame a.
+Euler angles are the aerospace 3-2-1 (yaw psi, pitch theta, roll phi) sequence
+from NED to body, so ``C_nb = R3(psi)^T R2(theta)^T R1(phi)^T``.
 
 These functions are written for single 3-vectors / 3x3 matrices on the hot
 path (plain numpy, no scipy ``Rotation`` objects); the few that are naturally
@@ -146,80 +145,6 @@ def dcm_from_euler(phi: float, theta: float, psi: float) -> Array:
     )
 
 
-def euler_from_dcm(C_nb: Array) -> tuple[float, float, float]:
-    """Roll, pitch, yaw (3-2-1) of ``C_nb``; yaw in (-pi, pi]."""
-    phi = math.atan2(C_nb[2, 1], C_nb[2, 2])
-    theta = -math.asin(max(-1.0, min(1.0, C_nb[2, 0])))
-    psi = math.atan2(C_nb[1, 0], C_nb[0, 0])
-    return phi, theta, psi
-
-
-def quat_from_dcm(C: Array) -> Array:
-    """Scalar-first unit quaternion of a DCM (Shepperd's method, q0 >= 0)."""
-    C = np.asarray(C, dtype=float)
-    tr = C[0, 0] + C[1, 1] + C[2, 2]
-    cand = np.array([tr, C[0, 0], C[1, 1], C[2, 2]])
-    k = int(np.argmax(cand))
-    if k == 0:
-        q0 = 0.5 * math.sqrt(1.0 + tr)
-        q = np.array([q0, (C[2, 1] - C[1, 2]) / (4 * q0), (C[0, 2] - C[2, 0]) / (4 * q0),
-                      (C[1, 0] - C[0, 1]) / (4 * q0)])
-    elif k == 1:
-        q1 = 0.5 * math.sqrt(1.0 + 2 * C[0, 0] - tr)
-        q = np.array([(C[2, 1] - C[1, 2]) / (4 * q1), q1, (C[0, 1] + C[1, 0]) / (4 * q1),
-                      (C[0, 2] + C[2, 0]) / (4 * q1)])
-    elif k == 2:
-        q2 = 0.5 * math.sqrt(1.0 + 2 * C[1, 1] - tr)
-        q = np.array([(C[0, 2] - C[2, 0]) / (4 * q2), (C[0, 1] + C[1, 0]) / (4 * q2), q2,
-                      (C[1, 2] + C[2, 1]) / (4 * q2)])
-    else:
-        q3 = 0.5 * math.sqrt(1.0 + 2 * C[2, 2] - tr)
-        q = np.array([(C[1, 0] - C[0, 1]) / (4 * q3), (C[0, 2] + C[2, 0]) / (4 * q3),
-                      (C[1, 2] + C[2, 1]) / (4 * q3), q3])
-    if q[0] < 0:
-        q = -q
-    return q / np.linalg.norm(q)
-
-
-def dcm_from_quat(q: Array) -> Array:
-    """DCM of a scalar-first quaternion (normalized first)."""
-    q = np.asarray(q, dtype=float)
-    q = q / np.linalg.norm(q)
-    a, b, c, d = q
-    return np.array(
-        [
-            [a * a + b * b - c * c - d * d, 2 * (b * c - a * d), 2 * (b * d + a * c)],
-            [2 * (b * c + a * d), a * a - b * b + c * c - d * d, 2 * (c * d - a * b)],
-            [2 * (b * d - a * c), 2 * (c * d + a * b), a * a - b * b - c * c + d * d],
-        ]
-    )
-
-
-def quat_mult(p: Array, q: Array) -> Array:
-    """Hamilton product ``p * q`` (scalar first); ``q_ac = quat_mult(q_ab, q_bc)``."""
-    p0, p1, p2, p3 = p
-    q0, q1, q2, q3 = q
-    return np.array(
-        [
-            p0 * q0 - p1 * q1 - p2 * q2 - p3 * q3,
-            p0 * q1 + p1 * q0 + p2 * q3 - p3 * q2,
-            p0 * q2 - p1 * q3 + p2 * q0 + p3 * q1,
-            p0 * q3 + p1 * q2 - p2 * q1 + p3 * q0,
-        ]
-    )
-
-
-def quat_from_rotvec(phi: Array) -> Array:
-    """Scalar-first quaternion of a rotation vector."""
-    phi = np.asarray(phi, dtype=float)
-    th = float(np.linalg.norm(phi))
-    if th < 1e-8:
-        s = 0.5 - th * th / 48.0
-        return np.array([math.cos(0.5 * th), s * phi[0], s * phi[1], s * phi[2]])
-    s = math.sin(0.5 * th) / th
-    return np.array([math.cos(0.5 * th), s * phi[0], s * phi[1], s * phi[2]])
-
-
 def orthonormalize(C: Array) -> Array:
     """Nearest rotation matrix (polar decomposition via SVD)."""
     U, _, Vt = np.linalg.svd(C)
@@ -228,8 +153,3 @@ def orthonormalize(C: Array) -> Array:
         U[:, -1] = -U[:, -1]
         R = U @ Vt
     return R
-
-
-def small_angle_dcm(eps: Array) -> Array:
-    """First-order DCM ``I + [eps x]`` (for error-state algebra)."""
-    return np.eye(3) + skew(eps)

@@ -159,16 +159,6 @@ class Flexure:
         z = self._rng.standard_normal((3, 2))
         self.x = np.stack([s * z[:, 0], wn * s * z[:, 1]], axis=1)  # (3, 2): theta, theta'
 
-    @property
-    def dynamic_angle(self) -> Array:
-        """Current dynamic flexure angle (3,) [rad]."""
-        return self.x[:, 0].copy()
-
-    @property
-    def dynamic_rate(self) -> Array:
-        """Current dynamic flexure rate (3,) [rad/s]."""
-        return self.x[:, 1].copy()
-
     def sample(self, nz: Array, nz_rate: Array | None = None) -> tuple[Array, Array]:
         """Flexure angle and rate ``(K+1, 3)`` (master axes) at the times of *nz*.
 

@@ -107,11 +107,6 @@ class MasterIns:
         # = np.random.default_rng(seed)
         self._vel_rng = np.random.Generator(np.random.PCG64(rng.integers(0, 2**63)))
 
-    @property
-    def C_nind_n(self) -> Array:
-        """DCM from the true NED frame to the master's indicated NED frame."""
-        return self._C_ind_n.copy()
-
     def indicated_attitude(self, C_nm: Array) -> Array:
         """Indicated ``C_nm`` (3, 3) or (K, 3, 3) from the true one."""
         return self._C_ind_n @ np.asarray(C_nm, dtype=float)

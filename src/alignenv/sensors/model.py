@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 from alignenv.errors import ConfigError, require
@@ -201,14 +201,6 @@ class ImuErrorModel:
         """Copy with every term off: the IMU then reproduces the truth increments exactly."""
         return replace(self.without(*TERMS), name="perfect")
 
-    def as_dict(self) -> dict[str, object]:
-        """Flat ``{"gyro.bias_sigma": ..., ...}`` view (for reports and logs)."""
-        out: dict[str, object] = {"name": self.name}
-        for triad in (self.gyro, self.accel):
-            for f in fields(triad):
-                if f.name != "kind":
-                    out[f"{triad.kind}.{f.name}"] = getattr(triad, f.name)
-        return out
 
 
 def _finite(v: object) -> bool:

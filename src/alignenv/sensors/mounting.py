@@ -199,13 +199,6 @@ def rotate_back_pair(phi: Array, coef: tuple[Array, Array, Array], v1: Array, v2
     return rot[:k], rot[k:]
 
 
-def _rotate_back(phi: Array, a: Array, b: Array, th2: Array, v: Array) -> Array:
-    """``exp([phi x])^T v`` row-wise: ``v - a phi x v + b (phi (phi . v) - v |phi|^2)``."""
-    pv = (phi * v).sum(axis=1)
-    return v - a[:, None] * cross(phi, v) + b[:, None] * (phi * pv[:, None]
-                                                          - v * th2[:, None])
-
-
 def slave_true_increments(omega_ib_m: Array, omegadot_ib_m: Array, f_m: Array, dt_sim: float,
                           substeps: int, mounting: Mounting,
                           flex_angle_m: Array | None = None,

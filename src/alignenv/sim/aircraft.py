@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import jsbsim
@@ -285,14 +285,11 @@ class Aircraft:
             raise RuntimeError(f"JSBSim lacks properties {missing}")
         self._ctrl_nodes = [_node(pm, p) for p in CONTROL_FIELDS]
         self._ctrl_setters = tuple(n.set_double_value for n in self._ctrl_nodes)
-        self._mass_node = _node(pm, "inertia/mass-slugs")
         self._seed_node = _node(pm, "simulation/randomseed")
         self._get = [n.get_double_value for n in self._raw_nodes]
         self._buf = np.zeros((max_batch, N_RAW))
         self._last = np.zeros(N_RAW)
         self._trims: dict[tuple[float, ...], _Trim] = {}
-        self._mass = 0.0
-        self._n_engines = int(self._fdm.get_propulsion().get_num_engines())
         self.ic = self.config.ic
         self.steps = 0
         self._rudder_limit = RUDDER_COMMAND_LIMIT.get(self.config.name, 1.0)
@@ -340,7 +337,6 @@ class Aircraft:
             self._loaded_ic = ic
         self._restore(trim)
         self.ic = ic
-        self._mass = self._mass_node.get_double_value() * SLUG
         self.steps = 0
         row = [g() for g in self._get]
         self._last[:] = row
@@ -513,9 +509,6 @@ class Aircraft:
                 self.check(np.array(rows))
                 return
 
-    def _read(self, row: Array) -> None:
-        row[:] = [g() for g in self._get]
-
     def check(self, rows: Array) -> None:
         """Raise :class:`SimulationDiverged` if a raw row is non-finite or outside the envelope."""
         env = self.config.envelope
@@ -549,11 +542,6 @@ class Aircraft:
         return self._last
 
     @property
-    def mass(self) -> float:
-        """Aircraft mass [kg] at the start of the flight."""
-        return self._mass
-
-    @property
     def dt(self) -> float:
         return self.config.dt
 
@@ -564,10 +552,3 @@ class Aircraft:
     def property(self, name: str) -> float:
         """Read any JSBSim property by name (slow path, for diagnostics)."""
         return float(self._fdm[name])
-
-    def set_property(self, name: str, value: float) -> None:
-        """Write any JSBSim property by name (slow path)."""
-        self._fdm[name] = value
-
-    def with_config(self, **changes: Any) -> AircraftConfig:
-        return replace(self.config, **changes)

@@ -175,10 +175,6 @@ class Autopilot:
         self._s = _LoopState(h_ref=float(row[COL["geod-alt-ft"]]) * FT,
                              v_ref=float(row[COL["vtrue-fps"]]) * FT)
 
-    @property
-    def reference_altitude(self) -> float:
-        return self._s.h_ref
-
     def controls(self, cmd: Command, row: np.ndarray) -> tuple[float, float, float, float]:
         """Aileron, elevator, rudder, throttle for command *cmd* at state *row*.
 
