@@ -125,7 +125,7 @@ def main(argv: list[str] | None = None) -> None:
     _wrap(run.flight, "step", "flight.step (total)", acc)
     _wrap(run, "process_rows", "pipeline.process_rows (total)", acc)
     _wrap(run, "_slave_samples", "  slave truth (lever arm, flexure)", acc)
-    import alignenv.estimation.pipeline as pipeline_mod
+    import alignenv.scenario.run as pipeline_mod
 
     if hasattr(pipeline_mod, "paired_increments"):  # master + slave in one stacked pass
         _wrap(pipeline_mod, "paired_increments", "  increments (master + slave)", acc)

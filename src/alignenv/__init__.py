@@ -31,9 +31,18 @@ Conventions (stated once, here)
   of each other; anything else is a ``ValueError`` at construction naming the
   field.
 
-Layers (imports point downward only): ``envs`` > ``baselines`` > ``evaluation``
-> ``estimation`` > ``sensors`` > ``nav`` > ``sim`` > ``theory``.  Everything
-below ``envs`` is free of gymnasium.
+Layers (imports point downward only):
+
+* ``envs``, ``baselines``, ``evaluation`` -- the Gymnasium envs, the reference
+  policies and the evaluation tools;
+* ``scenario`` -- the composition root: :class:`~alignenv.scenario.ScenarioConfig`
+  and :class:`~alignenv.scenario.AlignmentRun` assemble ``sim``, ``sensors`` and
+  ``estimation`` into one alignment; the layers above import it, those below do not;
+* ``estimation`` > ``sensors`` > ``nav`` > ``theory`` and ``sim`` > ``nav``: the
+  estimator and the sensors know nothing of the simulation, nor it of them.
+
+Everything below ``envs`` is free of gymnasium (``tests/test_layers.py``; the
+``alignenv fly`` command in ``sim/cli.py`` is the one known exception).
 
 Registration: the gymnasium ids (``alignenv/TransferAlign-v0`` and the others of
 :data:`alignenv.envs.ENV_IDS`) are registered with string entry points, so

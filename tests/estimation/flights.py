@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from alignenv.estimation.filter import FilterConfig
-from alignenv.estimation.pipeline import ScenarioConfig
+from alignenv.scenario import ScenarioConfig
 from alignenv.sensors import FlexureConfig, MasterInsConfig, MountingConfig, lipton1967
 from alignenv.sim.maneuvers import (
     CoordinatedTurn,

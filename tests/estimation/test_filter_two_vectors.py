@@ -44,7 +44,7 @@ import numpy as np
 import pytest
 
 from alignenv.estimation.lipton_reference import LiptonReference
-from alignenv.estimation.pipeline import AlignmentRun
+from alignenv.scenario import AlignmentRun
 from alignenv.sim.maneuvers import PullUpPushOver, SpeedChange
 
 from .flights import lipton_scenario, record

@@ -14,8 +14,8 @@ from scipy import stats
 
 from alignenv.errors import FilterDiverged
 from alignenv.estimation.filter import FilterConfig
-from alignenv.estimation.pipeline import AlignmentRun, ScenarioConfig
 from alignenv.nav.rotations import rotvec_from_dcm
+from alignenv.scenario import AlignmentRun, ScenarioConfig
 from alignenv.sensors import FlexureConfig, MasterInsConfig, tactical
 from alignenv.theory import direction_error_ms, vector_match_ms
 

@@ -28,10 +28,10 @@ from alignenv.envs.rewards import RewardState, reward_terms
 from alignenv.errors import ConfigError, FilterDiverged, SimulationDiverged, require
 from alignenv.estimation.filter import MEASUREMENTS, STATE_BLOCKS, FilterConfig
 from alignenv.estimation.lipton_reference import LiptonReference
-from alignenv.estimation.pipeline import AlignmentRun, ScenarioConfig
 from alignenv.observation import OBS_BOUND, encode, obs_size
 from alignenv.observation import OBS_FIELDS as OBS_FIELDS  # re-exported (the old home)
 from alignenv.observation import bounded_float32 as _bounded_float32  # noqa: F401 (tests)
+from alignenv.scenario import AlignmentRun, ScenarioConfig
 from alignenv.sensors import (
     FlexureConfig,
     ImuErrorModel,

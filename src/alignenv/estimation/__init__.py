@@ -7,7 +7,11 @@
   (azimuth from one horizontal vector, eq. 3.6-4; TRIAD; Wahba by SVD and by
   Davenport's q-method);
 * :mod:`~alignenv.estimation.lipton_reference` -- the Lipton (1967) analytic
-  misalignment reference along a flight.
+  misalignment reference along a flight;
+* :mod:`~alignenv.estimation.filter` -- the transfer-alignment error-state filter.
+
+Pure estimation: nothing here imports the simulation (JSBSim).  The run that
+assembles a flight, the sensors and the filter is :mod:`alignenv.scenario`.
 
 Conventions as in :mod:`alignenv`: SI units, radians, ``C_ab`` maps frame-b
 vectors to frame a; the unknown mounting is ``C_ms`` with ``v_m = C_ms @ v_s``.

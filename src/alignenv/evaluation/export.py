@@ -55,7 +55,7 @@ ACMI_NAMES = {"f16": "F-16C", "c172p": "C172", "f15": "F-15C", "f22": "F-22A"}
 
 # ------------------------------------------------------------------ recording
 class IncrementRecorder:
-    """What one episode of :class:`~alignenv.estimation.pipeline.AlignmentRun` computed.
+    """What one episode of :class:`~alignenv.scenario.run.AlignmentRun` computed.
 
     Attach it with ``run.recorder = IncrementRecorder()`` before ``reset``; the run calls
     :meth:`start` at every reset (which clears it) and :meth:`add` for every batch of

@@ -1,10 +1,13 @@
 """One transfer alignment on a JSBSim flight: truth -> sensors -> filter (no gymnasium).
 
-:class:`AlignmentRun` is what the environment, the baselines, the evaluation
-and the estimation studies all drive.  Per call of :meth:`AlignmentRun.advance`
-it flies autopilot intervals, turns the truth of every simulation step into
-the master's and the slave's IMU increments, and feeds them to the
-:class:`~alignenv.estimation.filter.TransferAlignmentFilter` and, when given,
+The composition root: :class:`AlignmentRun` assembles the flight
+(:mod:`alignenv.sim`), the sensors (:mod:`alignenv.sensors`) and the filter
+(:mod:`alignenv.estimation`) of a :class:`~alignenv.scenario.config.ScenarioConfig`;
+none of those layers imports this one.  It is what the environment, the baselines,
+the evaluation and the estimation studies all drive.  Per call of
+:meth:`AlignmentRun.advance` it flies autopilot intervals, turns the truth of every
+simulation step into the master's and the slave's IMU increments, and feeds them to
+the :class:`~alignenv.estimation.filter.TransferAlignmentFilter` and, when given,
 the Lipton reference tracker.
 
 Randomness: :meth:`AlignmentRun.reset` takes one Generator and hands
@@ -14,15 +17,13 @@ master INS memory error and the flexure, in a fixed order.
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from alignenv.errors import require
-from alignenv.estimation.filter import FilterConfig, TransferAlignmentFilter
+from alignenv.estimation.filter import TransferAlignmentFilter
 from alignenv.nav.kinematics import (
     IncrementIntegrator,
     lever_arm_specific_force,
@@ -30,21 +31,11 @@ from alignenv.nav.kinematics import (
     paired_increments_compiled,
 )
 from alignenv.nav.rotations import dcm_from_rotvec, rotvec_from_dcm, whole_angle
-from alignenv.sensors import (
-    Flexure,
-    FlexureConfig,
-    Imu,
-    ImuErrorModel,
-    MasterIns,
-    MasterInsConfig,
-    Mounting,
-    MountingConfig,
-    slave_truth_samples,
-    tactical,
-)
+from alignenv.scenario.config import ScenarioConfig
+from alignenv.sensors import Flexure, Imu, MasterIns, Mounting, slave_truth_samples
 from alignenv.sensors.mounting import rotate_back_coefficients, rotate_back_pair
-from alignenv.sim.aircraft import AircraftConfig, InitialConditions
-from alignenv.sim.autopilot import AutopilotConfig, Command
+from alignenv.sim.aircraft import InitialConditions
+from alignenv.sim.autopilot import Command
 from alignenv.sim.flight import Flight
 from alignenv.sim.truth import TruthBatch
 
@@ -69,52 +60,6 @@ def _streams(rng: np.random.Generator) -> list[np.random.Generator]:
     return [_generator(s) for s in ss.spawn(6)]
 
 
-@dataclass(frozen=True)
-class ScenarioConfig:
-    """Everything that defines the world of an alignment (truth side).
-
-    Attributes
-    ----------
-    aircraft, autopilot:
-        Flight simulation (``autopilot=None``: the aircraft's defaults).
-    imu_rate_hz:
-        Both IMUs' rate [Hz]; must divide the simulation rate.
-    slave:
-        True error model of the slave IMU (default tactical grade).
-    master:
-        Master INS (memory error, navigation-grade IMU by default).
-    mounting:
-        Nominal mounting, misalignment distribution and lever arm.
-    flexure:
-        Wing flexure truth (default: quasi-static droop of ~1 mrad/g about roll).
-    filter:
-        What the estimator assumes (its own models; mismatch is a configuration).
-    """
-
-    aircraft: AircraftConfig = field(default_factory=AircraftConfig)
-    autopilot: AutopilotConfig | None = None
-    imu_rate_hz: float = 120.0
-    slave: ImuErrorModel = field(default_factory=tactical)
-    master: MasterInsConfig = field(default_factory=MasterInsConfig)
-    mounting: MountingConfig = field(default_factory=MountingConfig)
-    flexure: FlexureConfig = field(
-        default_factory=lambda: FlexureConfig(droop_per_g=(-1e-3, 0.0, 0.0)))
-    filter: FilterConfig = field(default_factory=FilterConfig)
-
-    def __post_init__(self) -> None:
-        sim = self.aircraft.sim_rate_hz
-        ratio = sim / self.imu_rate_hz
-        require(abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1, "imu_rate_hz",
-                self.imu_rate_hz, f"a divisor of the simulation rate {sim} Hz")
-        require(abs(self.filter.imu_rate_hz - self.imu_rate_hz) < 1e-9, "filter.imu_rate_hz",
-                self.filter.imu_rate_hz, f"equal to imu_rate_hz={self.imu_rate_hz} Hz")
-        require(abs(self.master.imu_rate_hz - self.imu_rate_hz) < 1e-9, "master.imu_rate_hz",
-                self.master.imu_rate_hz, f"equal to imu_rate_hz={self.imu_rate_hz} Hz")
-
-    def with_filter(self, **changes: Any) -> ScenarioConfig:
-        return replace(self, filter=replace(self.filter, **changes))
-
-
 class AlignmentRun:
     """A flight with a master INS, a misaligned slave IMU and the alignment filter."""
 
@@ -131,7 +76,7 @@ class AlignmentRun:
         self.updates: list = []
         self._err_cache: tuple[Array, Array, Array] | None = None
         #: Optional recorder of the truth and both IMUs' increments (off: None); see
-        #: :class:`alignenv.evaluation.export.EpisodeRecorder`.  Nothing else reads it.
+        #: :class:`alignenv.evaluation.export.IncrementRecorder`.  Nothing else reads it.
         self.recorder: Any = None
 
     # ------------------------------------------------------------------ reset
@@ -328,6 +273,3 @@ def _dcm_from_euler_row(eul: Array) -> Array:
         [-st, sf * ct, cf * ct],
     ])
 
-
-def degrees(x: float) -> float:  # pragma: no cover - convenience for notebooks
-    return math.degrees(x)

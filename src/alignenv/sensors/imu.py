@@ -231,7 +231,7 @@ class Imu:
         require(isinstance(rng, np.random.Generator), "rng", rng, "a numpy.random.Generator")
         # The four words as a uint32 array: the entropy words of the list of Python ints
         # (each below 2**32), so the same streams, without the per-int coercion that numpy
-        # repeats in every spawned child (see estimation.pipeline._streams).
+        # repeats in every spawned child (see scenario.run._streams).
         ss = np.random.SeedSequence(
             rng.integers(0, 2**32, size=4, dtype=np.uint64).astype(np.uint32))
         const, g_noise, g_gm, a_noise, a_gm = (_Gen(_PCG(c)) for c in ss.spawn(5))
