@@ -208,9 +208,9 @@ def _fly(capsys, *argv: str) -> tuple[int, str, str]:
 
 
 def test_fly_maneuvers_are_the_scripted_baselines() -> None:
-    from alignenv.sim import cli as sim_cli
+    from alignenv.evaluation import fly as fly_cli
 
-    assert sim_cli.MANEUVERS == SCRIPTED
+    assert fly_cli.MANEUVERS == SCRIPTED
 
 
 @pytest.mark.parametrize("argv, field", [
@@ -229,12 +229,12 @@ def test_fly_bad_inputs_are_one_line_errors(capsys, argv, field) -> None:
 
 
 def test_fly_checks_every_output_before_flying(capsys, tmp_path: Path, monkeypatch) -> None:
-    from alignenv.sim import cli as sim_cli
+    from alignenv.evaluation import fly as fly_cli
 
     def no_flight(args):  # pragma: no cover - must not be reached
         raise AssertionError("flew before the output check")
 
-    monkeypatch.setattr(sim_cli, "_fly", no_flight)
+    monkeypatch.setattr(fly_cli, "_fly", no_flight)
     (tmp_path / "afile").write_text("x")
     (tmp_path / "old.acmi").write_text("keep")
     for flag, path, why in [("--plot", tmp_path / "afile" / "f.png", "is not a directory"),

@@ -38,9 +38,9 @@ BASE = {"alignenv", "alignenv.errors", "alignenv.units", "alignenv.kernels",
         "alignenv._numba_kernels", "alignenv.outputs"}
 #: Third-party packages no lower layer imports (jsbsim: only sim talks to JSBSim).
 FORBIDDEN_THIRD_PARTY = {"gymnasium", "stable_baselines3", "torch"}
-#: Known exception: the ``alignenv fly`` command lives in sim/ but drives a whole episode
-#: through the evaluation (it is a command, not part of the simulation layer).
-EXEMPT = {"alignenv.sim.cli"}
+#: Modules exempt from the rules (none: ``alignenv fly`` drives a whole episode, so it lives
+#: with the evaluation commands in ``evaluation/fly.py``, not in sim/).
+EXEMPT: set[str] = set()
 
 
 def _module_name(path: Path) -> str:
@@ -113,7 +113,7 @@ def test_the_checker_sees_relative_and_lazy_imports() -> None:
     assert "alignenv.nav.kinematics" in _imports(PKG / "estimation" / "filter.py")
     master = _imports(PKG / "sensors" / "master.py")  # from .imu import Imu
     assert {"alignenv.sensors.imu", "alignenv.sensors.model"} <= master
-    assert "alignenv.evaluation.runner" in _imports(PKG / "sim" / "cli.py")  # lazy, in main()
+    assert "alignenv.evaluation.runner" in _imports(PKG / "evaluation" / "fly.py")  # lazy, in main()
 
 
 def test_import_alignenv_estimation_loads_no_simulation_and_no_gymnasium() -> None:

@@ -41,8 +41,7 @@ Layers (imports point downward only):
 * ``estimation`` > ``sensors`` > ``nav`` > ``theory`` and ``sim`` > ``nav``: the
   estimator and the sensors know nothing of the simulation, nor it of them.
 
-Everything below ``envs`` is free of gymnasium (``tests/test_layers.py``; the
-``alignenv fly`` command in ``sim/cli.py`` is the one known exception).
+Everything below ``envs`` is free of gymnasium (``tests/test_layers.py``).
 
 Registration: the gymnasium ids (``alignenv/TransferAlign-v0`` and the others of
 :data:`alignenv.envs.ENV_IDS`) are registered with string entry points, so

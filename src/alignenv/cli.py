@@ -3,7 +3,8 @@
 Sub-commands are registered by the layer that owns them, each module exposing
 ``add_parser(subparsers)`` that sets ``func`` on its parser:
 
-* ``alignenv fly``       -- fly a scripted maneuver through JSBSim (:mod:`alignenv.sim.cli`)
+* ``alignenv fly``       -- fly a scripted maneuver through the alignment pipeline
+  (:mod:`alignenv.evaluation.fly`)
 * ``alignenv theory``    -- Lipton's tables, error budgets and figures (:mod:`alignenv.theory.cli`)
 * ``alignenv evaluate``  -- evaluate one policy (:mod:`alignenv.evaluation.cli`)
 * ``alignenv compare``   -- several policies on the same seeds (:mod:`alignenv.evaluation.cli`)
@@ -27,7 +28,8 @@ from alignenv.errors import ConfigError
 
 #: command -> (module that adds it, one-line summary for ``alignenv -h``).
 COMMANDS: dict[str, tuple[str, str]] = {
-    "fly": ("alignenv.sim.cli", "fly a scripted maneuver through JSBSim and print a summary"),
+    "fly": ("alignenv.evaluation.fly", "fly a scripted maneuver through the alignment pipeline "
+                                       "(summary, plot, ACMI/.npz)"),
     "theory": ("alignenv.theory.cli", "Lipton's Tables 2-2/2-3, error budgets and figures"),
     "evaluate": ("alignenv.evaluation.cli",
                  "evaluate a policy (baseline:NAME, a model .zip or a run directory)"),
