@@ -107,3 +107,35 @@ def test_default_output_is_under_the_ignored_reports_dir() -> None:
     assert path.parent == ROOT / "reports" / "benchmarks"
     assert path.name.startswith("bench_env_quick_") and path.suffix == ".json"
     assert "/reports/" in (ROOT / ".gitignore").read_text().split()
+
+
+def test_bench_backends_quick(tmp_path: Path) -> None:
+    """Issue 18: the backends benchmark in --quick mode (2 s episodes) runs every part on
+    serial, local and a local Ray instance, finds no episode differing between local and
+    Ray, and writes the documented keys; no timing thresholds."""
+    pytest.importorskip("ray")
+    script = ROOT / "benchmarks" / "bench_backends.py"
+    out = tmp_path / "backends.json"
+    proc = subprocess.run([sys.executable, str(script), "--quick", "--out", str(out)],
+                          capture_output=True, text=True, timeout=180, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert f"wrote {out}" in proc.stdout
+    r = json.loads(out.read_text())
+    doc = ast.get_docstring(ast.parse(script.read_text())) or ""
+    h = r["headline"]
+    rows = [*r["scaling"], *r["projection"]]
+    nested = [*r["machine"], *h, *r["startup"]["ray2"], *r["overhead"]["ray2"]]
+    for key in (*r, *nested, *(k for row in rows for k in row)):
+        assert f"``{key}``" in doc, key
+    assert r["quick"] is True and r["env_kwargs"] == {"duration": 2.0}
+    assert set(r["overhead"]) == set(r["startup"]) == {"serial", "local1", "local2", "ray1",
+                                                       "ray2"}
+    assert h["mismatches"] == 0 and h["compared"] == h["episodes"] == 8
+    assert h["local_s"] > 0 and h["ray_s"] > 0 and h["ratio"] > 0
+    runs = {(s["backend"], s["workers"], s["chunk"]) for s in r["scaling"]}
+    chunk = r["default_chunk"]
+    assert runs == {("serial", 1, 8), *((b, w, c) for b in ("local", "ray") for w in (1, 2)
+                                        for c in (1, chunk))}
+    assert all(s["episodes_per_s"] > 0 and s["model_s"] > 0 for s in r["scaling"])
+    assert r["t_episode_s"] > 0 and r["result_bytes_per_episode"] > 0
+    assert {p["episodes"] for p in r["projection"]} == {1_000, 10_000}
