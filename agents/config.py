@@ -254,10 +254,12 @@ def _net_arch(v: Any) -> bool:
 
 
 def checked_fields(block: str, d: dict[str, Any],
-                   ranges: dict[str, tuple[type, Any, str]]) -> dict[str, Any]:
+                   ranges: dict[str, tuple[type | tuple[type, ...], Any, str]]
+                   ) -> dict[str, Any]:
     """The entries of config block *block* (mapping *d*) named in *ranges*, checked.
 
-    *ranges* maps a key to ``(type, check, allowed range as text)``; ints are accepted
+    *ranges* maps a key to ``(type, check, allowed range as text)``, the type a class or
+    a tuple of them (``(str, type(None))``: a string or null); ints are accepted
     for floats, bools for neither.  A bad value raises ``ValueError`` naming
     ``block.key``, the value and the allowed range.  Keys absent from *d* are left out.
     """

@@ -40,7 +40,10 @@ Config block (all keys optional)::
       episodes: 4            # env seeds per candidate per iteration
       sigma: 0.02            # exploration in parameter space
       step: 0.01             # step size
-      workers: 2             # processes
+      workers: 2             # processes (local) or Ray CPUs (a local Ray instance)
+      backend: local         # serial | local | ray (alignenv.execution); workers 1: serial
+      ray_address: null      # backend ray: null starts a local instance; "auto" or
+                             # "ray://host:10001" joins an existing cluster
       seed: 60000            # first training seed; iteration i uses seed + i * episodes
       validate_every: 5
       validation_episodes: 32
@@ -54,7 +57,6 @@ import json
 import math
 import time
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -62,10 +64,13 @@ from typing import Any
 import numpy as np
 
 from agents.config import checked_fields
+from alignenv.execution import BACKENDS, Backend, make_backend
 from alignenv.progress import progress_bar
 
+ROOT = Path(__file__).resolve().parent.parent
+
 #: search key -> (type, check, allowed range as text)
-_RANGES: dict[str, tuple[type, Any, str]] = {
+_RANGES: dict[str, tuple[type | tuple[type, ...], Any, str]] = {
     "iterations": (int, lambda v: 0 <= v <= 10_000, "int in [0, 10000]"),
     "directions": (int, lambda v: 1 <= v <= 1_000, "int in [1, 1000]"),
     "top": (int, lambda v: 1 <= v <= 1_000, "int in [1, 1000] and <= directions"),
@@ -78,6 +83,9 @@ _RANGES: dict[str, tuple[type, Any, str]] = {
     "validation_episodes": (int, lambda v: 1 <= v <= 10_000, "int in [1, 10000]"),
     "validation_seed": (int, lambda v: 0 <= v < 2**31, "int in [0, 2**31)"),
     "params": (str, lambda v: v in ("actor", "head"), "'actor' or 'head'"),
+    "backend": (str, lambda v: v in BACKENDS, " | ".join(BACKENDS)),
+    "ray_address": ((str, type(None)), lambda v: v is None or bool(v.strip()),
+                    "null (a local Ray instance), 'auto' or 'ray://host:port'"),
 }
 
 #: Seeds reserved elsewhere: evaluation (alignenv evaluate) starts here.
@@ -100,6 +108,8 @@ class SearchConfig:
     validation_episodes: int = 32
     validation_seed: int = 80_000
     params: str = "actor"
+    backend: str = "local"
+    ray_address: str | None = None
 
     @classmethod
     def from_dict(cls, d: Any) -> SearchConfig:
@@ -111,6 +121,9 @@ class SearchConfig:
                              f"{sorted(_RANGES)}")
         kw = checked_fields("search", d, _RANGES)
         cfg = cls(**kw)
+        if cfg.ray_address is not None and cfg.backend != "ray":
+            raise ValueError(f"search.ray_address={cfg.ray_address!r}; allowed: only with "
+                             f"search.backend 'ray' (got {cfg.backend!r})")
         if cfg.top > cfg.directions:
             raise ValueError(f"search.top={cfg.top!r}; allowed: <= search.directions "
                              f"({cfg.directions})")
@@ -209,24 +222,42 @@ def load_into(model: Any, actor: Actor, theta: np.ndarray) -> None:
             lin.bias.copy_(torch.as_tensor(b, dtype=lin.bias.dtype))
 
 
-# -- rollouts in worker processes ----------------------------------------------------------
+# -- rollouts on the execution backend -----------------------------------------------------
 
-_WORKER: dict[str, Any] = {}
+@dataclass(frozen=True)
+class WorkerSpec:
+    """What a worker needs besides the parameters: the env to build and the actor."""
+
+    env_id: str
+    env_kwargs: dict[str, Any]
+    actor: Actor
+
+    def env_key(self) -> str:
+        return json.dumps([self.env_id, self.env_kwargs], sort_keys=True, default=repr)
 
 
-def _init_worker(env_id: str, env_kwargs: dict[str, Any], actor: Actor) -> None:
-    import gymnasium as gym
+#: (parameters or None, seeds, baseline or None): one candidate on a few seeds
+Chunk = tuple[np.ndarray | None, list[int], str | None]
+Result = tuple[float, float, bool]  # (return, final misalignment [rad], terminated)
 
-    import alignenv  # noqa: F401  (registers the ids)
-
-    _WORKER["env"] = gym.make(env_id, **env_kwargs)
-    _WORKER["actor"] = actor
+#: per-process cache of the workers (every backend): env key -> env, built on first use
+_ENVS: dict[str, Any] = {}
 
 
-def _rollout(theta: np.ndarray | None, seed: int, baseline: str | None = None
-             ) -> tuple[float, float, bool]:
+def _env(spec: WorkerSpec) -> Any:
+    key = spec.env_key()
+    if key not in _ENVS:
+        import gymnasium as gym
+
+        import alignenv  # noqa: F401  (registers the ids)
+
+        _ENVS[key] = gym.make(spec.env_id, **spec.env_kwargs)
+    return _ENVS[key]
+
+
+def _rollout(env: Any, actor: Actor, theta: np.ndarray | None, seed: int,
+             baseline: str | None = None) -> Result:
     """(return, final misalignment [rad], terminated) of one episode on *seed*."""
-    env, actor = _WORKER["env"], _WORKER["actor"]
     policy = None
     if baseline is not None:
         from alignenv.baselines import make_baseline
@@ -242,38 +273,74 @@ def _rollout(theta: np.ndarray | None, seed: int, baseline: str | None = None
     return total, float(info.get("misalignment", math.nan)), bool(term)
 
 
-Job = tuple[np.ndarray | None, int, str | None]  # (parameters or None, seed, baseline)
+def fly_chunk(task: tuple[WorkerSpec, Chunk]) -> list[Result]:
+    """One backend task: a candidate (or a baseline) on its seeds, in a worker."""
+    spec, (theta, seeds, baseline) = task
+    env = _env(spec)
+    return [_rollout(env, spec.actor, theta, s, baseline) for s in seeds]
 
 
-def _batch(jobs: Sequence[Job]) -> list[tuple[float, float, bool]]:
-    return [_rollout(*j) for j in jobs]
+def chunk_size(episodes: int, workers: int) -> int:
+    """Seeds per task so that *episodes* episodes make at least *workers* tasks."""
+    return max(1, -(-episodes // workers))
+
+
+def search_backend(backend: str = "local", workers: int = 2,
+                   address: str | None = None) -> Backend:
+    """The backend of the search: *backend* (``local`` with one worker: ``serial``).
+
+    A Ray instance started here gets this checkout on ``PYTHONPATH``, so its workers
+    import ``agents.search``; nodes of an existing cluster need it there themselves
+    (``ray job submit --working-dir .``, docs/agents.md).
+    """
+    if backend == "local" and workers == 1:
+        backend = "serial"
+    if backend == "ray" and address is None:
+        import os
+
+        parts = [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]
+        if str(ROOT) not in parts:
+            os.environ["PYTHONPATH"] = os.pathsep.join([str(ROOT), *parts])
+    return make_backend(backend, workers, address)
 
 
 class Evaluator:
-    """Flies candidate parameter vectors on given seeds in ``workers`` processes."""
+    """Flies candidate parameter vectors on given seeds on an execution backend.
 
-    def __init__(self, env_id: str, env_kwargs: dict[str, Any], actor: Actor, workers: int):
-        self.workers = workers
-        if workers > 1:
-            self.pool: ProcessPoolExecutor | None = ProcessPoolExecutor(
-                workers, initializer=_init_worker, initargs=(env_id, env_kwargs, actor))
-        else:
-            self.pool = None
-            _init_worker(env_id, env_kwargs, actor)
+    Each candidate's seeds go out in chunks (:func:`chunk_size`); the results come back
+    in the order of the candidates and seeds whatever the backend and worker count.
+    *backend* (an open :class:`~alignenv.execution.Backend`) is used and left open;
+    otherwise one is made from *backend_name*, *workers*, *address* and closed by
+    :meth:`close`.
+    """
 
-    def run(self, jobs: Sequence[Job]) -> list[tuple[float, float, bool]]:
-        if self.pool is None:
-            return _batch(jobs)
-        chunks = [jobs[i::self.workers] for i in range(self.workers)]
-        results = list(self.pool.map(_batch, chunks))
-        out: list[Any] = [None] * len(jobs)
-        for i, res in enumerate(results):
-            out[i::self.workers] = res
+    def __init__(self, env_id: str, env_kwargs: dict[str, Any], actor: Actor, workers: int = 1,
+                 backend_name: str = "local", address: str | None = None,
+                 backend: Backend | None = None):
+        self.spec = WorkerSpec(env_id, dict(env_kwargs), actor)
+        self._own = backend is None
+        self.backend = backend if backend is not None else search_backend(backend_name,
+                                                                          workers, address)
+        self.workers = self.backend.workers
+
+    def run(self, candidates: Sequence[Chunk]) -> list[list[Result]]:
+        """Per candidate ``(theta, seeds, baseline)``: its results on its seeds, in order."""
+        total = sum(len(c[1]) for c in candidates)
+        size = chunk_size(total, self.workers)
+        tasks: list[tuple[WorkerSpec, Chunk]] = []
+        owner: list[int] = []
+        for k, (theta, seeds, baseline) in enumerate(candidates):
+            for part in range(0, len(seeds), size):
+                tasks.append((self.spec, (theta, list(seeds[part:part + size]), baseline)))
+                owner.append(k)
+        out: list[list[Result]] = [[] for _ in candidates]
+        for k, res in zip(owner, self.backend.map(fly_chunk, tasks), strict=True):
+            out[k].extend(res)
         return out
 
     def close(self) -> None:
-        if self.pool is not None:
-            self.pool.shutdown()
+        if self._own:
+            self.backend.close()
 
 
 def searched_slice(actor: Actor, params: str) -> slice:
@@ -303,27 +370,51 @@ def ars_step(theta: np.ndarray, deltas: np.ndarray, r_plus: np.ndarray, r_minus:
     return theta + step / (len(keep) * sigma_r) * (diff @ deltas[keep]), sigma_r
 
 
-def _summary(res: list[tuple[float, float, bool]]) -> dict[str, float]:
+def _summary(res: Sequence[Result]) -> dict[str, float]:
     r = np.array([x[0] for x in res])
     e = np.array([x[1] for x in res])
     return {"mean_return": float(r.mean()), "rms_final_misalignment": float(np.sqrt(np.mean(e**2))),
             "terminated": int(sum(x[2] for x in res))}
 
 
+def ars_iteration(ev: Evaluator, theta: np.ndarray, it: int, rng: np.random.Generator,
+                  free: slice, cfg: SearchConfig) -> tuple[np.ndarray, dict[str, Any]]:
+    """Iteration *it* (from 1) of the search: steps 1-3 of the module docs.
+
+    Draws the directions from *rng*, flies every candidate on the iteration's seeds
+    through *ev* (all of them in one round of backend tasks) and returns the new theta
+    and the iteration's log entry.
+    """
+    seeds = [cfg.seed + (it - 1) * cfg.episodes + j for j in range(cfg.episodes)]
+    deltas = np.zeros((cfg.directions, theta.size))
+    deltas[:, free] = rng.standard_normal((cfg.directions, int(free.stop - free.start)))
+    res = ev.run([(theta + sign * cfg.sigma * d, seeds, None)
+                  for d in deltas for sign in (1.0, -1.0)])
+    r = np.array([[x[0] for x in c] for c in res]).reshape(cfg.directions, 2,
+                                                            cfg.episodes).mean(-1)
+    theta, sigma_r = ars_step(theta, deltas, r[:, 0], r[:, 1], cfg.step, cfg.top)
+    return theta, {"iteration": it, "train_mean_return": float(r.mean()),
+                   "train_spread": sigma_r, "seeds": [seeds[0], seeds[-1]]}
+
+
 def search(model: Any, venv: Any, env_id: str, env_kwargs: dict[str, Any], cfg: SearchConfig,
            log_path: Path | None = None, progress: bool = True,
-           compare_baseline: str | None = None, tb_dir: Path | None = None) -> dict[str, Any]:
+           compare_baseline: str | None = None, tb_dir: Path | None = None,
+           backend: Backend | None = None) -> dict[str, Any]:
     """Run the search on ``model.policy`` (updated in place to the selected parameters).
 
     Returns what ``run.json["search"]`` records: the configuration, the validation
     history and the selected iteration.  With *compare_baseline* the baseline flies the
     validation seeds once, for the log.  *log_path* receives one JSON line per iteration
     and validation; *tb_dir* TensorBoard scalars (``search/*``, step = iteration).
+    The episodes run on *backend* (left open) or on one made from ``cfg.backend``,
+    ``cfg.workers`` and ``cfg.ray_address``; the results do not depend on which.
     """
     actor, theta = actor_of(model, venv)
     free = searched_slice(actor, cfg.params)
     rng = np.random.default_rng(cfg.seed)
-    ev = Evaluator(env_id, env_kwargs, actor, cfg.workers)
+    ev = Evaluator(env_id, env_kwargs, actor, cfg.workers, cfg.backend, cfg.ray_address,
+                   backend=backend)
     val_seeds = list(range(cfg.validation_seed, cfg.validation_seed + cfg.validation_episodes))
     history: list[dict[str, Any]] = []
     t0 = time.time()
@@ -350,14 +441,14 @@ def search(model: Any, venv: Any, env_id: str, env_kwargs: dict[str, Any], cfg: 
             writer.add_scalar("search/train_mean_return", entry["train_mean_return"], it)
 
     def validate(it: int, th: np.ndarray) -> dict[str, Any]:
-        summary = _summary(ev.run([(th, seed, None) for seed in val_seeds]))
+        summary = _summary(ev.run([(th, val_seeds, None)])[0])
         log({"iteration": it, "validation": summary, "wall_time_s": round(time.time() - t0, 1)})
         return summary
 
     try:
         base = None
         if compare_baseline is not None:
-            base = _summary(ev.run([(None, s, compare_baseline) for s in val_seeds]))
+            base = _summary(ev.run([(None, val_seeds, compare_baseline)])[0])
             log({"iteration": None, "baseline": compare_baseline, "validation": base})
         best = validate(0, theta)
         best_theta, best_it = theta.copy(), 0
@@ -367,16 +458,7 @@ def search(model: Any, venv: Any, env_id: str, env_kwargs: dict[str, Any], cfg: 
             bar = progress_bar(it_range, desc="policy search", unit="iter", leave=True)
             it_range = bar
         for it in it_range:
-            seeds = [cfg.seed + (it - 1) * cfg.episodes + j for j in range(cfg.episodes)]
-            deltas = np.zeros((cfg.directions, theta.size))
-            deltas[:, free] = rng.standard_normal((cfg.directions, int(free.stop - free.start)))
-            jobs = [(theta + sign * cfg.sigma * d, s, None)
-                    for d in deltas for sign in (1.0, -1.0) for s in seeds]
-            res = ev.run(jobs)
-            r = np.array([x[0] for x in res]).reshape(cfg.directions, 2, cfg.episodes).mean(-1)
-            theta, sigma_r = ars_step(theta, deltas, r[:, 0], r[:, 1], cfg.step, cfg.top)
-            entry = {"iteration": it, "train_mean_return": float(r.mean()),
-                     "train_spread": sigma_r, "seeds": [seeds[0], seeds[-1]]}
+            theta, entry = ars_iteration(ev, theta, it, rng, free, cfg)
             log(entry)
             if it % cfg.validate_every == 0 or it == cfg.iterations:
                 s = validate(it, theta)
