@@ -47,8 +47,7 @@ from alignenv.estimation.lipton_reference import LiptonReference
 from alignenv.scenario import AlignmentRun
 from alignenv.sim.maneuvers import PullUpPushOver, SpeedChange
 
-from .flights import lipton_scenario, record
-from .recorded import record_schedule
+from .flights import lipton_scenario, record, recorded_flight
 
 N_SEEDS = 200
 CHUNK = 240  # rows per process_rows call (2 s at the f16's 120 Hz)
@@ -61,8 +60,8 @@ def _flight(case: str) -> tuple[np.ndarray, np.ndarray]:
     if case == "wing_rock":
         return record("wing_rock", DURATION)
     if case == "pull_up":
-        return record_schedule(PullUpPushOver(), DURATION)
-    return record_schedule(SpeedChange(30.0), DURATION)
+        return recorded_flight(PullUpPushOver(), DURATION)
+    return recorded_flight(SpeedChange(30.0), DURATION)
 
 
 def _monte_carlo(case: str, measurements: tuple[str, ...], seed0: int):

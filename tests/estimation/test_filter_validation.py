@@ -17,31 +17,13 @@ from alignenv.estimation.filter import FilterConfig
 from alignenv.nav.rotations import rotvec_from_dcm
 from alignenv.scenario import AlignmentRun, ScenarioConfig
 from alignenv.sensors import FlexureConfig, MasterInsConfig, tactical
-from alignenv.theory import direction_error_ms, vector_match_ms
+from alignenv.theory import vector_match_ms
 
-from .flights import lipton_scenario, record
+from .flights import accel_triad_alpha_ms, lipton_scenario, record, replay
 
 G0 = 9.80665
 
 
-
-
-def _replay(run: AlignmentRun, first, rows, seed: int, chunk: int = 240) -> None:
-    run.reset_sensors(np.random.default_rng(seed), first)
-    for k in range(0, rows.shape[0], chunk):
-        run.process_rows(rows[k:k + chunk])
-
-
-def _alpha_ms_triad(model, f_b: np.ndarray) -> float:
-    """E(alpha^2) of a triad of magnitude-measuring accelerometers for vector f (Tables
-    2-2/2-3, cone model of the sensitive axes, as the simulation draws them)."""
-    acc = model.accel
-    u = f_b / np.linalg.norm(f_b)
-    psi = np.arccos(np.clip(np.abs(u), -1.0, 1.0))
-    return float(direction_error_ms(
-        "magnitude", 3, sigma_bias=acc.bias_sigma, sigma_scale=acc.scale_factor_sigma,
-        magnitude=float(np.linalg.norm(f_b)), alpha_sa_ms=acc.axis_rms**2, psi=psi,
-        sensitive_axis_model="cones"))
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +42,7 @@ def test_lipton_single_vector(straight_20s):
     perp2, par = [], []
     f_b = None
     for seed in range(n):
-        _replay(run, first, rows, seed)
+        replay(run, first, rows, seed)
         f_b = run.truth.f_b[-1]
         f_s = run.mounting.C_ms_true.T @ f_b  # the error is in slave axes
         u = f_s / np.linalg.norm(f_s)
@@ -71,7 +53,8 @@ def test_lipton_single_vector(straight_20s):
         # turns f by up to 0.46 mrad after the reset, which is all it can learn from.
         P = run.filter.P_mu
         assert math.sqrt(u @ P @ u) > 0.9 * math.radians(1.0)
-    phi2 = vector_match_ms(_alpha_ms_triad(cfg.slave, f_b), _alpha_ms_triad(cfg.slave, f_b))
+    alpha_ms = accel_triad_alpha_ms(cfg.slave, f_b)
+    phi2 = vector_match_ms(alpha_ms, alpha_ms)
     rms_perp = math.sqrt(np.mean(perp2))
     # 200 two-dof squared errors: the relative standard error of the RMS is about
     # 1/sqrt(2 * 2 * 200) = 3.5 %, so +-10 % is about 3 standard errors.
