@@ -1,7 +1,7 @@
 """The numbers behind the filter's validation tests (tests/estimation/test_filter_validation.py).
 
 The tests assert bounds; this script prints the measured values they check,
-with the tests' own scenarios, flights and seeds (``studies/_common.py``), for
+with the tests' own scenarios, flights and seeds (:mod:`alignenv.scenario.validation`), for
 docs/estimation.md:
 
 * Lipton single vector (straight and level 20 s, 200 seeds): RMS error normal
@@ -24,12 +24,18 @@ import math
 import sys
 
 import numpy as np
-from _common import CHUNK, accel_triad_alpha_ms, lipton_scenario, record, replay
 from scipy import stats
 
 from alignenv.estimation.filter import FilterConfig
 from alignenv.nav.rotations import rotvec_from_dcm
 from alignenv.scenario import AlignmentRun, ScenarioConfig
+from alignenv.scenario.validation import (
+    CHUNK,
+    accel_triad_alpha_ms,
+    lipton_scenario,
+    record,
+    replay,
+)
 from alignenv.sensors import FlexureConfig, MasterInsConfig, tactical
 from alignenv.theory import vector_match_ms
 
