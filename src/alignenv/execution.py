@@ -38,6 +38,7 @@ the Ray backend.
 from __future__ import annotations
 
 import os
+import signal
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any, TypeVar
@@ -116,21 +117,33 @@ class SerialBackend(Backend):
     """In this process, in order."""
 
 
+def _ignore_sigint() -> None:
+    """Pool initializer: Ctrl-C is the parent's to handle (it stops the workers)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 class LocalBackend(Backend):
-    """A pool of ``workers`` processes on this machine."""
+    """A pool of ``workers`` processes on this machine.
+
+    The workers ignore Ctrl-C (SIGINT reaches the whole process group): the parent gets
+    the ``KeyboardInterrupt``, and :meth:`close` after an unfinished :meth:`iterate`
+    terminates the workers instead of waiting for the tasks they are running.
+    """
 
     name = "local"
 
     def __init__(self, workers: int) -> None:
         super().__init__(workers)
-        self._pool: ProcessPoolExecutor | None = ProcessPoolExecutor(self.workers)
+        self._pool: ProcessPoolExecutor | None = ProcessPoolExecutor(
+            self.workers, initializer=_ignore_sigint)
+        self._unfinished = False
 
     def iterate(self, fn: Callable[[T], R], items: Sequence[T]) -> Iterator[tuple[int, R]]:
         assert self._pool is not None, "backend closed"
         futures: dict[Future[R], int] = {self._pool.submit(fn, it): i
                                          for i, it in enumerate(items)}
+        pending = set(futures)
         try:
-            pending = set(futures)
             while pending:
                 done, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for f in done:
@@ -138,9 +151,16 @@ class LocalBackend(Backend):
         finally:
             for f in futures:
                 f.cancel()
+            if pending or any(not f.done() for f in futures):
+                self._unfinished = True
 
     def close(self) -> None:
         if self._pool is not None:
+            if self._unfinished:  # interrupted: do not wait for the running tasks
+                # ProcessPoolExecutor has no public way before Python 3.14
+                # (terminate_workers()); its _processes maps pid -> Process.
+                for proc in list((getattr(self._pool, "_processes", None) or {}).values()):
+                    proc.terminate()
             self._pool.shutdown(cancel_futures=True)
             self._pool = None
 
@@ -200,14 +220,11 @@ class RayBackend(Backend):
             self._started = False
 
 
-def make_backend(name: str = "local", workers: int | None = None,
-                 address: str | None = None) -> Backend:
-    """The backend *name* (one of :data:`BACKENDS`) with *workers* workers.
-
-    ``workers=None``: one per CPU this process may use (``local``, a local Ray
-    instance) or the cluster's CPUs (Ray with an *address*).  *address* is only for
-    ``ray``.  Errors are :class:`~alignenv.errors.ConfigError` naming the option.
-    """
+def check_backend(name: str = "local", workers: int | None = None,
+                  address: str | None = None) -> None:
+    """Refuse what :func:`make_backend` would refuse without starting or joining
+    anything (a bad name, ``workers < 1``, an address without ``ray``); Ray's presence
+    and the address itself are checked when the Ray backend is made."""
     if name not in BACKENDS:
         raise ConfigError(f"--backend={name!r} is invalid; allowed: {', '.join(BACKENDS)}")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
@@ -216,6 +233,17 @@ def make_backend(name: str = "local", workers: int | None = None,
     if address is not None and name != "ray":
         raise ConfigError(f"--ray-address={address!r} is only for --backend ray "
                           f"(got --backend {name})")
+
+
+def make_backend(name: str = "local", workers: int | None = None,
+                 address: str | None = None) -> Backend:
+    """The backend *name* (one of :data:`BACKENDS`) with *workers* workers.
+
+    ``workers=None``: one per CPU this process may use (``local``, a local Ray
+    instance) or the cluster's CPUs (Ray with an *address*).  *address* is only for
+    ``ray``.  Errors are :class:`~alignenv.errors.ConfigError` naming the option.
+    """
+    check_backend(name, workers, address)
     if name == "serial":
         return SerialBackend(1)
     if name == "local":
@@ -223,5 +251,5 @@ def make_backend(name: str = "local", workers: int | None = None,
     return RayBackend(workers, address)
 
 
-__all__ = ["BACKENDS", "Backend", "LocalBackend", "RayBackend", "SerialBackend", "chunked",
-           "default_workers", "make_backend"]
+__all__ = ["BACKENDS", "Backend", "LocalBackend", "RayBackend", "SerialBackend",
+           "check_backend", "chunked", "default_workers", "make_backend"]

@@ -18,14 +18,16 @@ import argparse
 import json
 import shlex
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
-from alignenv.errors import ConfigError
+from alignenv.errors import ConfigError, require
 from alignenv.evaluation.episodes import DEFAULT_THRESHOLDS
 from alignenv.evaluation.export import add_export_arguments, export_plan, export_results
 from alignenv.evaluation.policies import POLICY_HELP
 from alignenv.evaluation.runner import DEFAULT_EVAL_SEED
+from alignenv.execution import BACKENDS
 
 ERRORS_HELP = """
 
@@ -56,6 +58,20 @@ def _common(p: argparse.ArgumentParser) -> None:
                         "--json file and the plots); without it an existing report is "
                         "refused before anything flies")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    g = p.add_argument_group("backends (docs/evaluation.md, Backends)")
+    g.add_argument("--backend", default="local", metavar="{" + ",".join(BACKENDS) + "}",
+                   help="where the episodes fly: serial (this process), local (a pool of "
+                        "processes on this machine; default) or ray (Ray tasks; "
+                        'pip install -e ".[ray]"); the results are the same on every backend')
+    g.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes, >= 1 (default: one per CPU; ray with "
+                        "--ray-address: the cluster's CPUs)")
+    g.add_argument("--ray-address", default=None, metavar="ADDR",
+                   help="join an existing Ray cluster (ray://HOST:10001 or auto; default: "
+                        "start a local Ray instance); only with --backend ray")
+    g.add_argument("--chunk-size", type=int, default=None, metavar="B",
+                   help="episodes per task, >= 1 (default ceil(episodes / (4 * workers)), "
+                        "at most 16)")
     add_export_arguments(p)  # --export DIR, --export-episodes N (docs/export.md)
 
 
@@ -119,13 +135,51 @@ def output_paths(out: str | None, json_file: str | None,
 
 
 def _run(args: argparse.Namespace, policies: list[str], compare: bool) -> int:
+    try:
+        return _run_checked(args, policies, compare)
+    except KeyboardInterrupt as exc:
+        from alignenv.evaluation.runner import EvaluationInterrupted
+
+        if not isinstance(exc, EvaluationInterrupted):
+            print(f"alignenv {args.command}: interrupted before any episode finished; "
+                  f"nothing written", file=sys.stderr)
+            return 130
+        return _write_partial(args, exc, compare)
+
+
+def _write_partial(args: argparse.Namespace, exc: Any, compare: bool) -> int:
+    """Ctrl-C: the finished episodes as a JSON report with ``"partial": true`` (to
+    ``--json``, else ``OUT/report.json``, else the fallback directory), one line on
+    stderr, exit status 130."""
+    from alignenv.evaluation.report import write_json
+    from alignenv.evaluation.runner import compare_report, single_report
+    from alignenv.outputs import fallback_dir, write_or_fallback
+
+    data = exc.data
+    data["command"] = getattr(args, "_cmd", None)
+    report = compare_report(data) if compare else single_report(data)
+    target = getattr(args, "_json_path", None) or (
+        fallback_dir() / f"{time.strftime('%Y%m%d-%H%M%S')}_partial_report.json")
+    written = write_or_fallback(target, lambda p: write_json(p, report))
+    print(f"alignenv {args.command}: interrupted: {exc.done} of {exc.total} episodes "
+          f"finished; partial report (\"partial\": true): {written}", file=sys.stderr)
+    return 130
+
+
+def _run_checked(args: argparse.Namespace, policies: list[str], compare: bool) -> int:
     from alignenv.evaluation.runner import check_run_args
+    from alignenv.execution import check_backend
 
     cmd = "alignenv " + " ".join(shlex.quote(a) for a in sys.argv[1:]) \
         if sys.argv and sys.argv[0].endswith("alignenv") else None
+    args._cmd = cmd
     check_run_args(args.episodes, args.seed, args.thresholds)
+    check_backend(args.backend, args.workers, args.ray_address)
+    require(args.chunk_size is None or args.chunk_size >= 1, "--chunk-size", args.chunk_size,
+            "an integer >= 1")
     env_kwargs = env_kwargs_arg(args.env_kwargs)
     out, json_path = output_paths(args.out, args.json, args.overwrite)
+    args._json_path = json_path
     n_export = export_plan(args)  # --export paths checked now; episodes to record
 
     from alignenv.evaluation.report import markdown_table, write_json, write_report
@@ -135,7 +189,9 @@ def _run(args: argparse.Namespace, policies: list[str], compare: bool) -> int:
     data, results = run_policies(policies, env_id=args.env, env_kwargs=env_kwargs,
                                  episodes=args.episodes, seed=args.seed,
                                  thresholds=args.thresholds, progress=not args.no_progress,
-                                 record_episodes=n_export)
+                                 record_episodes=n_export, backend=args.backend,
+                                 workers=args.workers, ray_address=args.ray_address,
+                                 chunk_size=args.chunk_size)
     data["command"] = cmd
     report = compare_report(data) if compare else single_report(data)
     # The JSON first (it holds every number), then the directory with Markdown and plots.

@@ -7,13 +7,12 @@ import numbers
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from alignenv.errors import ConfigError, require
 from alignenv.evaluation.episodes import (
     DEFAULT_THRESHOLDS,
     EpisodeResult,
-    evaluate,
     paired_differences,
     summarize,
 )
@@ -24,6 +23,10 @@ from alignenv.evaluation.policies import (
     check_seed_overlap,
     parse_policy,
 )
+from alignenv.execution import chunked
+
+if TYPE_CHECKING:
+    from alignenv.execution import Backend
 
 DEFAULT_ENV_ID = "alignenv/TransferAlign-v0"
 DEFAULT_EVAL_SEED = 100_000
@@ -89,21 +92,70 @@ def make_env(env_id: str, env_kwargs: dict[str, Any]) -> Any:
                           f"{type(exc).__name__}: {exc}") from exc
 
 
+#: Largest default chunk (episodes per task); see :func:`default_chunk_size`.
+MAX_CHUNK = 16
+
+
+def default_chunk_size(episodes: int, workers: int) -> int:
+    """Episodes per task when ``--chunk-size`` is not given:
+    ``ceil(episodes / (4 * workers))``, at most :data:`MAX_CHUNK`.
+
+    Four chunks per worker and policy balance the load (a worker that draws the slow
+    episodes holds up the run by at most a quarter of its share); the cap keeps the
+    progress bar moving and bounds what an interruption or a retried worker loses (a
+    chunk is reported when all of it is done).  The per-task overhead is paid once per
+    chunk, the env and the policy once per worker process (they are cached).
+    """
+    return max(1, min(MAX_CHUNK, math.ceil(episodes / (4 * max(1, workers)))))
+
+
+class EvaluationInterrupted(KeyboardInterrupt):
+    """Ctrl-C during :func:`run_policies`: ``data`` is the report data of the episodes
+    finished so far (``partial=True``, ``seeds_done`` per policy), ``results`` their
+    results per policy, ``done``/``total`` the episode counts."""
+
+    def __init__(self, data: dict[str, Any],
+                 results: dict[str, tuple[list[EpisodeResult], dict[str, Any]]],
+                 done: int, total: int) -> None:
+        super().__init__(f"interrupted after {done} of {total} episodes")
+        self.data, self.results, self.done, self.total = data, results, done, total
+
+
 def run_policies(policies: Sequence[str], env_id: str | None = None,
                  env_kwargs: dict[str, Any] | None = None, episodes: int = 10,
                  seed: int = DEFAULT_EVAL_SEED,
                  thresholds: Sequence[float] = DEFAULT_THRESHOLDS,
-                 progress: bool = True, record_episodes: int = 0) -> tuple[dict[str, Any],
-                                                 dict[str, tuple[list[EpisodeResult],
-                                                                 dict[str, Any]]]]:
+                 progress: bool = True, record_episodes: int = 0,
+                 backend: str | Backend = "serial", workers: int | None = None,
+                 ray_address: str | None = None,
+                 chunk_size: int | None = None) -> tuple[dict[str, Any],
+                                                         dict[str, tuple[list[EpisodeResult],
+                                                                         dict[str, Any]]]]:
     """Evaluate every policy on seeds ``seed .. seed + episodes - 1``.
 
     Returns the report data (``env_id``, ``env_kwargs``, ``seeds``, ``thresholds``,
     ``policies``: one entry per policy with ``episodes`` and ``summary``) and the
     raw results per policy name (for the plots).  The first *record_episodes* episodes
     of each policy keep their recording (``--export``; :mod:`alignenv.evaluation.export`).
+
+    The episodes fly on *backend* (a name of :data:`alignenv.execution.BACKENDS`, made
+    here with *workers* and *ray_address* and closed at the end, or a
+    :class:`~alignenv.execution.Backend` the caller owns) as tasks of *chunk_size*
+    consecutive seeds of one policy (default :func:`default_chunk_size`), flown by
+    :func:`alignenv.evaluation.workers.fly_chunk`.  The results are the same on every
+    backend, with any number of workers and any chunk size.  ``local`` with a single
+    task (or one worker) flies in this process.  Ctrl-C raises
+    :class:`EvaluationInterrupted` with the episodes finished so far.
     """
+    from alignenv.evaluation import workers as wk
+    from alignenv.execution import check_backend, default_workers, make_backend
+
     check_run_args(episodes, seed, thresholds)
+    if isinstance(backend, str):
+        check_backend(backend, workers, ray_address)
+    if chunk_size is not None:
+        require(isinstance(chunk_size, numbers.Integral) and not isinstance(chunk_size, bool)
+                and chunk_size >= 1, "--chunk-size", chunk_size, "an integer >= 1")
     specs = [parse_policy(p) for p in policies]
     seeds = list(range(int(seed), int(seed) + int(episodes)))
     for s in specs:
@@ -117,24 +169,100 @@ def run_policies(policies: Sequence[str], env_id: str | None = None,
         names.append(n)
     # Everything that can be refused is checked before the first episode flies: the env
     # kwargs (the env is built here once), every baseline's name and parameters, every
-    # model file and its observation/action shapes.  The first policy flies on this env;
-    # SB3 models are not tied to an env and are kept, baselines are rebuilt on their own.
+    # model file and its observation/action shapes, then the backend (Ray: the address).
+    # The workers rebuild the env and the policies (workers.fly_chunk); the serial
+    # backend flies the first policy on this env.
     first_env = make_env(env_id, env_kwargs)
     try:
-        built = [build_policy(s, first_env) for s in specs]
+        first_policy = build_policy(specs[0], first_env)
+        for s in specs[1:]:
+            build_policy(s, first_env)
     except BaseException:
         first_env.close()
         raise
+    kw_json = wk.kwargs_json(env_kwargs)
+    total = len(specs) * len(seeds)
+    owned = isinstance(backend, str)
+    be: Backend | None = None
+    env_here = True  # first_env still to be closed here (not handed to the cache)
+    try:
+        if isinstance(backend, str):
+            n_workers = workers or (default_workers() if backend != "serial" else 1)
+            size = chunk_size or default_chunk_size(len(seeds), n_workers)
+            n_tasks = len(specs) * math.ceil(len(seeds) / size)
+            if backend == "local" and min(n_workers, n_tasks) == 1:
+                backend = "serial"  # nothing to spread: fly here (same results)
+            be = make_backend(backend, min(n_workers, n_tasks) if backend == "local"
+                              else workers, ray_address)
+        else:
+            be = backend
+        size = chunk_size or default_chunk_size(len(seeds), be.workers)
+        chunks: list[wk.Chunk] = []
+        owner: list[int] = []  # policy index of each chunk
+        for i, spec in enumerate(specs):
+            for j, part in enumerate(chunked(seeds, size)):
+                chunks.append(wk.Chunk(env_id, kw_json, spec, tuple(part), tuple(thresholds),
+                                       record=max(0, min(len(part),
+                                                         record_episodes - j * size))))
+                owner.append(i)
+        if be.name == "serial":
+            wk.prime(chunks[0].key, first_env, first_policy)
+        else:
+            first_env.close()
+        env_here = False
+        done: dict[int, list[EpisodeResult]] = {}
+        bar = None
+        if progress:
+            from alignenv.progress import progress_bar
+
+            bar = progress_bar(total=total, desc=names[0] if len(names) == 1 else "episodes",
+                               unit="ep")
+        try:
+            for idx, res in be.iterate(wk.fly_chunk, chunks):
+                done[idx] = res
+                if bar is not None:
+                    bar.update(len(res))
+        except KeyboardInterrupt as exc:
+            if isinstance(exc, wk.ChunkInterrupted):  # serial: the chunk flying now
+                done[min(set(range(len(chunks))) - set(done))] = exc.results
+            per = _collect(len(specs), chunks, owner, done)
+            data, results = _report_data(env_id, env_kwargs, seeds, thresholds, names,
+                                         specs, per)
+            data["partial"] = True
+            data["seeds_done"] = {n: [e.seed for e in eps] for n, eps in zip(names, per,
+                                                                              strict=True)}
+            raise EvaluationInterrupted(data, results, sum(map(len, per)), total) from None
+        finally:
+            if bar is not None:
+                bar.close()
+    finally:
+        if owned and be is not None:
+            be.close()
+        wk.clear_cache()
+        if env_here:
+            first_env.close()
+    per = _collect(len(specs), chunks, owner, done)
+    return _report_data(env_id, env_kwargs, seeds, thresholds, names, specs, per)
+
+
+def _collect(n_policies: int, chunks: Sequence[Any], owner: Sequence[int],
+             done: dict[int, list[EpisodeResult]]) -> list[list[EpisodeResult]]:
+    """The finished episodes of every policy, in seed order (chunks are in seed order)."""
+    per: list[list[EpisodeResult]] = [[] for _ in range(n_policies)]
+    for idx in range(len(chunks)):
+        if idx in done:
+            per[owner[idx]].extend(done[idx])
+    return per
+
+
+def _report_data(env_id: str, env_kwargs: dict[str, Any], seeds: list[int],
+                 thresholds: Sequence[float], names: Sequence[str],
+                 specs: Sequence[PolicySpec], per: Sequence[list[EpisodeResult]]
+                 ) -> tuple[dict[str, Any], dict[str, tuple[list[EpisodeResult],
+                                                            dict[str, Any]]]]:
     results: dict[str, tuple[list[EpisodeResult], dict[str, Any]]] = {}
     entries = []
-    for i, (name, spec) in enumerate(zip(names, specs, strict=True)):
-        env = first_env if i == 0 else make_env(env_id, env_kwargs)
-        try:
-            policy = built[i] if i == 0 or spec.kind != "baseline" else build_policy(spec, env)
-            eps = evaluate(env, policy, seeds, thresholds, progress=progress, desc=name,
-                           record=record_episodes)
-        finally:
-            env.close()
+    for name, spec, eps in zip(names, specs, per, strict=True):
         summ = summarize(eps, thresholds)
         results[name] = (eps, summ)
         entries.append({"name": name, "policy": spec.spec, "kind": spec.kind,
@@ -166,7 +294,13 @@ def compare_report(data: dict[str, Any]) -> dict[str, Any]:
     ``ranking`` by RMS final misalignment and ``paired`` (:func:`paired_differences`)."""
     out = dict(data)
     out["summary"] = {e["name"]: e["summary"] for e in data["policies"]}
-    out["paired"] = paired_differences(data)
+    paired_on = data
+    if data.get("partial"):  # pair the seeds every policy has finished
+        common = set.intersection(*(set(s) for s in data["seeds_done"].values()))
+        paired_on = dict(data, policies=[
+            dict(e, episodes=[x for x in e["episodes"] if x["seed"] in common])
+            for e in data["policies"]])
+    out["paired"] = paired_differences(paired_on)
     out["ranking"] = sorted(out["summary"], key=lambda n: (
         out["summary"][n]["rms_final_misalignment"] is None,
         out["summary"][n]["rms_final_misalignment"] or 0.0))
