@@ -2,7 +2,8 @@
 
     python agents/train.py --env alignenv/TransferAlign-v0 --config configs/ppo.yaml \
         [--n-timesteps N] [--seed S] [--set hyperparams.learning_rate=1e-4 ...] \
-        [--out runs] [--name NAME] [--resume CHECKPOINT.zip]
+        [--out runs] [--name NAME] [--resume CHECKPOINT.zip] \
+        [--backend serial|local|ray] [--workers N] [--ray-address ADDR]
 
 Each run writes a new directory (never overwritten) holding: ``model.zip``,
 ``vecnormalize.pkl`` (if normalizing), ``config.yaml`` (the resolved
@@ -21,6 +22,11 @@ A run that fails or is interrupted after its directory was created: if no model
 was saved in it yet (no ``*.zip`` anywhere in it) the directory is removed;
 otherwise it is renamed ``<name>.failed`` with a ``FAILED`` file (the error, the
 time) beside its checkpoints, which ``--resume`` can continue from.
+
+``--backend``, ``--workers`` and ``--ray-address`` override ``search.backend``,
+``search.workers`` and ``search.ray_address``: where the policy search flies its
+episodes (``alignenv.execution``; the same results on every backend).  The backend is
+started (or the cluster joined) before the run directory is created.
 
 Training seeds: env ``i`` of ``n_envs`` is seeded ``seed + i`` and then runs
 on its own stream; evaluation (``alignenv evaluate``) uses seeds from 100000
@@ -57,6 +63,8 @@ from agents.config import (  # noqa: E402
 )
 from agents.pretrain import PretrainConfig  # noqa: E402
 from agents.search import SearchConfig  # noqa: E402
+from alignenv.errors import ConfigError  # noqa: E402
+from alignenv.execution import BACKENDS  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 PROG = "train.py"
@@ -96,6 +104,14 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="continue from a saved model or checkpoint")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--vec", choices=("subproc", "dummy"), default="subproc")
+    g = p.add_argument_group("policy search backend (override the search block)")
+    g.add_argument("--backend", choices=BACKENDS, default=None,
+                   help="where the search flies its episodes (search.backend; default local)")
+    g.add_argument("--workers", type=int, default=None,
+                   help="processes or Ray CPUs of the search (search.workers)")
+    g.add_argument("--ray-address", default=None, metavar="ADDR",
+                   help="--backend ray: join this cluster ('auto', 'ray://host:10001'; "
+                        "search.ray_address; default: start a local instance)")
     return p.parse_args(argv)
 
 
@@ -166,6 +182,7 @@ def _check_config(args: argparse.Namespace) -> tuple[dict[str, Any], PretrainCon
     if args.n_envs is not None:
         overrides.append(f"n_envs={args.n_envs}")
     cfg = apply_overrides(load_config(args.config, args.env), overrides)
+    _search_flags(args, cfg)
     pretrain_cfg = (PretrainConfig.from_dict(cfg["pretrain"])
                     if cfg.get("pretrain") is not None else None)
     paired = paired_baseline(cfg.get("paired_baseline"))
@@ -177,6 +194,22 @@ def _check_config(args: argparse.Namespace) -> tuple[dict[str, Any], PretrainCon
                               f"allowed: algo PPO with policy MlpPolicy (the search acts on "
                               f"its actor network), or search.iterations=0")
     return cfg, pretrain_cfg, paired, search_cfg
+
+
+def _search_flags(args: argparse.Namespace, cfg: dict[str, Any]) -> None:
+    """Put ``--backend/--workers/--ray-address`` into ``cfg["search"]`` (if it has one)."""
+    if args.workers is not None and not 1 <= args.workers <= 64:
+        raise UsageError(f"--workers={args.workers} is invalid; allowed: int in [1, 64]")
+    block = cfg.get("search")
+    if not isinstance(block, dict):
+        return
+    for flag, key in (("backend", "backend"), ("workers", "workers"),
+                      ("ray_address", "ray_address")):
+        if getattr(args, flag) is not None:
+            block[key] = getattr(args, flag)
+    if args.ray_address is not None and block.get("backend", "local") != "ray":
+        raise UsageError(f"--ray-address={args.ray_address!r} is only for --backend ray "
+                         f"(search.backend is {block.get('backend', 'local')!r})")
 
 
 def _check_model(args: argparse.Namespace, cfg: dict[str, Any], paired: dict[str, Any] | None,
@@ -328,14 +361,27 @@ def train(args: argparse.Namespace) -> Path:
     except (UsageError, ConfigFileError, ValueError) as exc:
         fail(str(exc))
     run = plan.run
-    run.mkdir(parents=True)
-    with failed_run_rule(run):
-        _train(args, plan, t_start)
+    backend = None
+    sc = plan.search_cfg
+    if sc is not None and sc.iterations > 0:  # start or join it before the directory exists
+        from agents.search import search_backend
+
+        try:
+            backend = search_backend(sc.backend, sc.workers, sc.ray_address)
+        except ConfigError as exc:
+            fail(str(exc))
+    try:
+        run.mkdir(parents=True)
+        with failed_run_rule(run):
+            _train(args, plan, t_start, backend)
+    finally:
+        if backend is not None:
+            backend.close()
     print(f"run written to {run}")
     return run
 
 
-def _train(args: argparse.Namespace, plan: Plan, t_start: float) -> None:
+def _train(args: argparse.Namespace, plan: Plan, t_start: float, backend: Any = None) -> None:
     import torch
     from stable_baselines3.common.callbacks import (
         CallbackList,
@@ -453,7 +499,7 @@ def _train(args: argparse.Namespace, plan: Plan, t_start: float) -> None:
                                     log_path=run / "search.jsonl",
                                     progress=not args.no_progress,
                                     compare_baseline=(paired or {}).get("baseline"),
-                                    tb_dir=run / "tb")
+                                    tb_dir=run / "tb", backend=backend)
             plot_history(run / "search.jsonl", run / "search.png")
             write_meta()
         model.save(str(run / "model.zip"))

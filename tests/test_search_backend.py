@@ -119,3 +119,19 @@ def test_search_backend_puts_the_checkout_on_the_workers_path(monkeypatch):
     b = search_backend("local", 1)
     assert b.name == "serial" and os.environ["PYTHONPATH"] == "/elsewhere"
     b.close()
+
+
+def test_train_flags_override_the_search_block():
+    from agents.train import UsageError, _check_config, parse_args
+
+    cfg, _, _, sc = _check_config(parse_args(["--backend", "serial", "--workers", "3"]))
+    assert (sc.backend, sc.workers, sc.ray_address) == ("serial", 3, None)
+    assert cfg["search"]["backend"] == "serial"  # the resolved config.yaml records it
+    sc = _check_config(parse_args(["--backend", "ray", "--ray-address", "auto"]))[3]
+    assert (sc.backend, sc.ray_address) == ("ray", "auto")
+    assert _check_config(parse_args([]))[3].backend == "local"
+    with pytest.raises(UsageError, match=r"^--workers=0 is invalid; allowed: int in \[1, 64\]$"):
+        _check_config(parse_args(["--workers", "0"]))
+    with pytest.raises(UsageError, match=r"^--ray-address='auto' is only for --backend ray "
+                                         r"\(search.backend is 'local'\)$"):
+        _check_config(parse_args(["--ray-address", "auto"]))
