@@ -9,15 +9,21 @@ Measured in ONE process, on the backends of :mod:`alignenv.execution` (``serial`
     what the backend costs per task (pickling, submission, scheduling, result fetch);
     whether it shrinks with 2 workers says if the driver or the workers are the limit;
 (b) scaling: episodes/s of a real evaluation (``baseline:s_turn`` on the default env,
-    seeds from 100000) through the evaluation's chunk function on serial (``t_episode``,
-    one core), and on local and ray with 1 and 2 workers, chunk sizes 1 and the default,
-    after one warm-up evaluation per backend (the workers' env caches hot);
+    seeds from 100000, ``--scaling-episodes`` episodes, default 32) on serial
+    (``t_episode``, one core), and on local and ray with 1 and 2 workers, chunk sizes 1,
+    the default of ``alignenv evaluate`` (``default_chunk_size``: ceil(episodes / (4
+    workers)), at most 16) and 16, after one warm-up evaluation per backend (the workers'
+    env caches hot);
 (c) the headline of issue 18: ``--episodes`` (default 1,000) episodes of one policy on
-    local(2) and on ray(2), in this invocation, one after the other: the count of
+    local(2) and on ray(2) with the default chunk (16 for 1,000 episodes), in this
+    invocation, one after the other: the count of
     episodes whose final misalignment differs (``==`` on the floats: must be 0; the run
     exits with status 1 otherwise, after writing its JSON) and the wall-time ratio
     ray / local (with and without the backend's start-up).
 
+Every evaluation goes through ``alignenv.evaluation.runner.run_policies`` with a started
+backend, the entry point of ``alignenv evaluate --backend ...`` (its pre-flight, one env
+built in this process, included; tasks flown by ``alignenv.evaluation.workers.fly_chunk``).
 Every backend's start-up (``make_backend`` until it can take tasks, then the first
 warm-up map which starts the worker processes) is timed apart.  The load average
 (``os.getloadavg``) is recorded before and after each part: the machine may be shared.
@@ -40,8 +46,9 @@ over the repeats):
   ``cpu``, ``cores``, ``platform``, ``python``, ``numpy``, ``jsbsim``, ``gymnasium``,
   ``loadavg_at_start``), ``ray`` (its version, or null), ``parts`` (those run);
 - ``policy``, ``env_kwargs`` (``duration`` 2 s with ``--quick``, else the defaults),
-  ``seed`` (first seed), ``default_chunk`` (the evaluation's default chunk size),
-  ``evaluation`` (the function that flies a chunk, ``module:name``);
+  ``seed`` (first seed), ``default_chunk`` (the default chunk size of the headline),
+  ``max_chunk`` (the largest default chunk), ``evaluation`` (the entry point measured,
+  ``module:name``);
 - ``startup``: per backend label (``serial``, ``local1``, ``local2``, ``ray1``,
   ``ray2``), ``backend_s`` (``make_backend``) and ``first_map_s`` (the first no-op map of
   ``workers`` items: the worker processes start);
@@ -56,11 +63,14 @@ over the repeats):
 - ``headline``: ``episodes``, ``workers``, ``chunk``, ``local_s``, ``ray_s``
   (evaluation only), ``local_startup_s``, ``ray_startup_s``, ``ratio`` (ray_s /
   local_s), ``ratio_with_startup``, ``mismatches`` (final misalignments that differ),
+  ``record_mismatches`` (episodes whose record or series differs in any bit),
   ``compared`` (episodes compared), ``local_episodes_per_s``, ``ray_episodes_per_s``;
 - ``projection``: the scaling model for 64 workers with the measured ``t_episode`` and
   ray overhead: a list of ``episodes``, ``chunk``, ``tasks``, ``model_s``,
   ``driver_tasks_per_s_needed`` (tasks/s the driver must hand out to keep 64 workers
-  busy) beside ``driver_tasks_per_s_measured`` (the ray(2) no-op rate), ``driver_bound``;
+  busy) beside ``driver_tasks_per_s_measured`` (the ray(2) no-op rate), ``driver_bound``,
+  ``driver_mb_per_s_needed`` (results the driver receives then, MB/s) and ``results_mb``
+  (all the run's results, held by the driver);
 - ``load``: ``os.getloadavg()`` before and after each part, and ``uptime`` at the end.
 """
 
@@ -81,7 +91,7 @@ from typing import Any
 from _reports import add_out_arguments, check_out, write_json
 from bench_env import machine
 
-from alignenv.execution import Backend, chunked, make_backend
+from alignenv.execution import Backend, make_backend
 
 POLICY = "baseline:s_turn"
 SEED = 100_000
@@ -97,33 +107,26 @@ def noop(item: Any) -> Any:
 
 
 # ------------------------------------------------------------- the evaluation
-def evaluation_api() -> tuple[Callable[..., list[Any]], int, str]:
-    """``(run, default_chunk, name)``: ``run(backend, seeds, chunk, env_kwargs)`` flies
-    *seeds* of :data:`POLICY` on the default env through *backend*, in chunks of *chunk*
-    seeds, with the evaluation's own task function (``alignenv.evaluation.workers.
-    fly_chunk``, what ``alignenv evaluate --backend ...`` maps), and returns the
-    ``EpisodeResult`` of every seed, in order."""
-    from alignenv.evaluation import runner, workers
-    from alignenv.evaluation.episodes import DEFAULT_THRESHOLDS
-    from alignenv.evaluation.policies import parse_policy
-
-    spec = parse_policy(POLICY)
+def evaluation_api() -> tuple[Callable[..., list[Any]], Callable[[int, int], int], str]:
+    """``(run, default_chunk, name)``: ``run(backend, seeds, chunk, env_kwargs)`` evaluates
+    :data:`POLICY` on the default env for *seeds* with the evaluation's own entry point
+    (``alignenv.evaluation.runner.run_policies``, what ``alignenv evaluate`` calls: the
+    pre-flight in this process, then tasks of *chunk* seeds flown by
+    ``alignenv.evaluation.workers.fly_chunk`` on *backend*) and returns the
+    ``EpisodeResult`` of every seed, in order; ``default_chunk(episodes, workers)`` is the
+    chunk size ``alignenv evaluate`` takes without ``--chunk-size``."""
+    from alignenv.evaluation import runner
 
     def run(backend: Backend, seeds: Sequence[int], chunk: int,
             env_kwargs: dict[str, Any]) -> list[Any]:
-        tasks = [workers.Chunk(runner.DEFAULT_ENV_ID, workers.kwargs_json(env_kwargs), spec,
-                               tuple(c), tuple(DEFAULT_THRESHOLDS))
-                 for c in chunked(list(seeds), chunk)]
-        return [e for res in backend.map(workers.fly_chunk, tasks) for e in res]
+        _data, results = runner.run_policies([POLICY], env_kwargs=env_kwargs,
+                                             episodes=len(seeds), seed=seeds[0],
+                                             progress=False, backend=backend,
+                                             chunk_size=chunk)
+        ((eps, _summary),) = results.values()
+        return eps
 
-    default_chunk = int(getattr(runner, "DEFAULT_CHUNK", 10))
-    return run, default_chunk, f"{workers.__name__}:fly_chunk"
-
-
-def clear_cache() -> None:
-    from alignenv.evaluation.workers import clear_cache as clear
-
-    clear()
+    return run, runner.default_chunk_size, f"{runner.__name__}:run_policies"
 
 
 def load() -> list[float]:
@@ -151,6 +154,9 @@ class Bench:
         self.args = args
         self.env_kwargs: dict[str, Any] = {"duration": 2.0} if args.quick else {}
         self.run, self.default_chunk, self.api_name = evaluation_api()
+        from alignenv.evaluation.runner import MAX_CHUNK
+
+        self.max_chunk = MAX_CHUNK
         self.r: dict[str, Any] = {"startup": {}, "overhead": {}, "scaling": [],
                                   "load": {}}
         self.backends: dict[str, Backend] = {}
@@ -203,10 +209,10 @@ class Bench:
         seeds = list(range(SEED, SEED + n))
         # warm-up: every worker builds its env and policy once
         self.evaluate(backend, list(range(SEED, SEED + workers)), 1)
-        chunks = [None] if name == "serial" else [1, self.default_chunk]
+        default = self.default_chunk(n, workers)
+        chunks = [default] if name == "serial" else sorted({1, default, self.max_chunk})
         finals: list[float] = []
-        for chunk in chunks:
-            c = chunk or n
+        for c in chunks:
             eps, wall = self.evaluate(backend, seeds, c)
             finals = [e.final_misalignment for e in eps]
             if reference is not None:
@@ -218,7 +224,7 @@ class Bench:
                   f"({wall:.1f} s for {n})")
             if name == "serial":
                 self.r["t_episode_s"] = wall / n
-                one = eps[: self.default_chunk]
+                one = eps[:default]
                 self.r["result_bytes_per_episode"] = len(pickle.dumps(one)) / len(one)
         return finals
 
@@ -236,7 +242,8 @@ class Bench:
 
     # -- (c)
     def headline(self, local: Backend, ray: Backend) -> bool:
-        n, chunk = self.args.episodes, self.default_chunk
+        n = self.args.episodes
+        chunk = self.default_chunk(n, 2)
         seeds = list(range(SEED, SEED + n))
         print(f"(c) {n} episodes of {POLICY}, 2 workers, chunk {chunk}: local, then ray")
         loc, t_loc = self.evaluate(local, seeds, chunk)
@@ -245,17 +252,21 @@ class Bench:
         print(f"  ray2:   {t_ray:.1f} s ({n / t_ray:.2f} episodes/s)")
         mism = sum(a.final_misalignment != b.final_misalignment
                    for a, b in zip(loc, ray_eps, strict=True))
+        # every field of the episode records and their series, bit for bit
+        rec = sum(pickle.dumps((a.to_dict(), a.series)) != pickle.dumps((b.to_dict(), b.series))
+                  for a, b in zip(loc, ray_eps, strict=True))
         s_loc, s_ray = self.startup_s("local2"), self.startup_s("ray2")
         self.r["headline"] = {
             "episodes": n, "workers": 2, "chunk": chunk, "local_s": t_loc, "ray_s": t_ray,
             "local_startup_s": s_loc, "ray_startup_s": s_ray, "ratio": t_ray / t_loc,
             "ratio_with_startup": (t_ray + s_ray) / (t_loc + s_loc),
-            "mismatches": int(mism), "compared": len(loc),
+            "mismatches": int(mism), "record_mismatches": int(rec), "compared": len(loc),
             "local_episodes_per_s": n / t_loc, "ray_episodes_per_s": n / t_ray}
-        print(f"  mismatches of the final misalignment: {mism} of {len(loc)}; "
+        print(f"  mismatches of the final misalignment: {mism} of {len(loc)} (whole records "
+              f"and series: {rec}); "
               f"wall ray/local {t_ray / t_loc:.3f} "
               f"(with start-up {(t_ray + s_ray) / (t_loc + s_loc):.3f})")
-        return mism == 0
+        return mism == 0 and rec == 0
 
     def projection(self) -> None:
         t_ep = self.r.get("t_episode_s")
@@ -264,15 +275,18 @@ class Bench:
             return
         t_task = oh["ms_per_task"]["median"] / 1e3
         rate = oh["tasks_per_s"]
+        size = self.r["result_bytes_per_episode"]
         rows = []
         for n in (1_000, 10_000):
-            for chunk in sorted({1, 4, self.default_chunk, 64}):
+            for chunk in sorted({1, 4, self.default_chunk(n, 64), self.max_chunk, 64}):
                 need = 64 / (t_task + chunk * t_ep)
                 rows.append({"episodes": n, "chunk": chunk, "tasks": math.ceil(n / chunk),
                              "model_s": model_wall(n, chunk, 64, t_ep, t_task),
                              "driver_tasks_per_s_needed": need,
                              "driver_tasks_per_s_measured": rate,
-                             "driver_bound": need > rate})
+                             "driver_bound": need > rate,
+                             "driver_mb_per_s_needed": need * chunk * size / 1e6,
+                             "results_mb": n * size / 1e6})
         self.r["projection"] = rows
 
     # -- all
@@ -300,7 +314,6 @@ class Bench:
                 finally:
                     if backend is not None:
                         backend.close()
-                    clear_cache()  # serial: the envs built in this process
                 self.r["load"][f"{label}_after"] = load()
                 if "headline" in parts and label == "ray2":
                     self.r["load"]["headline_before"] = load()
@@ -309,7 +322,6 @@ class Bench:
         finally:
             for b in self.backends.values():
                 b.close()
-            clear_cache()
         self.finish_scaling()
         self.projection()
         return 0 if ok else 1
@@ -362,7 +374,8 @@ def main(argv: list[str] | None = None) -> int:
               .isoformat(timespec="seconds"), "quick": q, "machine": machine(),
               "ray": ray_version, "parts": args.parts, "policy": POLICY,
               "env_kwargs": bench.env_kwargs, "seed": SEED,
-              "default_chunk": bench.default_chunk, "evaluation": bench.api_name})
+              "default_chunk": bench.default_chunk(args.episodes, 2),
+              "max_chunk": bench.max_chunk, "evaluation": bench.api_name})
     status = bench.main()
     r["load"]["uptime"] = subprocess.run(["uptime"], capture_output=True,
                                          text=True).stdout.strip()

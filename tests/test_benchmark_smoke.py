@@ -130,12 +130,13 @@ def test_bench_backends_quick(tmp_path: Path) -> None:
     assert r["quick"] is True and r["env_kwargs"] == {"duration": 2.0}
     assert set(r["overhead"]) == set(r["startup"]) == {"serial", "local1", "local2", "ray1",
                                                        "ray2"}
-    assert h["mismatches"] == 0 and h["compared"] == h["episodes"] == 8
+    assert h["mismatches"] == h["record_mismatches"] == 0 and h["compared"] == h["episodes"] == 8
     assert h["local_s"] > 0 and h["ray_s"] > 0 and h["ratio"] > 0
     runs = {(s["backend"], s["workers"], s["chunk"]) for s in r["scaling"]}
-    chunk = r["default_chunk"]
-    assert runs == {("serial", 1, 8), *((b, w, c) for b in ("local", "ray") for w in (1, 2)
-                                        for c in (1, chunk))}
+    assert {("serial", 1)} | {(b, w) for b in ("local", "ray") for w in (1, 2)} == {
+        (b, w) for b, w, _c in runs}
+    assert all((b, w, c) in runs for b in ("local", "ray") for w in (1, 2)
+               for c in (1, r["max_chunk"]))
     assert all(s["episodes_per_s"] > 0 and s["model_s"] > 0 for s in r["scaling"])
     assert r["t_episode_s"] > 0 and r["result_bytes_per_episode"] > 0
     assert {p["episodes"] for p in r["projection"]} == {1_000, 10_000}
