@@ -72,3 +72,30 @@ def test_ray_address_needs_the_ray_backend(capsys):
     assert exc.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].endswith("error: --ray-address='auto' is only for --backend ray")
+
+
+#: a PPO training of a few seconds per mode (no cloning, no search, 3-s episodes)
+TINY_TRAINING = ["--timesteps", "128", "--episodes", "2", "--modes", "sigma", "error",
+                 *[a for s in ("pretrain=null", "search=null", "hyperparams.n_steps=64",
+                               "hyperparams.batch_size=64", "env_kwargs.duration=3.0",
+                               "n_envs=1", "eval_freq=64", "eval_episodes=1")
+                   for a in ("--set", s)]]
+
+
+@pytest.mark.slow  # about 45 s: two trainings on each path
+def test_reward_mode_trials_equal_the_local_study(ray_instance, tmp_path, capsys):
+    pytest.importorskip("stable_baselines3")
+    import reward_modes
+
+    outputs = {}
+    for path, extra in (("local", []), ("ray", ["--backend", "ray", "--workers", "2"])):
+        out = tmp_path / path
+        assert reward_modes.main([*TINY_TRAINING, "--out", str(out), *extra]) == 0
+        outputs[path] = {f: (out / f).read_text() for f in ("results.json", "results.md")}
+        runs = sorted(p.name for p in out.iterdir() if (p / "model.zip").is_file())
+        assert [r.split("_t128_s0_")[0] for r in runs] == ["error", "sigma"]
+    capsys.readouterr()
+    assert outputs["ray"] == outputs["local"]  # separately trained, the same numbers
+    assert sorted(json.loads(outputs["local"]["results.json"])) == ["error", "sigma"]
+    trials = sorted(p.name for p in (tmp_path / "ray" / "ray_tune" / "reward_modes").glob("t*_*"))
+    assert trials == ["trial_0000", "trial_0001"]
