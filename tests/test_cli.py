@@ -16,7 +16,7 @@ import pytest
 
 from alignenv.cli import COMMANDS, main
 from alignenv.errors import ConfigError
-from alignenv.evaluation import runner
+from alignenv.evaluation import runner, workers
 from alignenv.evaluation.policies import BASELINE_NAMES, PolicyLoadError, check_spaces
 
 ENV_ID = "alignenv/TransferAlign-v0"
@@ -149,7 +149,7 @@ def no_flying(monkeypatch: pytest.MonkeyPatch) -> None:
     def fly(*args: object, **kwargs: object) -> None:
         raise AssertionError("an episode was flown before the input was refused")
 
-    monkeypatch.setattr(runner, "evaluate", fly)
+    monkeypatch.setattr(workers, "fly_chunk", fly)  # what every backend flies
 
 
 @pytest.mark.parametrize("argv, names", [
@@ -216,13 +216,13 @@ def test_existing_report_needs_overwrite_and_a_failed_write_goes_to_the_fallback
     capsys.readouterr()
 
     # an existing report is refused before anything flies, naming --overwrite
-    real_evaluate = runner.evaluate
-    monkeypatch.setattr(runner, "evaluate", lambda *a, **k: pytest.fail("flew"))
+    real_fly = workers.fly_chunk
+    monkeypatch.setattr(workers, "fly_chunk", lambda *a, **k: pytest.fail("flew"))
     assert main(base) == 2
     assert "--overwrite" in _one_error_line(capsys.readouterr().err, "evaluate")
     assert main([*base[:-2], "--json", str(out / "report.json")]) == 2
     assert "--json=" in capsys.readouterr().err
-    monkeypatch.setattr(runner, "evaluate", real_evaluate)
+    monkeypatch.setattr(workers, "fly_chunk", real_fly)
 
     # with --overwrite it runs; the report directory cannot be written after the work,
     # so it lands in the fallback directory, and the JSON (written first) where asked
