@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import sys
 import time
 from pathlib import Path
@@ -136,13 +137,17 @@ def test_bad_ray_address_is_one_line_naming_it(capsys) -> None:
     assert not ray.is_initialized()
 
 
-@pytest.mark.slow
-def test_unreachable_ray_client_address_times_out_with_its_name() -> None:
-    """Ray's client gives up after ~30 s on this machine (measured 30.3 s)."""
-    pytest.importorskip("ray")
-    with pytest.raises(ConfigError, match=r"--ray-address='ray://127.0.0.1:1': cannot "
-                                          r"connect .*timeout"):
-        make_backend("ray", 1, "ray://127.0.0.1:1")
+@pytest.mark.parametrize("address", ["127.0.0.1:1", "ray://127.0.0.1:1"])
+def test_unreachable_ray_address_is_refused_at_once_with_its_name(address: str) -> None:
+    """Nothing listens on port 1: the probe refuses it before Ray retries it for minutes
+    (the GCS form hung > 40 s and the client form took 30 s before the probe)."""
+    ray = pytest.importorskip("ray")
+    t0 = time.perf_counter()
+    with pytest.raises(ConfigError, match=rf"--ray-address='{re.escape(address)}': nothing "
+                                          r"answers at 127\.0\.0\.1:1"):
+        make_backend("ray", 1, address)
+    assert time.perf_counter() - t0 < 10
+    assert not ray.is_initialized()
 
 
 def _slow_square(x: int) -> int:

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import os
 import signal
+import socket
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any, TypeVar
@@ -180,9 +181,12 @@ class RayBackend(Backend):
         self._started = False
         if not ray.is_initialized():
             kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
-            if address is None:  # a local instance on the loopback interface only
+            if address is None:
+                # A local instance: Ray binds it to this machine's own address (it resolves
+                # localhost to the node's IP); nothing leaves the machine.
                 kwargs["num_cpus"] = workers or default_workers()
-                kwargs["_node_ip_address"] = "127.0.0.1"
+            else:
+                _probe(address)
             try:
                 ray.init(address=address, **kwargs)
             except (ConnectionError, ValueError, RuntimeError) as exc:
@@ -218,6 +222,22 @@ class RayBackend(Backend):
         if self._started:
             self._ray.shutdown()
             self._started = False
+
+
+def _probe(address: str, timeout: float = 5.0) -> None:
+    """Refuse an unreachable ``host:port`` or ``ray://host:port`` address at once (Ray itself
+    retries a dead address for minutes); ``auto`` and other forms are left to Ray."""
+    hostport = address[len("ray://"):] if address.startswith("ray://") else address
+    host, sep, port = hostport.rpartition(":")
+    if not sep or not port.isdigit():
+        return
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout):
+            pass
+    except OSError as exc:
+        raise ConfigError(f"--ray-address={address!r}: nothing answers at {hostport} "
+                          f"({exc.strerror or type(exc).__name__}); start the cluster with "
+                          f"'ray start --head' or pass its address") from exc
 
 
 def check_backend(name: str = "local", workers: int | None = None,
