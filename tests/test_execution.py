@@ -13,6 +13,7 @@ import json
 import math
 import os
 import re
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -307,3 +308,17 @@ def test_run_policies_interrupted_carries_the_finished_episodes(monkeypatch) -> 
     assert exc.data["seeds_done"] == {"s_turn": [100000, 100001, 100002],
                                       "wing_rock": [100000]}
     assert wk._CACHE == {}  # envs closed
+
+
+def test_local_workers_fly_a_torch_policy_after_the_parent_loaded_it(tmp_path: Path) -> None:
+    """The parent loads the SB3 model (torch) before the pool starts; forked workers
+    inherited torch's locks held and hung forever, spawned ones fly (regression)."""
+    model = Path(__file__).resolve().parent.parent / "models" / "default"
+    cmd = [sys.executable, "-m", "alignenv", "compare", "--policies", str(model),
+           "baseline:s_turn", "--env-kwargs", json.dumps({"duration": 2.0}), "--episodes", "4",
+           "--workers", "2", "--backend", "local", "--out", str(tmp_path / "out"),
+           "--no-progress"]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0, r.stderr
+    data = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert sorted(data["summary"]) == ["default", "s_turn"]

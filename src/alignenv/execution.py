@@ -37,6 +37,7 @@ the Ray backend.
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import signal
 import socket
@@ -135,8 +136,12 @@ class LocalBackend(Backend):
 
     def __init__(self, workers: int) -> None:
         super().__init__(workers)
+        # "spawn", not the platform's default fork: a parent that has run torch (a loaded
+        # SB3 policy) holds thread-pool locks a forked child inherits locked -- measured:
+        # `alignenv compare --policies models/default ...` hung in every forked worker.
         self._pool: ProcessPoolExecutor | None = ProcessPoolExecutor(
-            self.workers, initializer=_ignore_sigint)
+            self.workers, mp_context=multiprocessing.get_context("spawn"),
+            initializer=_ignore_sigint)
         self._unfinished = False
 
     def iterate(self, fn: Callable[[T], R], items: Sequence[T]) -> Iterator[tuple[int, R]]:
