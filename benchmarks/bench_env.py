@@ -35,13 +35,6 @@ Two floors put the targets in perspective (round 5 of issue 8; docs/performance.
     action spaces and episode length: ``ppo_null_steps_per_s``, SB3's own cost per
     env step, the ceiling of (d) whatever the env costs.
 
-When numba is importable (the optional ``fast`` extra), (b)-(d) are also measured
-for a second env built with the compiled kernels (``alignenv.kernels.select("numba")``
-before ``gym.make``, the in-process form of ``ALIGNENV_KERNELS=numba``), side by side
-in the same repeats (the two envs alternate which goes first): ``overhead_ratio_numba``
-next to ``overhead_ratio`` (the default numpy path).  ``--no-numba`` skips it; without
-numba the keys are ``null``.
-
 (a)-(d), (f) and (g) are repeated ``--repeats`` times (default 5); min and median
 are reported.  (e) is one run (a growth, not a rate).  Prints a table and writes JSON.
 
@@ -58,7 +51,7 @@ Usage::
 
 JSON keys (times are wall-clock; "summary" is ``{"min", "median", "max"}`` over the repeats;
 "per agent step" means the ``sim_steps_per_agent_step`` = 24 JSBSim steps of one
-``env.step()``; keys ending in ``_numba`` are ``null`` when numba is not measured):
+``env.step()``):
 
 - ``quick`` (bool), ``env_id``, ``repeats``, ``agent_steps_per_repeat``,
   ``sim_steps_per_agent_step``, ``ppo_total_steps`` (env steps of each PPO run): the run's
@@ -85,13 +78,6 @@ JSON keys (times are wall-clock; "summary" is ``{"min", "median", "max"}`` over 
   ``episode_duration_s``, ``warmup_episodes``, ``rss_start_mb``, ``rss_end_mb``,
   ``growth_mb``, ``trace_mb`` (RSS after the warm-up and after every eighth of the run);
   ``memory_growth_mb`` is ``memory["growth_mb"]``.
-- ``numba``: numba's version, ``null`` when not measured; ``numba_first_env_s``: seconds to
-  build the first env with the kernels plus 50 warm-up steps (loads the kernels, or compiles
-  them on a first run); ``overhead_ratio_numba``, ``overhead_ratio_numba_min``,
-  ``overhead_ratio_numba_runs``, ``env_step_ms_numba``, ``env_step_incl_autoreset_ms_numba``,
-  ``reset_ms_numba``, ``reset_ms_numba_runs``, ``ppo_steps_per_s_numba``,
-  ``ppo_steps_per_s_numba_runs``, ``ppo_env_ms_per_step_numba``: the keys above for the env
-  built with the kernels, measured in the same repeats.
 - ``machine``: ``cpu``, ``cores``, ``platform``, ``python``, ``numpy``, ``jsbsim``,
   ``gymnasium``, ``loadavg_at_start`` (1, 5 and 15 min load averages).
 """
@@ -286,27 +272,6 @@ def reset_cost(env: Any, n: int, seed: int) -> float:
     return statistics.median(times) * 1e3
 
 
-def make_env(kernel: str = "numpy", **kwargs: Any) -> Any:
-    """``gym.make(ENV_ID)`` with the filter built on the numpy path or the numba kernels."""
-    import gymnasium as gym
-
-    from alignenv import kernels
-
-    prev = kernels.select(kernel)
-    try:
-        return gym.make(ENV_ID, **kwargs)
-    finally:
-        kernels.select(prev)
-
-
-def numba_version() -> str | None:
-    try:
-        import numba
-    except ImportError:
-        return None
-    return str(numba.__version__)
-
-
 class _EnvClock:
     """Wraps an env to add up the wall time of its ``step`` and ``reset`` calls."""
 
@@ -335,14 +300,15 @@ class _EnvClock:
         self.env = Timed(env)
 
 
-def ppo_throughput(total_steps: int, n_steps: int, seed: int,
-                   kernel: str = "numpy") -> tuple[float, float]:
+def ppo_throughput(total_steps: int, n_steps: int, seed: int) -> tuple[float, float]:
     """(env steps/s of PPO training, ms per env step spent inside the env, resets included)."""
     import torch
     from stable_baselines3 import PPO
 
     torch.set_num_threads(1)
-    clock = _EnvClock(make_env(kernel))
+    import gymnasium as gym
+
+    clock = _EnvClock(gym.make(ENV_ID))
     model = PPO("MlpPolicy", clock.env, n_steps=n_steps, batch_size=min(64, n_steps),
                 seed=seed, device="cpu", verbose=0)
     clock.seconds = 0.0
@@ -439,8 +405,6 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--ppo-steps", type=int, default=None)
     p.add_argument("--episodes", type=int, default=None, help="episodes of the memory run")
     p.add_argument("--skip-ppo", action="store_true")
-    p.add_argument("--no-numba", action="store_true",
-                   help="do not measure the compiled kernels even if numba is installed")
     add_out_arguments(p)
     args = p.parse_args(argv)
     q = args.quick
@@ -468,21 +432,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     raw.fly(240)
     floor = FlightFloor(env)
     floor.fly(10)
-    nb_version = None if args.no_numba else numba_version()
-    env_k = None
-    if nb_version is not None:
-        t0 = time.perf_counter()
-        env_k = make_env("numba")  # imports (and on a first run compiles) the kernels
-        env_k.reset(seed=0)
-        env_steps(env_k, actions[: min(50, steps)])
-        numba_first_s = time.perf_counter() - t0
 
     def series(n: int) -> list[list[float]]:
         return [[] for _ in range(n)]
 
     raw_ms, env_ms, ratios, reset_ms, env_loop_ms, ppo = series(6)
-    floor_ms, floor_ratios, ppo_null, ppo_env_ms, ppo_env_ms_k = series(5)
-    env_ms_k, ratios_k, reset_ms_k, env_loop_ms_k, ppo_k = series(5)
+    floor_ms, floor_ratios, ppo_null, ppo_env_ms = series(4)
     n_sim = steps * sim_steps_per_agent
     for rep in range(repeats):
         t_raw = raw.fly(n_sim)
@@ -490,30 +445,20 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         t_floor = floor.fly(steps)
         floor_ms.append(t_floor / steps * 1e3)
         floor_ratios.append(t_floor / t_raw)
-        order = [(env, env_ms, env_loop_ms, ratios, reset_ms)]
-        if env_k is not None:
-            order.append((env_k, env_ms_k, env_loop_ms_k, ratios_k, reset_ms_k))
-            if rep % 2:
-                order.reverse()
-        for e, e_ms, e_loop, e_ratio, e_reset in order:
-            e.reset(seed=rep)
-            t_step, t_reset, _ = env_steps(e, actions)
-            e_ms.append(t_step / steps * 1e3)
-            e_loop.append((t_step + t_reset) / steps * 1e3)
-            e_ratio.append(t_step / t_raw)
-            e_reset.append(reset_cost(e, n_resets, seed=100 + rep))
+        env.reset(seed=rep)
+        t_step, t_reset, _ = env_steps(env, actions)
+        env_ms.append(t_step / steps * 1e3)
+        env_loop_ms.append((t_step + t_reset) / steps * 1e3)
+        ratios.append(t_step / t_raw)
+        reset_ms.append(reset_cost(env, n_resets, seed=100 + rep))
     if not args.skip_ppo:
         for rep in range(repeats):
-            kinds = ["numpy"] + (["numba"] if env_k is not None else [])
-            for kind in (kinds if rep % 2 == 0 else kinds[::-1]):
-                rate, in_env = ppo_throughput(ppo_steps, ppo_n, seed=rep, kernel=kind)
-                (ppo if kind == "numpy" else ppo_k).append(rate)
-                (ppo_env_ms if kind == "numpy" else ppo_env_ms_k).append(in_env)
+            rate, in_env = ppo_throughput(ppo_steps, ppo_n, seed=rep)
+            ppo.append(rate)
+            ppo_env_ms.append(in_env)
             ppo_null.append(ppo_null_throughput(env, ppo_steps, ppo_n, seed=rep))
     mem = memory_growth(episodes, warmup=5 if q else 100)
     env.close()
-    if env_k is not None:
-        env_k.close()
 
     sim_seconds_per_agent = sim_steps_per_agent * raw.dt
     result: dict[str, Any] = {
@@ -545,22 +490,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "floor_ms_per_agent_step": summarize(floor_ms),
         # Inside PPO training: ms per env step spent in env.step/reset (the rest is SB3).
         "ppo_env_ms_per_step": summarize(ppo_env_ms) if ppo_env_ms else None,
-        "ppo_env_ms_per_step_numba": summarize(ppo_env_ms_k) if ppo_env_ms_k else None,
         "ppo_null_steps_per_s": statistics.median(ppo_null) if ppo_null else None,
         "ppo_null_steps_per_s_runs": summarize(ppo_null) if ppo_null else None,
-        # The same env with the optional numba kernels (alignenv.kernels), side by side;
-        # null when numba is not installed or with --no-numba.
-        "numba": nb_version,
-        "numba_first_env_s": round(numba_first_s, 3) if env_k is not None else None,
-        "overhead_ratio_numba": statistics.median(ratios_k) if ratios_k else None,
-        "overhead_ratio_numba_min": min(ratios_k) if ratios_k else None,
-        "overhead_ratio_numba_runs": ratios_k or None,
-        "env_step_ms_numba": summarize(env_ms_k) if env_ms_k else None,
-        "env_step_incl_autoreset_ms_numba": summarize(env_loop_ms_k) if env_ms_k else None,
-        "reset_ms_numba": statistics.median(reset_ms_k) if reset_ms_k else None,
-        "reset_ms_numba_runs": summarize(reset_ms_k) if reset_ms_k else None,
-        "ppo_steps_per_s_numba": statistics.median(ppo_k) if ppo_k else None,
-        "ppo_steps_per_s_numba_runs": summarize(ppo_k) if ppo_k else None,
         "machine": machine(),
     }
     print_table(result)
@@ -582,24 +513,12 @@ def print_table(r: dict[str, Any]) -> None:
         rows.append(("SB3 PPO, env steps/s", r["ppo_steps_per_s_runs"]))
         rows.append(("  of which in env.step/reset, ms per step", r["ppo_env_ms_per_step"]))
         rows.append(("SB3 PPO on a do-nothing env, steps/s", r["ppo_null_steps_per_s_runs"]))
-    if r.get("overhead_ratio_numba_runs"):
-        rows += [
-            ("numba kernels: env.step(), ms", r["env_step_ms_numba"]),
-            ("numba kernels: overhead ratio", summarize(r["overhead_ratio_numba_runs"])),
-            ("numba kernels: env.reset(), ms", r["reset_ms_numba_runs"]),
-        ]
-        if r["ppo_steps_per_s_numba_runs"]:
-            rows.append(("numba kernels: SB3 PPO, env steps/s", r["ppo_steps_per_s_numba_runs"]))
-            rows.append(("  of which in env.step/reset, ms per step",
-                         r["ppo_env_ms_per_step_numba"]))
     print(f"\n{'measurement':48s} {'min':>10s} {'median':>10s}   (n={r['repeats']})")
     for name, s in rows:
         print(f"{name:48s} {s['min']:10.3f} {s['median']:10.3f}")
     m = r["memory"]
     print(f"{'memory growth, MB over ' + str(m['episodes']) + ' episodes (RSS)':48s} "
           f"{m['growth_mb']:10.2f}")
-    if r.get("numba") is None:
-        print("numba kernels: not measured (numba not installed, or --no-numba)")
     mc = r["machine"]
     print(f"machine: {mc['cpu']}, {mc['cores']} cores, python {mc['python']}, numpy "
           f"{mc['numpy']}, jsbsim {mc['jsbsim']}, gymnasium {mc['gymnasium']}")

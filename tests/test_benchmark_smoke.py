@@ -40,19 +40,13 @@ def test_bench_env_quick_writes_json(tmp_path: Path) -> None:
         assert key in r["machine"], key
     assert r["overhead_ratio"] > 0 and r["reset_ms"] > 0 and r["ppo_steps_per_s"] > 0
     assert r["memory"]["method"].startswith("RSS")
-    # The optional numba kernels: measured when numba is installed, null otherwise.
-    assert "overhead_ratio_numba" in r and "numba" in r
-    if r["numba"] is None:
-        assert r["overhead_ratio_numba"] is None
-    else:
-        assert r["overhead_ratio_numba"] > 0 and r["ppo_steps_per_s_numba"] > 0
 
 
 def test_bench_env_reports_the_floors(tmp_path: Path) -> None:
     """Round 5: the flight-alone floor and SB3's do-nothing-env ceiling are in the JSON."""
     pytest.importorskip("stable_baselines3")
     out = tmp_path / "bench.json"
-    proc = subprocess.run([sys.executable, str(SCRIPT), "--quick", "--no-numba", "--out",
+    proc = subprocess.run([sys.executable, str(SCRIPT), "--quick", "--out",
                            str(out)], capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr[-2000:]
     r = json.loads(out.read_text())
@@ -63,25 +57,6 @@ def test_bench_env_reports_the_floors(tmp_path: Path) -> None:
     share = r["ppo_env_ms_per_step"]["median"]
     assert 0 < share < 1e3 / r["ppo_steps_per_s"]
     assert "floor ratio" in proc.stdout and "do-nothing env" in proc.stdout
-
-
-def test_compiled_flight_probe_quick(tmp_path: Path) -> None:
-    """The experimental probe runs its layout checks and flies bit for bit like Flight.step.
-
-    It pokes at the bindings' private layout, so it runs in a subprocess: a crash fails
-    this test instead of the suite.  Off its jsbsim version, or without numba, it says
-    so and skips its measurements.
-    """
-    out = tmp_path / "probe.json"
-    probe = ROOT / "benchmarks" / "compiled_flight_probe.py"
-    proc = subprocess.run([sys.executable, str(probe), "--quick", "--out", str(out)],
-                          capture_output=True, text=True, timeout=180, cwd=ROOT)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    r = json.loads(out.read_text())
-    if "skipped" in r:
-        pytest.skip(r["skipped"])
-    assert r["rows_bit_identical"] is True and r["rows_max_abs_difference"] == 0.0
-    assert r["compiled_flight_ratio"] > 0 and r["python_flight_ratio"] > 0
 
 
 def test_bench_env_refuses_an_existing_out_before_measuring(tmp_path: Path) -> None:

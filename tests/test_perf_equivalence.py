@@ -152,9 +152,6 @@ def test_imu_paired_measure_equals_per_triad(name: str) -> None:
         a = Imu(model, np.random.default_rng(seed))
         b = Imu(model, np.random.default_rng(seed))
         b._paired = False  # the per-triad reference path
-        # bit-identity is a claim of the numpy path (ALIGNENV_KERNELS=numba compiles the
-        # paired arithmetic; tests/test_kernels.py compares it to rounding)
-        a._use_kernels = False
         rng = np.random.default_rng(100 + seed)
         # 70 > the unrolled batch size (lfilter path); single rows take numpy's
         # layout-dependent vector-matrix path; the strided input is measured per triad

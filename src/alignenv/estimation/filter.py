@@ -55,15 +55,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from types import ModuleType
 
 import numpy as np
 from numpy.typing import NDArray
 
-from alignenv import kernels
 from alignenv.errors import FilterDiverged, require
-from alignenv.estimation.kalman import DEFAULT_MIN_REL_EIG as _DEFAULT_MIN_REL_EIG
-from alignenv.estimation.kalman import floor_covariance as _floor_covariance
 from alignenv.estimation.kalman import update_diag as _kalman_update_diag
 from alignenv.nav.kinematics import lever_arm_acceleration, step_delta_v
 from alignenv.nav.rotations import rodrigues_coefficients, rotvec_from_dcm, skew
@@ -203,11 +199,6 @@ class TransferAlignmentFilter:
         self.dt = 1.0 / cfg.imu_rate_hz
         self.T = self.M * self.dt
         self.r = np.asarray(cfg.lever_arm_m, dtype=float)
-        # Compiled kernels (alignenv.kernels, opt-in with ALIGNENV_KERNELS=numba), chosen at
-        # construction: the numpy code below is the default and the reference.
-        self._use_kernels = kernels.ACTIVE == "numba"
-        if self._use_kernels:
-            kernels.load()
         self._build_model()
         self.reset()
 
@@ -321,20 +312,6 @@ class TransferAlignmentFilter:
         self._has_lever = "lever_arm" in b
         self._a_before = np.empty((self.M, 3))
         self._d_before = np.empty((self.M, 3))
-        # Arguments of the compiled interval (see _interval_kernel).
-        self._k_meas = np.array([0 if k == "specific_force" else 1 for k in cfg.measurements],
-                                dtype=np.int64)
-        self._k_off = np.array([b[k].start if k in b else -1 for k in
-                                ("accel_scale", "gyro_scale", "flexure", "droop", "lever_arm")],
-                               dtype=np.int64)
-        self._k_dv = np.empty((self.M, 3))
-        self._k_A = np.zeros((3, 3))
-
-    @property
-    def _kern(self) -> ModuleType | None:
-        """The compiled kernels (:func:`alignenv.kernels.load`) when this filter uses them,
-        else None (a property, not an attribute: a module does not pickle or deepcopy)."""
-        return kernels.load() if self._use_kernels else None
 
     @property
     def R(self) -> Array:
@@ -354,8 +331,6 @@ class TransferAlignmentFilter:
         self._n_buf = 0
         self._a_prev: Array | None = None
         self._dth_prev = np.zeros(3)
-        self._k_aprev = np.zeros(3)  # the compiled path's _a_prev (valid once _k_has_prev)
-        self._k_has_prev = False
         self.n_updates = 0
         self.n_samples = 0
         self.last: FilterUpdate | None = None
@@ -464,9 +439,6 @@ class TransferAlignmentFilter:
         return self.Phi @ self.P @ self.PhiT + self.Qd
 
     def _interval(self, m: Array, s: Array) -> None:
-        if self._use_kernels:
-            self._interval_kernel(m, s)
-            return
         cfg, b, M, T = self.config, self.blocks, self.M, self.T
         dth_m, dv_m = m[:, :3], m[:, 3:]
         dv_lever_k, A = self._lever_dv(dth_m, self._has_lever)
@@ -553,45 +525,6 @@ class TransferAlignmentFilter:
         p00, p11, p22 = P[0, 0], P[1, 1], P[2, 2]
         sigma = math.sqrt(max(float(p00 + p11 + p22), 0.0))  # = self.sigma
         means_m = sums_m / T  # (mean rate, mean specific force) of the interval
-        self.last = FilterUpdate(self.n_updates, y, S, nis, sigma, means_m[3:],
-                                 means_m[:3], self.C_ms_est.copy(),
-                                 P[:3, :3].copy())
-
-    def _interval_kernel(self, m: Array, s: Array) -> None:
-        """:meth:`_interval` with the compiled kernels of :mod:`alignenv._numba_kernels`
-        (the same model and the same fallbacks: S or the covariance floor that the
-        kernel cannot settle go through the numpy functions of kalman.py)."""
-        kern = self._kern
-        assert kern is not None  # only called with the kernels loaded
-        T = self.T
-        kern.lever_dv(m[:, :3], self.dt, self.r, self._k_aprev, self._k_has_prev,
-                      self._dth_prev, self._has_lever, self._k_dv, self._k_A)
-        self._k_has_prev = True
-        P = self._predict()
-        C_sm = self.C_ms_est.T
-        H, z = self.H, self._z
-        Rd = np.empty(self.n_z)
-        sums_m = np.empty(6)
-        kern.measure(m, s, self._k_dv, self._k_A, self._has_lever, C_sm, P, self._R0_diag,
-                     self._k_meas, self._k_off, T, self.dt, self._k_sf, self._k_rate,
-                     H, z, Rd, sums_m)
-        self._Rd = Rd
-        x, Pn, y, S, nis, status = kern.update_diag(self.x, P, z, H, Rd, _DEFAULT_MIN_REL_EIG)
-        if status == 1:  # S not positive definite: the numpy update floors it
-            x, Pn, y, S, nis = _kalman_update_diag(self.x, P, z, H, Rd)
-        else:
-            if status == 2:  # floor not met or non-finite: numpy decides (and raises)
-                Pn = _floor_covariance(Pn)
-            if not math.isfinite(float(x.sum())) and not np.isfinite(x).all():
-                raise FilterDiverged("non_finite", "state became non-finite in the update")
-        P = Pn
-        if P.diagonal().min() <= 0.0:
-            raise FilterDiverged("not_positive_definite", "covariance lost positive diagonal")
-        self.C_ms_est = kern.error_state_reset(self.C_ms_est, x)  # x[:3] zeroed
-        self.x, self.P = x, P
-        self.n_updates += 1
-        sigma = math.sqrt(max(float(P[0, 0] + P[1, 1] + P[2, 2]), 0.0))
-        means_m = sums_m / T
         self.last = FilterUpdate(self.n_updates, y, S, nis, sigma, means_m[3:],
                                  means_m[:3], self.C_ms_est.copy(),
                                  P[:3, :3].copy())

@@ -223,20 +223,3 @@ def paired_increments(ia: IncrementIntegrator, ib: IncrementIntegrator, omega_a:
         dth = dth.reshape(2, -1, m, 3).sum(axis=2)
         dv = dv.reshape(2, -1, m, 3).sum(axis=2)
     return (dth[0], dv[0]), (dth[1], dv[1])
-
-
-def paired_increments_compiled(kern: Any, ia: IncrementIntegrator, ib: IncrementIntegrator,
-                               omega_a: Array, f_a: Array, omega_b: Array,
-                               f_b: Array) -> tuple[tuple[Array, Array], tuple[Array, Array]]:
-    """:func:`paired_increments` with the compiled kernel ``kern.paired_increments``
-    (:mod:`alignenv.kernels`, ``ALIGNENV_KERNELS=numba``); the numpy function above is the
-    reference (and is used for what the kernel does not cover)."""
-    if (ia.dt != ib.dt or ia.substeps != ib.substeps or omega_a.shape != omega_b.shape
-            or f_a.shape != omega_a.shape or f_b.shape != omega_b.shape
-            or omega_a.shape[0] % ia.substeps):
-        return paired_increments(ia, ib, omega_a, f_a, omega_b, f_b)
-    st = np.array([ia._state(), ib._state()])
-    dth, dv = kern.paired_increments(omega_a, f_a, omega_b, f_b, ia.dt, ia.substeps, st)
-    for i, integ in enumerate((ia, ib)):
-        integ._omega_prev, integ._f_prev2, integ._f_prev, integ._dth_prev = st[i]
-    return (dth[0], dv[0]), (dth[1], dv[1])

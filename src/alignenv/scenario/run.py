@@ -28,7 +28,6 @@ from alignenv.nav.kinematics import (
     IncrementIntegrator,
     lever_arm_specific_force,
     paired_increments,
-    paired_increments_compiled,
 )
 from alignenv.nav.rotations import dcm_from_rotvec, rotvec_from_dcm, whole_angle
 from alignenv.scenario.config import ScenarioConfig
@@ -108,8 +107,6 @@ class AlignmentRun:
         self.slave_imu = Imu(cfg.slave, streams[1], cfg.imu_rate_hz)
         self.master = MasterIns(cfg.master, streams[2])
         self.flexure = Flexure(cfg.flexure, streams[3], self.dt_sim)
-        # The kernels (alignenv.kernels) chosen when this run was built, for the IMUs too.
-        self.slave_imu._use_kernels = self.master.imu._use_kernels = self.filter._use_kernels
         self._rigid = cfg.flexure.is_rigid
         tb = TruthBatch.from_rows(row[None, :])
         self.truth = tb
@@ -155,16 +152,6 @@ class AlignmentRun:
         # last row for the correction of its provisional rate by the next batch.
         w = tb.omega_ib_b
         C = self.mounting.C_ms_true
-        if self.filter._use_kernels:  # ALIGNENV_KERNELS=numba: the rows below, compiled
-            kern = self.filter._kern
-            assert kern is not None
-            w_s, f_s, last = kern.slave_truth(flex_a, flex_r, w, tb.omegadot_ib_b, tb.f_b,
-                                              self.mounting.lever_arm_m, C)
-            if not first:
-                self._correct_previous_rate(fwd[0])
-            self.flex_angle = flex_a[-1].copy()
-            self._last_flex = (flex_a[-1].tolist(), w[-1].tolist(), tuple(last.tolist()))
-            return w_s, f_s
         f_r = lever_arm_specific_force(tb.f_b, w, tb.omegadot_ib_b, self.mounting.lever_arm_m)
         coef = rotate_back_coefficients(flex_a)
         if not first:
@@ -200,13 +187,8 @@ class AlignmentRun:
         nz = tb.load_factor
         w_s, f_s = self._slave_samples(tb, nz)
         self._prev_nz = float(nz[-1])
-        if self.filter._use_kernels:  # ALIGNENV_KERNELS=numba
-            (dth_mt, dv_mt), (dth_st, dv_st) = paired_increments_compiled(
-                self.filter._kern, self._m_integ, self._s_integ, tb.omega_ib_b, tb.f_b,
-                w_s, f_s)
-        else:
-            (dth_mt, dv_mt), (dth_st, dv_st) = paired_increments(
-                self._m_integ, self._s_integ, tb.omega_ib_b, tb.f_b, w_s, f_s)
+        (dth_mt, dv_mt), (dth_st, dv_st) = paired_increments(
+            self._m_integ, self._s_integ, tb.omega_ib_b, tb.f_b, w_s, f_s)
         dth_m, dv_m = self.master.measure(dth_mt, dv_mt)
         dth_s, dv_s = self.slave_imu.measure(dth_st, dv_st)
         if self.recorder is not None:

@@ -18,7 +18,6 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.signal import lfilter
 
-from alignenv import kernels
 from alignenv.errors import require
 
 from .model import ImuErrorModel, TriadErrors
@@ -220,10 +219,6 @@ class Imu:
         self.model = model
         self.rate_hz = float(rate_hz)
         self.dt = 1.0 / self.rate_hz
-        # Compiled arithmetic of the paired triads (ALIGNENV_KERNELS=numba) or numpy.
-        self._use_kernels = kernels.ACTIVE == "numba"
-        if self._use_kernels:
-            kernels.load()
         self.reset(rng)
 
     def reset(self, rng: np.random.Generator) -> None:
@@ -305,19 +300,6 @@ class Imu:
         the same streams, the same operations per element, in the same order)."""
         g, a = self._gyro, self._accel
         n = dth.shape[0]
-        if self._use_kernels:  # ALIGNENV_KERNELS=numba: the same draws, compiled arithmetic
-            w = np.empty((2, n, 3))
-            g.gm_rng.standard_normal(out=w[0])
-            a.gm_rng.standard_normal(out=w[1])
-            e = np.empty((2, n, 3))
-            g.noise_rng.standard_normal(out=e[0])
-            a.noise_rng.standard_normal(out=e[1])
-            gm = np.array([g.gm, a.gm])
-            y = kernels.load().imu_pair(dth, dv, self._proj2, self._const2, w, self._gain2,
-                                    self._phi2, gm, self.dt, e, self._std2, self._clip2,
-                                    self._sat2)
-            g.gm, a.gm = gm[0], gm[1]
-            return y[0], y[1]
         x = np.empty((2, n, 3))
         x[0] = dth
         x[1] = dv
