@@ -38,7 +38,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 Array = NDArray[np.float64]
 
@@ -84,46 +84,57 @@ def obs_size(include_estimate: bool) -> int:
 
 
 # ------------------------------------------------------------------- encoding
-def bounded_float32(vals: list[float], bound: float = OBS_BOUND) -> NDArray[np.float32]:
-    """The float64 *vals* as float32, NaN -> 0, clipped to [-bound, bound].
+def bounded_float32(vals: ArrayLike, bound: float = OBS_BOUND) -> NDArray[np.float32]:
+    """The float64 *vals* (any shape) as float32, NaN -> 0, clipped to [-bound, bound].
 
     Equal to casting first, then ``np.nan_to_num(nan=0, posinf=bound, neginf=-bound)``
-    and ``np.clip`` on the float32 array (what the observation did before): the cast is
-    monotonic and *bound* is a float32, so clipping and casting commute, and a float64
-    beyond the float32 range (inf after the cast, then *bound*) is clipped to *bound*
-    here.  One array construction instead of a dozen numpy calls on 16 values.
+    and ``np.clip`` on the float32 array: the cast is monotonic and *bound* is a float32,
+    so clipping and casting commute, and a float64 beyond the float32 range (inf after
+    the cast, then *bound*) is clipped to *bound* here.
     """
-    out = []
-    for x in vals:
-        if x != x:
-            out.append(0.0)
-        else:
-            x = x if x > -bound else -bound
-            out.append(x if x < bound else bound)
-    return np.array(out, dtype=np.float32)
+    x = np.asarray(vals, dtype=float)
+    return np.where(np.isnan(x), 0.0, np.clip(x, -bound, bound)).astype(np.float32)
 
 
-def encode(*, roll: float, pitch: float, heading_change: float,
-           body_rates: Sequence[float], airspeed_change: float, altitude_change: float,
-           load_factor: float, sigma_axes: Array, prior_sigma: Array, time_fraction: float,
-           estimate: Array | None = None) -> NDArray[np.float32]:
+def encode(*, roll: ArrayLike, pitch: ArrayLike, heading_change: ArrayLike,
+           body_rates: ArrayLike, airspeed_change: ArrayLike, altitude_change: ArrayLike,
+           load_factor: ArrayLike, sigma_axes: ArrayLike, prior_sigma: ArrayLike,
+           time_fraction: ArrayLike, estimate: ArrayLike | None = None) -> NDArray[np.float32]:
     """The observation vector (see the module docstring) from physical values.
 
     Angles [rad], rates [rad/s], airspeed change [m/s], altitude change [m], load factor
     [g], the filter's per-axis 1-sigma and its prior [rad], the elapsed fraction of the
     episode, and optionally the filter's misalignment estimate [rad] (appended).
-    Scalars are Python floats (the same IEEE operations as numpy scalars, faster), then
-    one bounded cast to float32 (:func:`bounded_float32`).
+
+    One observation: scalars and (3,) vectors -> (size,).  A batch of N: (N,) scalars
+    and (N, 3) vectors (a (3,) ``prior_sigma`` is shared) -> (N, size).  Then one bounded
+    cast to float32 (:func:`bounded_float32`).
     """
-    sig = np.maximum(sigma_axes, SIGMA_FLOOR)
-    vals = [math.sin(roll), math.cos(roll), math.sin(pitch), math.cos(pitch),
-            math.sin(heading_change), math.cos(heading_change), *body_rates,
-            airspeed_change / AIRSPEED_SCALE, altitude_change / ALTITUDE_SCALE,
-            (load_factor - 1.0) / LOAD_FACTOR_SCALE,
-            *(np.log(sig / prior_sigma) / LOG_SIGMA_SCALE).tolist(), time_fraction]
+    roll = np.asarray(roll, dtype=float)
+    lead = roll.shape
+
+    def scalar(v: ArrayLike) -> Array:
+        return np.broadcast_to(np.asarray(v, dtype=float), lead)
+
+    def vector(v: ArrayLike) -> Array:
+        return np.broadcast_to(np.asarray(v, dtype=float), (*lead, 3))
+
+    pitch, dpsi = scalar(pitch), scalar(heading_change)
+    sig = np.maximum(vector(sigma_axes), SIGMA_FLOOR)
+    prior = vector(prior_sigma)
+    blocks = [
+        np.stack([np.sin(roll), np.cos(roll), np.sin(pitch), np.cos(pitch),
+                  np.sin(dpsi), np.cos(dpsi)], axis=-1),
+        vector(body_rates),
+        np.stack([scalar(airspeed_change) / AIRSPEED_SCALE,
+                  scalar(altitude_change) / ALTITUDE_SCALE,
+                  (scalar(load_factor) - 1.0) / LOAD_FACTOR_SCALE], axis=-1),
+        np.log(sig / prior) / LOG_SIGMA_SCALE,
+        scalar(time_fraction)[..., None],
+    ]
     if estimate is not None:
-        vals += (estimate / prior_sigma).tolist()
-    return bounded_float32(vals)
+        blocks.append(vector(estimate) / prior)
+    return bounded_float32(np.concatenate(blocks, axis=-1))
 
 
 # ------------------------------------------------------------------- decoding

@@ -1,30 +1,44 @@
-"""Reward terms of the transfer-alignment env: named terms whose sum is the reward."""
+"""Reward terms of the transfer-alignment env: named terms whose sum is the reward.
+
+One implementation, batched over N episodes (:func:`reward_terms_batch`, the vector env);
+:func:`reward_terms` is its N = 1 case (the single env).
+"""
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from alignenv.envs.config import RewardConfig
-from alignenv.sim.truth import TruthBatch
+
+Array = NDArray[np.float64]
+
+#: The names of the terms, in the order of the info dict.
+TERM_NAMES = ("alignment", "load_factor", "altitude", "airspeed", "effort", "termination")
 
 
 @dataclass
 class RewardState:
-    """What the alignment term needs between steps."""
+    """What the alignment term needs between steps: floats (single env) or (N,) arrays
+    (vector env): the previous step's 1-sigma and error and their values at reset."""
 
-    sigma: float
-    error: float
-    sigma0: float
-    error0: float
+    sigma: Any
+    error: Any
+    sigma0: Any
+    error0: Any
 
 
-def reward_terms(cfg: RewardConfig, state: RewardState, sigma: float, error: float,
-                 tb: TruthBatch, h0: float, action: np.ndarray, dt: float,
-                 terminated: bool, last: bool | None = None) -> dict[str, float]:
-    """The step's reward terms (and advance *state*).
+def reward_terms_batch(cfg: RewardConfig, state: RewardState, sigma: Array, error: Array,
+                       load_factor: Array, alt: Array, airspeed: Array, h0: Array,
+                       action: Array, dt: float, terminated: Array,
+                       last: Array) -> dict[str, Array]:
+    """The step's reward terms of N episodes, each an (N,) array (and advance *state*).
+
+    *sigma*, *error*, *h0*, *terminated*, *last* are (N,); *load_factor*, *alt*,
+    *airspeed* are the step's truth samples (N, K); *action* is (N, n_act), clipped.
 
     ``alignment`` telescopes: summed over an episode it is the total reduction
     ``(sigma_0 - sigma_T) / sigma_0`` (mode ``"sigma"``), ``(e_0 - e_T) / e_0``
@@ -42,44 +56,49 @@ def reward_terms(cfg: RewardConfig, state: RewardState, sigma: float, error: flo
     elif cfg.mode == "error":
         align = w * (state.error - error) / state.error0
     elif cfg.mode == "final_error":
-        is_last = terminated if last is None else last
-        align = -w * (error / cfg.error_scale) ** 2 if is_last else 0.0
+        align = np.where(last, -w * (error / cfg.error_scale) ** 2, 0.0)
     elif cfg.mode == "log_error":
-        norm = math.log(state.error0 / cfg.sigma_ref)
-        align = w * math.log(max(state.error, 1e-15) / max(error, 1e-15)) / norm
+        norm = np.log(state.error0 / cfg.sigma_ref)
+        align = w * np.log(np.maximum(state.error, 1e-15) / np.maximum(error, 1e-15)) / norm
     else:
-        norm = math.log(state.sigma0 / cfg.sigma_ref)
-        align = w * math.log(state.sigma / max(sigma, 1e-15)) / norm
+        norm = np.log(state.sigma0 / cfg.sigma_ref)
+        align = w * np.log(state.sigma / np.maximum(sigma, 1e-15)) / norm
     state.sigma, state.error = sigma, error
-    n = np.abs(tb.load_factor)
-    lf = -cfg.load_factor_weight * _mean_excess(n, cfg.load_factor_limit) * dt
-    dh = np.abs(tb.alt - h0)
-    alt = -cfg.altitude_weight * _mean_excess(dh, cfg.altitude_band) / cfg.altitude_band * dt
-    v = tb.airspeed
-    spd = -cfg.airspeed_weight * _mean_shortfall(v, cfg.min_airspeed) \
+    lf = -cfg.load_factor_weight * _mean_excess(np.abs(load_factor), cfg.load_factor_limit) * dt
+    alt_term = -cfg.altitude_weight * _mean_excess(np.abs(alt - h0[:, None]), cfg.altitude_band) \
+        / cfg.altitude_band * dt
+    spd = -cfg.airspeed_weight * _mean_shortfall(airspeed, cfg.min_airspeed) \
         / max(cfg.min_airspeed, 1.0) * dt
-    w_e = cfg.effort_weight
-    # a @ a is finite and >= 0 (the env clips the action), so with a zero weight the term
-    # is -w * 0.0 * dt: the same value, sign of zero included, without the product.
-    effort = -w_e * (float(action @ action) if w_e != 0.0 else 0.0) * dt
-    term = -cfg.termination_penalty if terminated else 0.0
-    return {"alignment": float(align), "load_factor": lf, "altitude": alt, "airspeed": spd,
-            "effort": effort, "termination": term}
+    effort = -cfg.effort_weight * np.einsum("ni,ni->n", action, action) * dt
+    term = np.where(terminated, -cfg.termination_penalty, 0.0)
+    n = len(sigma)
+    return {"alignment": np.broadcast_to(np.asarray(align, dtype=float), (n,)),
+            "load_factor": lf, "altitude": alt_term, "airspeed": spd, "effort": effort,
+            "termination": term}
 
 
-# The envelope penalties are zero in almost every step.  ``np.mean(np.maximum(x - lim, 0))``
-# is then the mean of +0.0 entries, +0.0: that holds whenever every x < lim (strictly: then
-# x - lim < 0 exactly, so no -0.0 can appear; a NaN fails the test), which one reduction
-# decides.  Otherwise (and for an empty x) the plain expression.
-def _mean_excess(x: np.ndarray, lim: float) -> float:
-    """``float(np.mean(np.maximum(x - lim, 0.0)))`` for a 1-D float array *x*."""
-    if x.shape[0] and np.maximum.reduce(x) < lim:
-        return 0.0
-    return float(np.mean(np.maximum(x - lim, 0.0)))
+def reward_terms(cfg: RewardConfig, state: RewardState, sigma: float, error: float,
+                 tb: Any, h0: float, action: np.ndarray, dt: float,
+                 terminated: bool, last: bool | None = None) -> dict[str, float]:
+    """The step's reward terms of one episode (and advance *state*, of floats):
+    :func:`reward_terms_batch` with N = 1 on the step's truth *tb* (a ``TruthBatch``).
+    *last* defaults to *terminated*."""
+    st = RewardState(*(np.array([v], dtype=float) for v in
+                       (state.sigma, state.error, state.sigma0, state.error0)))
+    terms = reward_terms_batch(
+        cfg, st, np.array([sigma], dtype=float), np.array([error], dtype=float),
+        tb.load_factor[None], tb.alt[None], tb.airspeed[None], np.array([h0], dtype=float),
+        np.asarray(action, dtype=float).reshape(1, -1), dt, np.array([terminated]),
+        np.array([terminated if last is None else last]))
+    state.sigma, state.error = sigma, error
+    return {k: float(v[0]) for k, v in terms.items()}
 
 
-def _mean_shortfall(x: np.ndarray, lim: float) -> float:
-    """``float(np.mean(np.maximum(lim - x, 0.0)))`` for a 1-D float array *x*."""
-    if x.shape[0] and lim < np.minimum.reduce(x):
-        return 0.0
-    return float(np.mean(np.maximum(lim - x, 0.0)))
+def _mean_excess(x: Array, lim: float) -> Array:
+    """Mean over the last axis of ``max(x - lim, 0)``."""
+    return np.mean(np.maximum(x - lim, 0.0), axis=-1)
+
+
+def _mean_shortfall(x: Array, lim: float) -> Array:
+    """Mean over the last axis of ``max(lim - x, 0)``."""
+    return np.mean(np.maximum(lim - x, 0.0), axis=-1)

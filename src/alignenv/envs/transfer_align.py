@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Mapping
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import gymnasium as gym
@@ -133,6 +133,112 @@ def _model(value: str | ImuErrorModel, field: str) -> ImuErrorModel:
     require(isinstance(value, str) and value in PRESETS, field, value,
             f"a preset name ({', '.join(map(repr, sorted(PRESETS)))}) or an ImuErrorModel")
     return preset(value)
+
+
+@dataclass(frozen=True)
+class EnvSetup:
+    """What the keyword arguments of :class:`TransferAlignEnv` build (validated): shared by
+    the single env and :class:`~alignenv.envs.vector.TransferAlignVectorEnv`."""
+
+    scenario: ScenarioConfig
+    options: EnvOptions
+    ap_intervals: int
+    max_steps: int
+    dt_agent: float
+    master_model: ImuErrorModel
+    slave_model: ImuErrorModel
+    prior_sigma: tuple[float, float, float]
+
+
+def env_setup(*,
+              aircraft: Any, altitude: Any, airspeed: Any, latitude: Any, heading: Any,
+              sim_rate_hz: Any, imu_rate_hz: Any, filter_rate_hz: Any, agent_rate_hz: Any,
+              duration: Any, slave: Any, master: Any, misalignment_sigma: Any, lever_arm:
+              Any, flexure: Any, measurements: Any, filter_states: Any, action_mode: Any,
+              reward_mode: Any, reward: Any, action: Any, heading_jitter: Any,
+              max_altitude_deviation: Any, include_estimate: Any, render_mode: Any) -> EnvSetup:
+    """Check every keyword argument of :class:`TransferAlignEnv` (all given, the defaults
+    filled in) and build its configuration; a :class:`ConfigError` names the field."""
+    kwargs = dict(locals())
+    require(render_mode in (None, "rgb_array"), "render_mode", render_mode,
+            "None or 'rgb_array'")
+    for name, allowed in _NUMERIC_KWARGS.items():
+        if not (kwargs[name] is None and name in ("altitude", "airspeed")):
+            check_number(name, kwargs[name], allowed=allowed)
+    check_number("heading", heading, -_TWO_PI, _TWO_PI,
+                 allowed="a number in [-2*pi, 2*pi] rad (degrees: math.radians(...))")
+    episode = EpisodeConfig(agent_rate_hz=agent_rate_hz, duration=duration,
+                            max_altitude_deviation=max_altitude_deviation,
+                            heading_jitter=heading_jitter, include_estimate=include_estimate)
+    require(action_mode in ACTION_MODES, "action_mode", action_mode,
+            f"one of {', '.join(map(repr, ACTION_MODES))}")
+    require(reward_mode in REWARD_MODES, "reward_mode", reward_mode,
+            f"one of {', '.join(map(repr, REWARD_MODES))}")
+    installed = available_aircraft()
+    require(isinstance(aircraft, str) and aircraft in installed, "aircraft", aircraft,
+            f"{' or '.join(map(repr, TESTED_AIRCRAFT))} (tested), or another aircraft of "
+            f"the installed jsbsim package: "
+            f"{', '.join(a for a in installed if a not in TESTED_AIRCRAFT)}")
+    require(0 < misalignment_sigma <= math.radians(10),
+            "misalignment_sigma", misalignment_sigma, _NUMERIC_KWARGS["misalignment_sigma"])
+    lever_allowed = "three finite numbers [m] with |r| <= 30 m"
+    r = _numeric_vector("lever_arm", lever_arm, 3, lever_allowed)
+    require(float(np.linalg.norm(r)) <= 30, "lever_arm", lever_arm, lever_allowed)
+    _names("measurements", measurements, MEASUREMENTS, non_empty=True)
+    if filter_states is not None:
+        _names("filter_states", filter_states,
+               tuple(k for k in STATE_BLOCKS if k != "misalignment"), non_empty=False)
+    ratio = filter_rate_hz / agent_rate_hz if agent_rate_hz > 0 else 0.0
+    require(agent_rate_hz > 0 and abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1,
+            "agent_rate_hz", agent_rate_hz,
+            f"a divisor of filter_rate_hz={filter_rate_hz} Hz")
+    require(duration >= 1.0 / filter_rate_hz if filter_rate_hz > 0 else False, "duration",
+            duration, f">= one filter interval (1/filter_rate_hz = "
+            f"{1.0 / filter_rate_hz if filter_rate_hz > 0 else float('inf')} s)")
+    steps = duration * agent_rate_hz
+    require(abs(steps - round(steps)) < 1e-9 and round(steps) >= 1, "duration", duration,
+            f"a whole number (>= 1) of agent steps of 1/agent_rate_hz = "
+            f"{1.0 / agent_rate_hz} s")
+    ic = InitialConditions.for_aircraft(
+        aircraft, latitude=latitude, heading=heading,
+        **({"altitude": altitude} if altitude is not None else {}),
+        **({"airspeed": airspeed} if airspeed is not None else {}))
+    ac_cfg = AircraftConfig(aircraft, initial_conditions=ic, sim_rate_hz=sim_rate_hz)
+    slave_m = _model(slave, "slave")
+    master_m = _model(master, "master")
+    flex = _flexure(flexure)
+    if filter_states is None:
+        filter_states = ("accel_bias", "gyro_bias", "droop")
+        if not flex.is_rigid and any(s > 0 for s in flex.sigma):
+            filter_states = filter_states + ("flexure",)
+    sig = (float(misalignment_sigma),) * 3
+    fcfg = FilterConfig(rate_hz=filter_rate_hz, imu_rate_hz=imu_rate_hz,
+                        measurements=tuple(measurements), states=tuple(filter_states),
+                        prior_misalignment_sigma=sig, slave_model=slave_m,
+                        master_model=master_m, lever_arm_m=tuple(float(v) for v in r),
+                        flexure=flex if not flex.is_rigid else FlexureConfig.flexible())
+    ap_rate = 40.0 if sim_rate_hz % 40 == 0 else sim_rate_hz
+    scenario = ScenarioConfig(
+        aircraft=ac_cfg, autopilot=AutopilotConfig.for_aircraft(aircraft, rate_hz=ap_rate),
+        imu_rate_hz=imu_rate_hz, slave=slave_m,
+        master=MasterInsConfig(imu=master_m, imu_rate_hz=imu_rate_hz),
+        mounting=MountingConfig(misalignment_sigma=sig,
+                                lever_arm_m=tuple(float(v) for v in r)),
+        flexure=flex, filter=fcfg)
+    act = config_from(ActionConfig, action, "action", mode=action_mode)
+    rew = config_from(RewardConfig, reward, "reward", mode=reward_mode)
+    if aircraft == "c172p" and reward is None:
+        rew = replace(rew, min_airspeed=30.0, load_factor_limit=3.0)
+    options = EnvOptions(action=act, reward=rew, episode=episode)
+    ap_sub = scenario.autopilot.rate_hz / agent_rate_hz  # type: ignore[union-attr]
+    require(abs(ap_sub - round(ap_sub)) < 1e-9 and round(ap_sub) >= 1, "agent_rate_hz",
+            agent_rate_hz, f"a divisor of the autopilot rate {ap_rate} Hz")
+    ap_intervals = int(round(ap_sub))
+    max_steps = int(round(duration * agent_rate_hz))
+    dt_agent = 1.0 / agent_rate_hz
+    return EnvSetup(scenario=scenario, options=options, ap_intervals=ap_intervals,
+                    max_steps=max_steps, dt_agent=dt_agent, master_model=master_m,
+                    slave_model=slave_m, prior_sigma=sig)
 
 
 class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
@@ -296,89 +402,17 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         # Every keyword argument is checked here, before anything is built: unknown names,
         # types (no strings for numbers, no bools), then the ranges.
         check_keys(unknown, self._kwargs, what="keyword argument of TransferAlignEnv")
-        require(render_mode in (None, "rgb_array"), "render_mode", render_mode,
-                "None or 'rgb_array'")
+        setup = env_setup(**self._kwargs)
         self.render_mode = render_mode
-        for name, allowed in _NUMERIC_KWARGS.items():
-            if not (self._kwargs[name] is None and name in ("altitude", "airspeed")):
-                check_number(name, self._kwargs[name], allowed=allowed)
-        check_number("heading", heading, -_TWO_PI, _TWO_PI,
-                     allowed="a number in [-2*pi, 2*pi] rad (degrees: math.radians(...))")
-        episode = EpisodeConfig(agent_rate_hz=agent_rate_hz, duration=duration,
-                                max_altitude_deviation=max_altitude_deviation,
-                                heading_jitter=heading_jitter, include_estimate=include_estimate)
-        require(action_mode in ACTION_MODES, "action_mode", action_mode,
-                f"one of {', '.join(map(repr, ACTION_MODES))}")
-        require(reward_mode in REWARD_MODES, "reward_mode", reward_mode,
-                f"one of {', '.join(map(repr, REWARD_MODES))}")
-        installed = available_aircraft()
-        require(isinstance(aircraft, str) and aircraft in installed, "aircraft", aircraft,
-                f"{' or '.join(map(repr, TESTED_AIRCRAFT))} (tested), or another aircraft of "
-                f"the installed jsbsim package: "
-                f"{', '.join(a for a in installed if a not in TESTED_AIRCRAFT)}")
-        require(0 < misalignment_sigma <= math.radians(10),
-                "misalignment_sigma", misalignment_sigma, _NUMERIC_KWARGS["misalignment_sigma"])
-        lever_allowed = "three finite numbers [m] with |r| <= 30 m"
-        r = _numeric_vector("lever_arm", lever_arm, 3, lever_allowed)
-        require(float(np.linalg.norm(r)) <= 30, "lever_arm", lever_arm, lever_allowed)
-        _names("measurements", measurements, MEASUREMENTS, non_empty=True)
-        if filter_states is not None:
-            _names("filter_states", filter_states,
-                   tuple(k for k in STATE_BLOCKS if k != "misalignment"), non_empty=False)
-        ratio = filter_rate_hz / agent_rate_hz if agent_rate_hz > 0 else 0.0
-        require(agent_rate_hz > 0 and abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1,
-                "agent_rate_hz", agent_rate_hz,
-                f"a divisor of filter_rate_hz={filter_rate_hz} Hz")
-        require(duration >= 1.0 / filter_rate_hz if filter_rate_hz > 0 else False, "duration",
-                duration, f">= one filter interval (1/filter_rate_hz = "
-                f"{1.0 / filter_rate_hz if filter_rate_hz > 0 else float('inf')} s)")
-        steps = duration * agent_rate_hz
-        require(abs(steps - round(steps)) < 1e-9 and round(steps) >= 1, "duration", duration,
-                f"a whole number (>= 1) of agent steps of 1/agent_rate_hz = "
-                f"{1.0 / agent_rate_hz} s")
-
-        ic = InitialConditions.for_aircraft(
-            aircraft, latitude=latitude, heading=heading,
-            **({"altitude": altitude} if altitude is not None else {}),
-            **({"airspeed": airspeed} if airspeed is not None else {}))
-        ac_cfg = AircraftConfig(aircraft, initial_conditions=ic, sim_rate_hz=sim_rate_hz)
-        slave_m = _model(slave, "slave")
-        master_m = _model(master, "master")
-        flex = _flexure(flexure)
-        if filter_states is None:
-            filter_states = ("accel_bias", "gyro_bias", "droop")
-            if not flex.is_rigid and any(s > 0 for s in flex.sigma):
-                filter_states = filter_states + ("flexure",)
-        sig = (float(misalignment_sigma),) * 3
-        fcfg = FilterConfig(rate_hz=filter_rate_hz, imu_rate_hz=imu_rate_hz,
-                            measurements=tuple(measurements), states=tuple(filter_states),
-                            prior_misalignment_sigma=sig, slave_model=slave_m,
-                            master_model=master_m, lever_arm_m=tuple(float(v) for v in r),
-                            flexure=flex if not flex.is_rigid else FlexureConfig.flexible())
-        ap_rate = 40.0 if sim_rate_hz % 40 == 0 else sim_rate_hz
-        self.scenario = ScenarioConfig(
-            aircraft=ac_cfg, autopilot=AutopilotConfig.for_aircraft(aircraft, rate_hz=ap_rate),
-            imu_rate_hz=imu_rate_hz, slave=slave_m,
-            master=MasterInsConfig(imu=master_m, imu_rate_hz=imu_rate_hz),
-            mounting=MountingConfig(misalignment_sigma=sig,
-                                    lever_arm_m=tuple(float(v) for v in r)),
-            flexure=flex, filter=fcfg)
-        act = config_from(ActionConfig, action, "action", mode=action_mode)
-        rew = config_from(RewardConfig, reward, "reward", mode=reward_mode)
-        if aircraft == "c172p" and reward is None:
-            rew = replace(rew, min_airspeed=30.0, load_factor_limit=3.0)
-        self.options = EnvOptions(action=act, reward=rew, episode=episode)
-        ap_sub = self.scenario.autopilot.rate_hz / agent_rate_hz  # type: ignore[union-attr]
-        require(abs(ap_sub - round(ap_sub)) < 1e-9 and round(ap_sub) >= 1, "agent_rate_hz",
-                agent_rate_hz, f"a divisor of the autopilot rate {ap_rate} Hz")
-        self.ap_intervals = int(round(ap_sub))
-        self.max_steps = int(round(duration * agent_rate_hz))
-        self.dt_agent = 1.0 / agent_rate_hz
+        self.scenario, self.options = setup.scenario, setup.options
+        self.ap_intervals, self.max_steps = setup.ap_intervals, setup.max_steps
+        self.dt_agent = setup.dt_agent
+        master_m, slave_m, sig = setup.master_model, setup.slave_model, setup.prior_sigma
 
         self.reference = LiptonReference(master_m, slave_m, prior_sigma=sig)
         self.run = AlignmentRun(self.scenario, reference=self.reference)
 
-        n_act = 3 if act.mode == "autopilot" else 4
+        n_act = 3 if self.options.action.mode == "autopilot" else 4
         self._n_act = n_act
         self.action_space = spaces.Box(-1.0, 1.0, (n_act,), dtype=np.float32)
         self.obs_size = obs_size(include_estimate)
