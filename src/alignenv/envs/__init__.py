@@ -19,6 +19,9 @@ import importlib
 from typing import Any
 
 ENTRY_POINT = "alignenv.envs.transfer_align:TransferAlignEnv"
+#: ``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``: the native
+#: vector env (alignenv.envs.vector, docs/vector.md).
+VECTOR_ENTRY_POINT = "alignenv.envs.vector:TransferAlignVectorEnv"
 
 ENV_IDS: dict[str, dict[str, object]] = {
     "alignenv/TransferAlign-v0": {},
@@ -29,6 +32,7 @@ ENV_IDS: dict[str, dict[str, object]] = {
 #: Public names imported on first access (module-level ``__getattr__``, PEP 562).
 _LAZY = {
     "TransferAlignEnv": "alignenv.envs.transfer_align",
+    "TransferAlignVectorEnv": "alignenv.envs.vector",
     "ActionConfig": "alignenv.envs.config",
     "EnvOptions": "alignenv.envs.config",
     "EpisodeConfig": "alignenv.envs.config",
@@ -44,7 +48,7 @@ def register_envs() -> None:
         if env_id in gym.registry:
             continue
         gym.register(id=env_id, entry_point=ENTRY_POINT, kwargs=dict(kwargs),
-                     max_episode_steps=None)
+                     max_episode_steps=None, vector_entry_point=VECTOR_ENTRY_POINT)
 
 
 def __getattr__(name: str) -> Any:
@@ -60,4 +64,4 @@ def __dir__() -> list[str]:
 
 
 __all__ = ["ENV_IDS", "ActionConfig", "EnvOptions", "EpisodeConfig", "RewardConfig",
-           "TransferAlignEnv", "register_envs"]
+           "TransferAlignEnv", "TransferAlignVectorEnv", "register_envs"]

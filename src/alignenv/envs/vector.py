@@ -1,0 +1,327 @@
+"""The native vector env: N transfer alignments stepped at once (gymnasium's vector API).
+
+``gym.make_vec(env_id, num_envs=N, vectorization_mode="vector_entry_point")`` returns a
+:class:`TransferAlignVectorEnv` for every id of :data:`alignenv.envs.ENV_IDS`; see
+docs/vector.md.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+from numpy.typing import NDArray
+
+from alignenv.envs.config import check_keys
+from alignenv.envs.rewards import TERM_NAMES, RewardState, reward_terms_batch
+from alignenv.envs.transfer_align import ResetNeeded, TransferAlignEnv, _short, env_setup
+from alignenv.errors import ConfigError
+from alignenv.observation import OBS_BOUND, encode, obs_size
+from alignenv.scenario.batch import AlignmentBatch, CommandBatch
+from alignenv.sim.aircraft import COL
+from alignenv.sim.truth import TruthBatch
+from alignenv.units import FT, G0, LBF, SLUG
+
+Array = NDArray[np.float64]
+
+#: The single env's keyword arguments and their defaults (the vector env takes the same).
+ENV_DEFAULTS: dict[str, Any] = {
+    name: p.default for name, p in inspect.signature(TransferAlignEnv.__init__).parameters.items()
+    if p.kind is inspect.Parameter.KEYWORD_ONLY}
+_INFO_KEYS = ("misalignment", "misalignment_axes", "misalignment_sigma", "lipton_reference",
+              "total_misalignment", "reward_terms", "time", "action_clipped")
+_OBS_COLS = [COL[k] for k in ("phi-rad", "theta-rad", "psi-rad", "pi-rad_sec", "qi-rad_sec",
+                              "ri-rad_sec", "vtrue-fps", "geod-alt-ft", "fbz-total-lbs",
+                              "mass-slugs")]
+_TRIM_KEYS = ("fcs/aileron-cmd-norm", "fcs/elevator-cmd-norm", "fcs/rudder-cmd-norm")
+
+
+class TransferAlignVectorEnv(VectorEnv):
+    """N :class:`~alignenv.envs.transfer_align.TransferAlignEnv` episodes stepped at once.
+
+    The same keyword arguments as the single env, checked the same way (one-line
+    :class:`ConfigError` naming the field), plus ``num_envs`` (>= 1).  Spaces:
+    ``single_observation_space`` / ``single_action_space`` are the single env's;
+    ``observation_space`` / ``action_space`` their batches (N, 16|19) and (N, 3|4).
+    Reward, observation, termination (crash or envelope: the simulation's reason; filter
+    divergence: ``"filter_<reason>"``; ``"altitude_deviation"``) and truncation (at
+    ``duration``) are the single env's, per slot.
+
+    Info: gymnasium's vector convention -- every key of the single env's info
+    (``misalignment``, ``misalignment_axes``, ``misalignment_sigma``, ``lipton_reference``,
+    ``total_misalignment``, ``reward_terms`` (a dict of arrays), ``time``,
+    ``action_clipped``, ``termination_reason``) as an array with the leading N axis,
+    with a boolean mask ``_key`` of the slots that have it.
+
+    Autoreset: ``AutoresetMode.NEXT_STEP`` (gymnasium's default, declared in
+    ``metadata["autoreset_mode"]``): the step after a slot terminated or truncated
+    resets that slot (its action ignored) and returns its reset observation and info
+    with reward 0, ``terminated = truncated = False``.  ``reset(options={"reset_mask":
+    mask})`` resets only the masked slots (as gymnasium's ``SyncVectorEnv``); the SB3
+    adapter (:class:`alignenv.envs.sb3.Sb3VecEnv`) uses it to restart finished slots in
+    the same step.  NEXT_STEP because gymnasium's vector wrappers (``VectorObservationWrapper``
+    and so every observation wrapper) accept only NEXT_STEP or DISABLED.
+
+    Seeds: ``reset(seed=s)`` seeds slot i with ``s + i``; ``reset(seed=[s_0, ...])`` slot
+    i with ``s_i`` (None: keep the slot's stream).  Slot i seeded with s flies the same
+    episode as ``TransferAlignEnv().reset(seed=s)`` with the same actions, whatever N and
+    slot; autoresets continue the slot's stream, as a single env's ``reset()`` does.
+    """
+
+    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int = 1, **env_kwargs: Any) -> None:
+        if not (isinstance(num_envs, (int, np.integer)) and not isinstance(num_envs, bool)
+                and num_envs >= 1):
+            raise ConfigError(f"num_envs={_short(num_envs)} is invalid; allowed: an integer "
+                              f">= 1")
+        check_keys(env_kwargs, ENV_DEFAULTS, what="keyword argument of TransferAlignVectorEnv")
+        self._kwargs = {**ENV_DEFAULTS, **env_kwargs}
+        setup = env_setup(**self._kwargs)
+        if self._kwargs["render_mode"] is not None:
+            raise ConfigError(f"render_mode={self._kwargs['render_mode']!r} is invalid for "
+                              f"the vector env; allowed: None (render a single "
+                              f"TransferAlignEnv)")
+        self.render_mode = None
+        self.num_envs = n = int(num_envs)
+        self.scenario, self.options = setup.scenario, setup.options
+        self.ap_intervals, self.max_steps = setup.ap_intervals, setup.max_steps
+        self.dt_agent = setup.dt_agent
+        self._prior = np.asarray(setup.prior_sigma, dtype=float)
+        self._n_act = 3 if self.options.action.mode == "autopilot" else 4
+        self.single_action_space = spaces.Box(-1.0, 1.0, (self._n_act,), dtype=np.float32)
+        size = obs_size(self.options.episode.include_estimate)
+        self.single_observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (size,),
+                                                   dtype=np.float32)
+        self.action_space = batch_space(self.single_action_space, n)
+        self.observation_space = batch_space(self.single_observation_space, n)
+        self.batch = AlignmentBatch(self.scenario, n, reference=True)
+        self._rngs: list[np.random.Generator | None] = [None] * n
+        self._steps = np.zeros(n, dtype=np.int64)
+        self._h0, self._v0, self._psi0 = np.zeros(n), np.zeros(n), np.zeros(n)
+        self._trim = np.zeros((n, 4))
+        self._rstate = RewardState(*(np.ones(n) for _ in range(4)))
+        self._autoreset = np.zeros(n, dtype=bool)
+        self._started = False
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, *, seed: int | list[int | None] | None = None,
+              options: dict[str, Any] | None = None) -> tuple[NDArray[np.float32],
+                                                              dict[str, Any]]:
+        n = self.num_envs
+        seeds = self._seeds(seed)
+        opts = dict(options) if options is not None else None
+        mask = np.ones(n, dtype=bool)
+        if opts is not None and "reset_mask" in opts:
+            mask = opts.pop("reset_mask")
+            if not (isinstance(mask, np.ndarray) and mask.dtype == np.bool_
+                    and mask.shape == (n,) and mask.any()):
+                raise ConfigError(f"options.reset_mask={_short(mask)} is invalid; allowed: a "
+                                  f"numpy bool array of shape ({n},) with a True value")
+            if not self._started and not mask.all():
+                raise ResetNeeded("reset(options={'reset_mask': ...}) before a full reset(); "
+                                  "call reset() first")
+        checked = TransferAlignEnv._check_options(opts)
+        slots = np.flatnonzero(mask)
+        for i in slots:
+            if seeds[i] is not None or self._rngs[i] is None:
+                self._rngs[i] = seeding.np_random(seeds[i])[0]
+        self._reset_slots(slots, checked)
+        self._started = True
+        info = self._info(slots, {k: np.zeros(len(slots)) for k in TERM_NAMES},
+                          np.zeros(len(slots)), None)
+        return self._observation(), info
+
+    def _seeds(self, seed: object) -> list[int | None]:
+        n = self.num_envs
+        if seed is None:
+            return [None] * n
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            return [int(seed) + i for i in range(n)]
+        ok = isinstance(seed, (list, tuple)) and len(seed) == n and all(
+            s is None or (isinstance(s, (int, np.integer)) and not isinstance(s, bool))
+            for s in seed)
+        if not ok:
+            raise ConfigError(f"seed={_short(seed)} is invalid; allowed: None, an int (slot i "
+                              f"gets seed + i) or a list of {n} ints or None")
+        return [None if s is None else int(s) for s in seed]  # type: ignore[union-attr]
+
+    def _reset_slots(self, slots: Array, options: dict[str, Any]) -> None:
+        """New episodes in *slots* from their Generators (the single env's _reset_episode)."""
+        ep = self.options.episode
+        ic = self.scenario.aircraft.ic
+        ics, mis = [], []
+        for i in slots:  # per-slot draws from the slot's own stream, in the single env's order
+            rng = self._rngs[i]
+            jitter = float(rng.uniform(-ep.heading_jitter, ep.heading_jitter))  # type: ignore
+            heading = options["heading_rad"] if "heading_rad" in options else \
+                ic.heading + jitter
+            heading = (heading + math.pi) % (2 * math.pi) - math.pi
+            ics.append(replace(ic, heading=heading))
+            mis.append(options.get("misalignment"))
+        rows = self.batch.reset(slots, [self._rngs[i] for i in slots], ics, mis)
+        start = TruthBatch.from_rows(rows)
+        self._h0[slots], self._v0[slots] = start.alt, start.airspeed
+        self._psi0[slots] = start.euler[:, 2]
+        self._steps[slots] = 0
+        self._autoreset[slots] = False
+        if self.options.action.mode == "stick":
+            for i in slots:  # per-aircraft JSBSim reads
+                trim = self.batch.trim_controls(int(i))
+                self._trim[i, :3] = [trim[k] for k in _TRIM_KEYS]
+        sigma, err = self.batch.sigma[slots], self.batch.misalignment_error[slots]
+        st = self._rstate
+        for name, value in (("sigma", sigma), ("error", err), ("sigma0", sigma),
+                            ("error0", np.maximum(err, 1e-9))):
+            arr = np.array(getattr(st, name), dtype=float)
+            arr[slots] = value
+            setattr(st, name, arr)
+
+    # ------------------------------------------------------------------- step
+    def step(self, actions: Any) -> tuple[NDArray[np.float32], Array, NDArray[np.bool_],
+                                          NDArray[np.bool_], dict[str, Any]]:
+        if not self._started:
+            raise ResetNeeded("step() called before reset(); call reset() first")
+        n = self.num_envs
+        a, clipped = self._check_actions(actions)
+        restart = np.flatnonzero(self._autoreset)
+        # Every slot is flown (the slots to restart too: their rows are discarded, and the
+        # flight draws no random numbers); then the restarting slots are reset (NEXT_STEP).
+        c = self.options.action
+        if c.mode == "autopilot":
+            self.batch.advance(CommandBatch(bank=a[:, 0] * c.max_bank,
+                                            load_factor_offset=a[:, 1] * c.max_load_factor_offset,
+                                            airspeed_offset=a[:, 2] * c.max_airspeed_offset),
+                               self.ap_intervals)
+        else:
+            controls = self._trim.copy()
+            controls[:, :3] += a[:, :3]
+            controls[:, 3] = 0.5 * (a[:, 3] + 1.0)
+            self.batch.advance_controls(controls, self.ap_intervals * self.batch.substeps)
+        self._steps += 1
+        tb = self.batch.truth
+        reason = np.array(self.batch.failed, dtype=object)
+        off = np.abs(tb.alt[:, -1] - self._h0) > self.options.episode.max_altitude_deviation
+        reason[(reason == None) & off] = "altitude_deviation"  # noqa: E711 (object array)
+        terminated = reason != None  # noqa: E711
+        truncated = ~terminated & (self._steps >= self.max_steps)
+        err, sigma = self.batch.misalignment_error, self.batch.sigma
+        terms = reward_terms_batch(self.options.reward, self._rstate, sigma, err,
+                                   tb.load_factor, tb.alt, tb.airspeed, self._h0, a,
+                                   self.dt_agent, terminated, terminated | truncated)
+        reward = np.sum([terms[k] for k in TERM_NAMES], axis=0)
+        info = self._info(np.arange(n), terms, clipped, reason, err=err, sigma=sigma)
+        if restart.size:
+            self._reset_slots(restart, {})
+            reset_info = self._info(restart, {k: np.zeros(restart.size) for k in TERM_NAMES},
+                                    np.zeros(restart.size), None)
+            _overwrite(info, reset_info, restart)
+            reward[restart] = 0.0
+            terminated[restart] = False
+            truncated[restart] = False
+        self._autoreset = terminated | truncated
+        return self._observation(), reward, terminated.astype(bool), truncated.astype(bool), info
+
+    def _check_actions(self, actions: Any) -> tuple[Array, Array]:
+        """(N, n_act) finite numbers -> (clipped actions, max_i |a_i - clip(a_i)| per slot)."""
+        n, k = self.num_envs, self._n_act
+        try:
+            arr = np.asarray(actions)
+        except (TypeError, ValueError):
+            arr = np.asarray(None)
+        if arr.dtype.kind not in "fiu" or arr.size != n * k or not np.isfinite(arr).all():
+            meaning = ("bank, load, speed" if self.options.action.mode == "autopilot"
+                       else "aileron, elevator, rudder, throttle")
+            raise ConfigError(f"actions={_short(actions)} is invalid; allowed: a finite float "
+                              f"array of shape ({n}, {k}) in [-1, 1] ({meaning}; out-of-range "
+                              f"values are clipped); got shape {arr.shape}")
+        arr = arr.reshape(n, k).astype(float)
+        clipped = np.maximum(np.max(np.abs(arr), axis=1) - 1.0, 0.0)
+        return np.clip(arr, -1.0, 1.0), clipped
+
+    # ------------------------------------------------------------ observation
+    def _observation(self) -> NDArray[np.float32]:
+        phi, theta, psi, p, q, r, vt, alt, fz, mass = self.batch.last_rows[:, _OBS_COLS].T
+        return encode(roll=phi, pitch=theta, heading_change=psi - self._psi0,
+                      body_rates=np.stack([p, q, r], axis=-1),
+                      airspeed_change=vt * FT - self._v0, altitude_change=alt * FT - self._h0,
+                      load_factor=-fz / mass * (LBF / SLUG) / G0,
+                      sigma_axes=self.batch.sigma_axes, prior_sigma=self._prior,
+                      time_fraction=self._steps / self.max_steps,
+                      estimate=(self.batch.misalignment_estimate
+                                if self.options.episode.include_estimate else None))
+
+    def _info(self, slots: Array, terms: dict[str, Array], clipped: Array, reason: Any,
+              err: Array | None = None, sigma: Array | None = None) -> dict[str, Any]:
+        """The info of *slots* in gymnasium's vector convention: arrays of N rows, ``_key``
+        masks True on *slots*.  *terms* and *clipped* are aligned with *slots*; *reason*,
+        *err* and *sigma* (if given) have N rows."""
+        n, b = self.num_envs, self.batch
+        mask = np.zeros(n, dtype=bool)
+        mask[slots] = True
+        err = b.misalignment_error[slots] if err is None else err[slots]
+        sigma = b.sigma[slots] if sigma is None else sigma[slots]
+        values = {"misalignment": err, "misalignment_axes": b.misalignment_error_axes[slots],
+                  "misalignment_sigma": sigma, "lipton_reference": b.lipton[slots],
+                  "total_misalignment": b.total_misalignment[slots], "time": b.time[slots],
+                  "action_clipped": clipped}
+        info: dict[str, Any] = {}
+        for key in _INFO_KEYS:
+            if key == "reward_terms":
+                sub: dict[str, Any] = {}
+                for name in TERM_NAMES:
+                    sub[name] = _scatter(n, slots, terms[name])
+                    sub[f"_{name}"] = mask.copy()
+                info[key] = sub
+            else:
+                info[key] = _scatter(n, slots, values[key])
+            info[f"_{key}"] = mask.copy()
+        if reason is not None:
+            ended = np.array([r is not None for r in reason], dtype=bool) & mask
+            if ended.any():
+                arr = np.full(n, None, dtype=object)
+                arr[ended] = reason[ended]
+                info["termination_reason"], info["_termination_reason"] = arr, ended
+        return info
+
+    # --------------------------------------------------------------- the rest
+    def render(self) -> None:
+        return None
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self.batch = None  # type: ignore[assignment]
+
+
+def _scatter(n: int, slots: Array, values: Array) -> Array:
+    """An array of *n* rows with *values* at *slots* (zeros elsewhere)."""
+    values = np.asarray(values, dtype=float)
+    out = np.zeros((n, *values.shape[1:]))
+    out[slots] = values
+    return out
+
+
+def _overwrite(info: dict[str, Any], other: dict[str, Any], slots: Array) -> None:
+    """Replace *info*'s rows at *slots* by *other*'s (same keys; termination_reason
+    dropped at *slots*)."""
+    for key, value in info.items():
+        if key.startswith("_"):
+            continue
+        if key == "termination_reason":
+            value[slots] = None
+            info["_termination_reason"][slots] = False
+        elif isinstance(value, dict):
+            _overwrite(value, other[key], slots)
+        else:
+            value[slots] = other[key][slots]
+    if "termination_reason" in info and not info["_termination_reason"].any():
+        del info["termination_reason"], info["_termination_reason"]
+
+
+__all__ = ["ENV_DEFAULTS", "TransferAlignVectorEnv"]
