@@ -13,8 +13,8 @@ Slots are independent:
   slots): each Generator is consumed exactly as :meth:`AlignmentRun.reset` consumes it.
 * A slot that fails numerically (the flight's ``SimulationDiverged`` -- crash or
   envelope -- or the filter's ``FilterDiverged``) is recorded in :attr:`failed` and not
-  advanced again until it is reset; the other slots carry on.  Its rows repeat its last
-  row; its values are undefined until the reset.
+  advanced again until it is reset; the other slots carry on.  Its rows repeat the last
+  row its aircraft reached; its values are undefined until the reset.
 
 ``failed[i]`` is None or the reason: the flight's ``SimulationDiverged.reason``, or
 ``"filter_" + FilterDiverged.reason`` (the strings of the single env's
@@ -181,6 +181,7 @@ class AlignmentBatch:
                 live[i] = True
             except SimulationDiverged as exc:
                 self.failed[i] = exc.reason
+                rows[i] = self._runs[i].flight.aircraft.last  # the row it stopped at
         self._process(rows, live)
         return self.truth
 
