@@ -111,30 +111,23 @@ def encode(*, roll: ArrayLike, pitch: ArrayLike, heading_change: ArrayLike,
     cast to float32 (:func:`bounded_float32`).
     """
     roll = np.asarray(roll, dtype=float)
-    lead = roll.shape
-
-    def scalar(v: ArrayLike) -> Array:
-        return np.broadcast_to(np.asarray(v, dtype=float), lead)
-
-    def vector(v: ArrayLike) -> Array:
-        return np.broadcast_to(np.asarray(v, dtype=float), (*lead, 3))
-
-    pitch, dpsi = scalar(pitch), scalar(heading_change)
-    sig = np.maximum(vector(sigma_axes), SIGMA_FLOOR)
-    prior = vector(prior_sigma)
-    blocks = [
-        np.stack([np.sin(roll), np.cos(roll), np.sin(pitch), np.cos(pitch),
-                  np.sin(dpsi), np.cos(dpsi)], axis=-1),
-        vector(body_rates),
-        np.stack([scalar(airspeed_change) / AIRSPEED_SCALE,
-                  scalar(altitude_change) / ALTITUDE_SCALE,
-                  (scalar(load_factor) - 1.0) / LOAD_FACTOR_SCALE], axis=-1),
-        np.log(sig / prior) / LOG_SIGMA_SCALE,
-        scalar(time_fraction)[..., None],
-    ]
+    L = OBS_LAYOUT
+    out = np.empty((*roll.shape, obs_size(estimate is not None)))
+    prior = np.asarray(prior_sigma, dtype=float)
+    for name, angle in (("sin_cos_roll", roll), ("sin_cos_pitch", pitch),
+                        ("sin_cos_heading_change", heading_change)):
+        i = L[name].start
+        out[..., i], out[..., i + 1] = np.sin(angle), np.cos(angle)
+    out[..., L["body_rates"]] = body_rates
+    out[..., _I_AIRSPEED] = np.divide(airspeed_change, AIRSPEED_SCALE)
+    out[..., _I_ALTITUDE] = np.divide(altitude_change, ALTITUDE_SCALE)
+    out[..., _I_LOAD] = np.subtract(load_factor, 1.0) / LOAD_FACTOR_SCALE
+    out[..., L["log_sigma_axes"]] = np.log(np.maximum(sigma_axes, SIGMA_FLOOR) / prior) \
+        / LOG_SIGMA_SCALE
+    out[..., _I_TIME] = time_fraction
     if estimate is not None:
-        blocks.append(vector(estimate) / prior)
-    return bounded_float32(np.concatenate(blocks, axis=-1))
+        out[..., L["estimate"]] = np.divide(estimate, prior)
+    return bounded_float32(out)
 
 
 # ------------------------------------------------------------------- decoding
