@@ -325,9 +325,9 @@ def test_sb3_adapter_terminal_observation_and_time_limit():
 
 def test_sb3_ppo_trains_a_few_hundred_steps():
     sb3 = pytest.importorskip("stable_baselines3")
-    from alignenv.envs.sb3 import Sb3VecEnv
+    from alignenv.envs.sb3 import make_sb3_vec_env
 
-    venv = Sb3VecEnv(make_vec("alignenv/TransferAlign-v0", 4))
+    venv = make_sb3_vec_env("alignenv/TransferAlign-v0", 4, seed=0, **SHORT)
     model = sb3.PPO("MlpPolicy", venv, n_steps=64, batch_size=64, n_epochs=1, seed=0,
                     device="cpu")
     model.learn(total_timesteps=256)

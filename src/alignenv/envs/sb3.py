@@ -126,4 +126,18 @@ class Sb3VecEnv(VecEnv):
         return [None for _ in range(self.num_envs)]
 
 
-__all__ = ["Sb3VecEnv", "unbatch_info"]
+def make_sb3_vec_env(env_id: str, n_envs: int, seed: int | None = None,
+                     **env_kwargs: Any) -> Sb3VecEnv:
+    """``Sb3VecEnv(gym.make_vec(env_id, num_envs=n_envs, vectorization_mode=
+    "vector_entry_point", **env_kwargs))``, seeded with *seed* (slot i: seed + i) at its
+    first reset -- what SB3's ``make_vec_env(env_id, n_envs, seed)`` gives, natively."""
+    import gymnasium as gym
+
+    venv = Sb3VecEnv(gym.make_vec(env_id, num_envs=n_envs,
+                                  vectorization_mode="vector_entry_point", **env_kwargs))
+    if seed is not None:
+        venv.seed(seed)
+    return venv
+
+
+__all__ = ["Sb3VecEnv", "make_sb3_vec_env", "unbatch_info"]
