@@ -1,9 +1,16 @@
-"""Bit-identity check of a performance change (issue 8, docs/performance.md).
+"""Equivalence check of a refactor: bit-identity, or agreement to a stated tolerance.
 
 Record reference rollouts with the tree *before* the change, then compare the tree after::
 
     PYTHONPATH=/path/to/old/src python benchmarks/semantics_check.py save [--ref FILE]
     PYTHONPATH=src python benchmarks/semantics_check.py [--ref FILE]   # exit 1 on a difference
+    PYTHONPATH=src python benchmarks/semantics_check.py --rtol 1e-9 --atol 1e-12 [--ref FILE]
+
+Without ``--rtol`` every record must be bit-identical.  With it (issue 14: the batched
+pipeline is not bit-identical to the per-aircraft code it replaced), each number -- array
+elements and the numbers inside reprs -- must satisfy ``|new - ref| <= atol + rtol |ref|``
+and everything else (keys, shapes, flags, strings) must be equal; the report gives, per
+group, the largest relative and absolute differences and where they occur.
 
 Per step: the observation's bytes, the reward, terminated, truncated and the whole info dict
 flattened (numbers by ``repr``, arrays by bytes); per episode the render history.  Episodes
@@ -18,6 +25,7 @@ import argparse
 import copy
 import math
 import pickle
+import re
 import sys
 from typing import Any
 
@@ -188,11 +196,85 @@ def compare(ref: dict[str, list[Any]], new: dict[str, list[Any]]) -> int:
     return bad
 
 
+_NUMBER = re.compile(r"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?|nan|inf")
+
+
+def _numbers(x: Any, dtype: str, out: list[float], skeleton: list[Any]) -> str:
+    """Append the numbers of record *x* to *out* and its non-numeric parts to *skeleton*;
+    returns the dtype string last seen (the dtype of the bytes that follow it)."""
+    if isinstance(x, (tuple, list)):
+        for v in x:
+            dtype = _numbers(v, dtype, out, skeleton)
+    elif isinstance(x, bytes):
+        out.extend(np.frombuffer(x, dtype=np.dtype(dtype)).astype(float).tolist())
+        skeleton.append(("bytes", len(x)))
+    elif isinstance(x, str):
+        if x in ("<f4", "<f8", "<i8", "<i4", "|b1", "<u4", "<u8"):
+            dtype = x
+        out.extend(float(t) for t in _NUMBER.findall(x))
+        skeleton.append(_NUMBER.sub("#", x))
+    elif isinstance(x, (int, float)) and not isinstance(x, bool):
+        out.append(float(x))
+        skeleton.append("#")
+    else:
+        skeleton.append(repr(x))
+    return dtype
+
+
+def compare_tolerance(ref: dict[str, list[Any]], new: dict[str, list[Any]], rtol: float,
+                      atol: float) -> int:
+    """:func:`compare` to a tolerance; returns the number of groups out of it."""
+    bad = 0
+    worst_rel = worst_abs = 0.0
+    for k in ref:
+        if k not in new:
+            print("MISSING", k)
+            bad += 1
+            continue
+        a_num: list[float] = []
+        b_num: list[float] = []
+        a_sk: list[Any] = []
+        b_sk: list[Any] = []
+        _numbers(ref[k], "<f8", a_num, a_sk)
+        _numbers(new[k], "<f8", b_num, b_sk)
+        if a_sk != b_sk or len(a_num) != len(b_num):
+            i = next((j for j, (u, v) in enumerate(zip(a_sk, b_sk, strict=False)) if u != v),
+                     min(len(a_sk), len(b_sk)))
+            print(f"{k}: structure differs at item {i}: "
+                  f"{str(a_sk[i:i + 1])[:120]} vs {str(b_sk[i:i + 1])[:120]}")
+            bad += 1
+            continue
+        x, y = np.array(a_num), np.array(b_num)
+        same = (x == y) | (np.isnan(x) & np.isnan(y))
+        with np.errstate(invalid="ignore", over="ignore"):  # inf vs finite, nan vs number
+            d = np.where(same, 0.0, np.abs(y - x))
+            rel = np.where(same, 0.0, d / np.maximum(np.abs(x), 1e-300))
+        d[np.isnan(d)] = np.inf
+        rel[np.isnan(rel)] = np.inf
+        ok = same | (d <= atol + rtol * np.abs(x))
+        worst_rel = max(worst_rel, float(rel.max(initial=0.0)))
+        worst_abs = max(worst_abs, float(d.max(initial=0.0)))
+        if not ok.all():
+            bad += 1
+            j = int(np.argmax(~ok))
+            print(f"{k}: {int((~ok).sum())} of {x.size} numbers out of tolerance; first "
+                  f"{x[j]!r} vs {y[j]!r}; largest relative difference {rel.max():.3g}")
+    n = sum(len(v) for v in ref.values())
+    verdict = (f"WITHIN rtol={rtol:g}, atol={atol:g}" if not bad else f"{bad} OUT OF TOLERANCE")
+    print(f"{len(ref)} groups, {n} records: {verdict}; largest relative difference "
+          f"{worst_rel:.3g}, largest absolute difference {worst_abs:.3g}")
+    return bad
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("mode", nargs="?", choices=("save", "compare"), default="compare")
     p.add_argument("--ref", default="/tmp/alignenv_semantics_ref.pkl",
                    help="reference file (written by 'save', read by 'compare')")
+    p.add_argument("--rtol", type=float, default=None,
+                   help="compare numbers to this relative tolerance instead of bit for bit")
+    p.add_argument("--atol", type=float, default=0.0,
+                   help="absolute tolerance added to --rtol (default 0)")
     args = p.parse_args()
     out = rollout()
     if args.mode == "save":
@@ -203,7 +285,9 @@ def main() -> None:
         return
     with open(args.ref, "rb") as f:
         ref = pickle.load(f)  # noqa: S301 - a file this script wrote
-    sys.exit(1 if compare(ref, out) else 0)
+    if args.rtol is None:
+        sys.exit(1 if compare(ref, out) else 0)
+    sys.exit(1 if compare_tolerance(ref, out, args.rtol, args.atol) else 0)
 
 
 if __name__ == "__main__":
