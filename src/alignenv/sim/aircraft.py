@@ -1,19 +1,21 @@
-"""JSBSim aircraft wrapper: initial conditions, cached trim, fast reset, batched truth reads.
+"""JSBSim aircraft wrapper: initial conditions, cached trim, fast reset, raw truth reads.
 
 The simulation owns one :class:`jsbsim.FGFDMExec` for its whole life.  A reset
 goes through JSBSim's reset-to-initial-conditions; the trim solution of an
 initial condition is computed once and cached, so a reset is cheap.
 
 Per simulation step only a fixed set of JSBSim properties is read, through
-cached ``FGPropertyNode`` objects, into one row of a preallocated array
-(:data:`RAW_FIELDS`).  Everything else (unit conversion, DCMs, lever-arm
-kinematics, divergence checks) is done on whole batches of rows in numpy.
+cached ``FGPropertyNode`` objects, into one raw row (:data:`RAW_FIELDS`).
+Everything else (unit conversion, DCMs, lever-arm kinematics, the envelope
+checks of :func:`envelope_flags`) is done on whole batches of rows in numpy,
+for one aircraft or for N (:class:`alignenv.sim.flight.FlightBatch`).
 """
 
 from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -59,7 +61,6 @@ COL = {name.split("/")[-1]: i for i, name in enumerate(RAW_FIELDS)}
 N_RAW = len(RAW_FIELDS)
 _ALT, _VT, _FZ, _MASS = COL["geod-alt-ft"], COL["vtrue-fps"], COL["fbz-total-lbs"], \
     COL["mass-slugs"]
-_FS = LBF / (SLUG * G0)
 
 #: Default initial conditions per aircraft (SI): a cruise point inside the envelope.
 #: f16: 5000 m, 220 m/s TAS (Mach ~0.69); c172p: 1500 m, 55 m/s TAS (~107 kt).
@@ -212,6 +213,45 @@ def default_envelope(name: str) -> Envelope:
     return Envelope()
 
 
+#: The envelope checks in the order of :func:`envelope_flags`, as
+#: :class:`SimulationDiverged` reasons.
+ENVELOPE_REASONS = ("non_finite_state", "ground_contact", "altitude_envelope",
+                    "airspeed_envelope", "airspeed_envelope", "load_factor_envelope")
+
+
+def envelope_flags(rows: Array, env: Envelope) -> NDArray[np.bool_]:
+    """Per raw row (shape (..., N_RAW)), which envelope check it fails: a (6, ...) bool
+    array in the order of :data:`ENVELOPE_REASONS` (non-finite; altitude below, above;
+    airspeed below, above; |normal load factor| ``|F_z| / (m g0)`` above the limit)."""
+    alt = rows[..., _ALT] * FT
+    vt = rows[..., _VT] * FT
+    nz = rows[..., _FZ] / rows[..., _MASS] * (LBF / (SLUG * G0))
+    with np.errstate(invalid="ignore"):
+        return np.stack([~np.isfinite(rows).all(axis=-1), alt < env.min_altitude,
+                         alt > env.max_altitude, vt < env.min_airspeed, vt > env.max_airspeed,
+                         np.abs(nz) > env.max_load_factor])
+
+
+def envelope_violation(rows: Array, env: Envelope) -> SimulationDiverged | None:
+    """The :class:`SimulationDiverged` of the first failed check of raw rows (K, N_RAW)
+    (checks in the order of :data:`ENVELOPE_REASONS`), or ``None``."""
+    failed = envelope_flags(rows, env).any(axis=-1)
+    if not failed.any():
+        return None
+    kind = int(np.argmax(failed))
+    alt, vt = rows[:, _ALT] * FT, rows[:, _VT] * FT
+    nz = np.abs(rows[:, _FZ] / rows[:, _MASS] * (LBF / (SLUG * G0)))
+    message = (
+        "JSBSim returned a non-finite state",
+        f"altitude {alt.min():.1f} m below {env.min_altitude} m",
+        f"altitude {alt.max():.1f} m above {env.max_altitude} m",
+        f"airspeed {vt.min():.1f} m/s below {env.min_airspeed} m/s",
+        f"airspeed {vt.max():.1f} m/s above {env.max_airspeed} m/s",
+        f"|load factor| {nz.max():.2f} g above {env.max_load_factor} g",
+    )[kind]
+    return SimulationDiverged(ENVELOPE_REASONS[kind], message)
+
+
 @dataclass
 class _Trim:
     """Cached trim solution of one initial condition."""
@@ -266,11 +306,10 @@ class Aircraft:
         ac.set_controls(aileron, elevator, rudder, throttle)
         rows = ac.run(24)          # (24, N_RAW) raw JSBSim samples, one per step
 
-    ``rows`` is a view into a preallocated buffer, valid until the next call.
     Use :mod:`alignenv.sim.truth` to turn rows into SI truth kinematics.
     """
 
-    def __init__(self, config: AircraftConfig | None = None, max_batch: int = 1024) -> None:
+    def __init__(self, config: AircraftConfig | None = None) -> None:
         self.config = config or AircraftConfig()
         root = jsbsim.get_default_root_dir()
         self._fdm = jsbsim.FGFDMExec(root)
@@ -287,16 +326,14 @@ class Aircraft:
         self._ctrl_setters = tuple(n.set_double_value for n in self._ctrl_nodes)
         self._seed_node = _node(pm, "simulation/randomseed")
         self._get = [n.get_double_value for n in self._raw_nodes]
-        self._buf = np.zeros((max_batch, N_RAW))
         self._last = np.zeros(N_RAW)
         self._trims: dict[tuple[float, ...], _Trim] = {}
         self.ic = self.config.ic
         self.steps = 0
-        self._rudder_limit = RUDDER_COMMAND_LIMIT.get(self.config.name, 1.0)
-        e = self.config.envelope
-        assert e is not None
-        self._env_tuple = (e.min_altitude, e.max_altitude, e.min_airspeed, e.max_airspeed,
-                           e.max_load_factor)
+        r = RUDDER_COMMAND_LIMIT.get(self.config.name, 1.0)
+        #: Control ranges (aileron, elevator, rudder, throttle): :meth:`set_controls` clips.
+        self.control_min = np.array([-1.0, -1.0, -r, 0.0])
+        self.control_max = np.array([1.0, 1.0, r, 1.0])
         self._loaded_ic: InitialConditions | None = None
         #: Initial conditions of every reset so far, in order (see :meth:`replay_resets`).
         self.reset_log: list[InitialConditions] = []
@@ -338,9 +375,8 @@ class Aircraft:
         self._restore(trim)
         self.ic = ic
         self.steps = 0
-        row = [g() for g in self._get]
-        self._last[:] = row
-        self._fast_check([row])  # = self.check(row) (which it calls if the row is flagged)
+        self._last[:] = [g() for g in self._get]
+        self.check(self._last[None, :])
         return self._last
 
     def _set_ic(self, ic: InitialConditions, trim: _Trim | None) -> None:
@@ -426,6 +462,7 @@ class Aircraft:
             if cur == prev:
                 break
             prev = cur
+
     def replay_resets(self, log: list[InitialConditions]) -> None:
         """Repeat the resets of another Aircraft's :attr:`reset_log` on this fresh one.
 
@@ -446,94 +483,53 @@ class Aircraft:
     def set_controls(self, aileron: float, elevator: float, rudder: float, throttle: float) -> None:
         """Set normalized controls (JSBSim conventions; aileron/elevator in [-1, 1], throttle
         in [0, 1], rudder in [-r, r] with r from :data:`RUDDER_COMMAND_LIMIT`).  Values are
-        clipped to those ranges."""
-        # Called once per autopilot interval: bound setters, and the limits as conditional
-        # expressions (``x if x > lo else lo``, then ``... if ... < hi else hi``, is
-        # exactly ``min(hi, max(lo, x))``, NaN and signed zeros included).
-        s0, s1, s2, s3 = self._ctrl_setters
-        r = self._rudder_limit
-        aileron = aileron if aileron > -1.0 else -1.0
-        s0(aileron if aileron < 1.0 else 1.0)
-        elevator = elevator if elevator > -1.0 else -1.0
-        s1(elevator if elevator < 1.0 else 1.0)
-        rudder = rudder if rudder > -r else -r
-        s2(rudder if rudder < r else r)
-        throttle = throttle if throttle > 0.0 else 0.0
-        s3(throttle if throttle < 1.0 else 1.0)
+        clipped to those ranges (:attr:`control_min`, :attr:`control_max`)."""
+        u = np.minimum(np.maximum([aileron, elevator, rudder, throttle], self.control_min),
+                       self.control_max)
+        self.write_controls(u.tolist())
+
+    def write_controls(self, values: Sequence[float]) -> None:
+        """Write four control values already inside the control ranges (no clipping)."""
+        for setter, value in zip(self._ctrl_setters, values, strict=True):
+            setter(value)
 
     def run(self, n_steps: int) -> Array:
         """Advance *n_steps* simulation steps and return their raw rows ``(n_steps, N_RAW)``.
 
         Row k holds the properties read after step k.  Raises
-        :class:`SimulationDiverged` if any row is non-finite or outside the envelope.
+        :class:`SimulationDiverged` if any row is non-finite or outside the envelope
+        (:attr:`last` then stays the last row before these steps).
         """
-        rows = self.run_rows(n_steps)
-        buf = self._buf
-        if n_steps > buf.shape[0]:
-            self._buf = buf = np.zeros((n_steps, N_RAW))
-        out = buf[:n_steps]
-        out[:] = rows
-        return out
-
-    def run_rows(self, n_steps: int) -> list[list[float]]:
-        """:meth:`run` returning the rows as Python lists (the hot path of :class:`Flight`).
-
-        The cached nodes are read into one list per step and the rows are
-        checked with Python floats (the same arithmetic as :meth:`check`, which
-        is called for the message whenever the fast check flags a row);
-        :attr:`last` is updated.  No numpy work per step.
-        """
-        run = self._fdm.run
-        get = self._get
-        rows: list[list[float]] = []
-        append = rows.append
-        for _ in range(n_steps):
-            run()
-            append([g() for g in get])
-        self.steps += n_steps
+        rows = np.array(self.advance(n_steps), dtype=float).reshape(n_steps, N_RAW)
+        self.check(rows)
         if n_steps:
-            self._fast_check(rows)
-            self._last[:] = rows[-1]
+            self.accept(rows[-1])
         return rows
 
-    def _fast_check(self, rows: list[list[float]]) -> None:
-        env = self._env_tuple
-        min_alt, max_alt, min_v, max_v, max_n = env
-        fs = _FS
-        for row in rows:
-            alt = row[_ALT] * FT
-            vt = row[_VT] * FT
-            fz = row[_FZ] / row[_MASS] * fs
-            if not (min_alt <= alt <= max_alt and min_v <= vt <= max_v
-                    and abs(fz) <= max_n and math.isfinite(sum(row))):
-                self.check(np.array(rows))
-                return
+    def advance(self, n_steps: int) -> list[list[float]]:
+        """Run *n_steps* JSBSim steps and read the raw row after each (one list per step).
+
+        Unchecked, and :attr:`last` is not updated: the caller checks the rows
+        (:func:`envelope_flags`) and records the last good one with :meth:`accept`.
+        """
+        run, get = self._fdm.run, self._get
+        rows = []
+        for _ in range(n_steps):
+            run()
+            rows.append([g() for g in get])
+        self.steps += n_steps
+        return rows
+
+    def accept(self, row: Array | Sequence[float]) -> None:
+        """Record *row* (checked) as the latest state: :attr:`last`."""
+        self._last[:] = row
 
     def check(self, rows: Array) -> None:
         """Raise :class:`SimulationDiverged` if a raw row is non-finite or outside the envelope."""
-        env = self.config.envelope
-        assert env is not None
-        if not np.isfinite(rows).all():
-            raise SimulationDiverged("non_finite_state", "JSBSim returned a non-finite state")
-        alt = rows[:, COL["geod-alt-ft"]] * FT
-        if alt.min() < env.min_altitude:
-            raise SimulationDiverged(
-                "ground_contact", f"altitude {alt.min():.1f} m below {env.min_altitude} m")
-        if alt.max() > env.max_altitude:
-            raise SimulationDiverged(
-                "altitude_envelope", f"altitude {alt.max():.1f} m above {env.max_altitude} m")
-        vt = rows[:, COL["vtrue-fps"]] * FT
-        if vt.min() < env.min_airspeed:
-            raise SimulationDiverged(
-                "airspeed_envelope", f"airspeed {vt.min():.1f} m/s below {env.min_airspeed} m/s")
-        if vt.max() > env.max_airspeed:
-            raise SimulationDiverged(
-                "airspeed_envelope", f"airspeed {vt.max():.1f} m/s above {env.max_airspeed} m/s")
-        fz = rows[:, COL["fbz-total-lbs"]] / rows[:, COL["mass-slugs"]] * _FS
-        if np.abs(fz).max() > env.max_load_factor:
-            raise SimulationDiverged(
-                "load_factor_envelope",
-                f"|load factor| {np.abs(fz).max():.2f} g above {env.max_load_factor} g")
+        assert self.config.envelope is not None
+        exc = envelope_violation(rows, self.config.envelope)
+        if exc is not None:
+            raise exc
 
     # -------------------------------------------------------------- accessors
     @property

@@ -16,19 +16,26 @@ rudder and throttle inputs.  Loops (all on JSBSim truth, run at
 
 Gains are per aircraft (:data:`GAINS`, tuned by step responses, see
 ``tests/sim/test_autopilot.py`` for the acceptance criteria).
+
+The law is evaluated once per autopilot interval on (N,) arrays, one element per
+aircraft (:class:`AutopilotBatch`, commands as a :class:`CommandBatch`);
+:class:`Autopilot` is its N = 1 case.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from alignenv.errors import require
-from alignenv.sim.aircraft import COL
-from alignenv.units import FT, G0
+from alignenv.sim.aircraft import COL, CONTROL_FIELDS
+from alignenv.units import FT, G0, LBF, SLUG
+
+Array = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -142,142 +149,209 @@ class AutopilotConfig:
         return cls(**base)  # type: ignore[arg-type]
 
 
+
+
+class CommandBatch:
+    """N autopilot commands, one per aircraft: the batched form of :class:`Command`.
+
+    Every field is an (N,) float array with :class:`Command`'s meaning and units.  The
+    optional fields of :class:`Command` (``None`` there) are NaN here, per slot:
+    ``load_factor`` NaN holds the altitude, ``airspeed`` NaN holds the flight's starting
+    airspeed, ``throttle`` NaN flies the airspeed loop.  Scalars broadcast to the common
+    length.
+    """
+
+    def __init__(self, bank: ArrayLike, load_factor_offset: ArrayLike = 0.0,
+                 airspeed_offset: ArrayLike = 0.0, load_factor: ArrayLike | None = None, *,
+                 airspeed: ArrayLike | None = None, throttle: ArrayLike | None = None,
+                 bank_rate: ArrayLike = 0.0) -> None:
+        nan = np.nan
+        fields = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (
+            bank, load_factor_offset, airspeed_offset,
+            nan if load_factor is None else load_factor, nan if airspeed is None else airspeed,
+            nan if throttle is None else throttle, bank_rate)))
+        require(fields[0].ndim == 1, "bank", np.shape(bank), "(N,) arrays (or scalars "
+                "broadcast against one)")
+        (self.bank, self.load_factor_offset, self.airspeed_offset, self.load_factor,
+         self.airspeed, self.throttle, self.bank_rate) = (f.copy() for f in fields)
+
+    @classmethod
+    def from_commands(cls, commands: Sequence[Command]) -> CommandBatch:
+        """One slot per :class:`Command` (``None`` fields become NaN)."""
+        def col(name: str) -> list[float]:
+            return [math.nan if (v := getattr(c, name)) is None else v for c in commands]
+        return cls(col("bank"), col("load_factor_offset"), col("airspeed_offset"),
+                   col("load_factor"), airspeed=col("airspeed"), throttle=col("throttle"),
+                   bank_rate=col("bank_rate"))
+
+    def __len__(self) -> int:
+        return int(self.bank.shape[0])
+
+    def __repr__(self) -> str:
+        return f"CommandBatch(N={len(self)})"
+
+
+#: Raw-row columns the law reads, and their factors to SI: roll, pitch [rad], body rates
+#: p, q, r [rad/s], true airspeed [m/s], sideslip [rad], altitude [m], climb rate
+#: ``hdot = -v_down`` [m/s], normal load factor ``n = -F_z / (m g0)`` [g] (with the mass).
+_LAW_COLUMNS = ("phi-rad", "theta-rad", "pi-rad_sec", "qi-rad_sec", "ri-rad_sec", "vtrue-fps",
+                "beta-rad", "geod-alt-ft", "v-down-fps", "fbz-total-lbs")
+_LAW_INDEX = np.array([COL[c] for c in _LAW_COLUMNS])
+_LAW_SCALE = np.array([1.0, 1.0, 1.0, 1.0, 1.0, FT, 1.0, FT, -FT, -LBF / (SLUG * G0)])
+_MASS = COL["mass-slugs"]
+_ALT, _VT = COL["geod-alt-ft"], COL["vtrue-fps"]
+
+
+def trim_vector(trim: Mapping[str, float]) -> Array:
+    """A trim dictionary (:meth:`Aircraft.trim_controls`) as (aileron, elevator, rudder,
+    throttle)."""
+    return np.array([trim[name] for name in CONTROL_FIELDS], dtype=float)
+
+
+def _clip(x: Array | float, lo: float, hi: float) -> Array:
+    return np.minimum(np.maximum(x, lo), hi)
+
+
+class AutopilotBatch:
+    """The control law of the module docstring for N aircraft of one type, on (N,) arrays.
+
+    State per slot: the integrators of the load-factor and airspeed errors, the altitude
+    and airspeed held (``h_ref``, ``v_ref``) and the trimmed controls ``trim`` (N, 4).
+    """
+
+    def __init__(self, aircraft_name: str, sim_rate_hz: float,
+                 config: AutopilotConfig | None = None, n: int = 1) -> None:
+        self.aircraft_name = aircraft_name
+        self.sim_rate_hz = sim_rate_hz
+        self.config = config = config or AutopilotConfig.for_aircraft(aircraft_name)
+        ratio = sim_rate_hz / config.rate_hz
+        require(abs(ratio - round(ratio)) < 1e-9 and ratio >= 1, "rate_hz", config.rate_hz,
+                f"a divisor of the simulation rate {sim_rate_hz} Hz")
+        require(int(n) == n and n >= 1, "n", n, "an integer >= 1")
+        self.n = int(n)
+        self.substeps = int(round(ratio))
+        self.dt = 1.0 / config.rate_hz
+        self.gains = config.gains or GAINS.get(aircraft_name, GAINS["c172p"])
+        self.trim = np.zeros((self.n, 4))
+        self.int_n = np.zeros(self.n)
+        self.int_v = np.zeros(self.n)
+        self.h_ref = np.zeros(self.n)
+        self.v_ref = np.zeros(self.n)
+
+    def reset(self, slots: Sequence[int], rows: ArrayLike,
+              trims: ArrayLike | None = None) -> None:
+        """Start flights in *slots* from raw rows *rows* (S, N_RAW): zero integrators, hold
+        the rows' altitude and airspeed; *trims* (S, 4) replaces the slots' trimmed
+        controls (default: keep them)."""
+        idx = np.asarray(slots, dtype=int)
+        rows = np.atleast_2d(np.asarray(rows, dtype=float))
+        self.int_n[idx] = 0.0
+        self.int_v[idx] = 0.0
+        self.h_ref[idx] = rows[:, _ALT] * FT
+        self.v_ref[idx] = rows[:, _VT] * FT
+        if trims is not None:
+            self.trim[idx] = trims
+
+    def controls(self, cmd: CommandBatch, rows: Array) -> Array:
+        """Aileron, elevator, rudder, throttle (N, 4) for *cmd* at raw rows *rows* (N, N_RAW).
+
+        Advances the integrators by one autopilot interval.  Unclipped: the aircraft
+        limits them to its control ranges.
+        """
+        g, c, dt = self.gains, self.config, self.dt
+        x = rows[:, _LAW_INDEX] * _LAW_SCALE
+        x[:, 9] /= rows[:, _MASS]
+        phi, theta, p, q, r, vt, beta, h, hdot, n = x.T
+        trim_a, trim_e, trim_r, trim_t = self.trim.T
+
+        # Roll: p_c = k_phi wrap(phi_c - phi) + phi_c_dot (wrap to [-pi, pi)), limited.
+        bank = _clip(cmd.bank, -c.max_bank, c.max_bank)
+        bank_error = (bank - phi + math.pi) % (2.0 * math.pi) - math.pi
+        p_cmd = _clip(g.k_phi * bank_error + cmd.bank_rate, -c.max_roll_rate, c.max_roll_rate)
+        aileron = trim_a + g.k_p_ff * p_cmd + g.k_p * (p_cmd - p)
+
+        # Pitch: in level mode n_c = cos(theta) / cos(phi) + sat(k_h (h_ref - h) - k_hdot hdot)
+        # / g0 + offset; while an offset is flown the held altitude follows the aircraft.
+        level = np.isnan(cmd.load_factor)
+        follow = level & (cmd.load_factor_offset != 0.0)
+        a_v = _clip(g.k_h * (self.h_ref - h) - g.k_hdot * hdot,
+                    -g.max_level_accel, g.max_level_accel)
+        a_v[follow] = 0.0
+        self.h_ref[follow] = h[follow]
+        n_level = np.cos(theta) / np.maximum(np.cos(phi), 0.2) + a_v / G0 \
+            + cmd.load_factor_offset
+        n_c = _clip(np.where(level, n_level, cmd.load_factor), c.min_load_factor,
+                    c.max_load_factor)
+        e_n = n_c - n
+        self.int_n = _clip(self.int_n + e_n * dt, -5.0, 5.0)
+        elevator = trim_e - (g.k_n * e_n + g.ki_n * self.int_n) + g.k_q * q
+
+        # Yaw: zero sideslip and the yaw rate of a level turn, r_turn = g0 sin(phi) cos(theta) / V.
+        r_turn = G0 * np.sin(phi) * np.cos(theta) / np.maximum(vt, 1.0)
+        rudder = trim_r + g.k_beta * beta + g.k_r * (r - r_turn) + g.k_r_ff * r_turn
+
+        # Speed: PI on true airspeed (the integrator holds while a throttle is commanded).
+        direct = ~np.isnan(cmd.throttle)
+        v_c = np.where(np.isnan(cmd.airspeed), self.v_ref, cmd.airspeed) + cmd.airspeed_offset
+        e_v = v_c - vt
+        self.int_v = np.where(direct, self.int_v, _clip(self.int_v + e_v * dt, -50.0, 50.0))
+        throttle = np.where(direct, cmd.throttle, trim_t + g.k_v * e_v + g.ki_v * self.int_v)
+        return np.stack([aileron, elevator, rudder, throttle], axis=1)
+
+
 @dataclass
-class _LoopState:
+class LoopState:
+    """One slot's autopilot state (a copy): integrators and held references."""
+
     int_n: float = 0.0
     int_v: float = 0.0
     h_ref: float = 0.0
     v_ref: float = 0.0
 
 
-@dataclass
 class Autopilot:
-    """Computes control inputs from a :class:`Command` and the latest raw JSBSim row."""
+    """Computes control inputs from a :class:`Command` and the latest raw JSBSim row
+    (the N = 1 case of :class:`AutopilotBatch`, which :attr:`batch` holds)."""
 
-    aircraft_name: str
-    trim: dict[str, float]
-    sim_rate_hz: float
-    config: AutopilotConfig = field(default_factory=AutopilotConfig)
+    def __init__(self, aircraft_name: str, trim: Mapping[str, float], sim_rate_hz: float,
+                 config: AutopilotConfig | None = None, *,
+                 batch: AutopilotBatch | None = None) -> None:
+        self.batch = batch or AutopilotBatch(aircraft_name, sim_rate_hz,
+                                             config or AutopilotConfig(), 1)
+        require(self.batch.n == 1, "batch", self.batch.n, "a batch of one aircraft")
+        self.trim = dict(trim)
+        if trim:
+            self.batch.trim[0] = trim_vector(trim)
 
-    def __post_init__(self) -> None:
-        ratio = self.sim_rate_hz / self.config.rate_hz
-        require(abs(ratio - round(ratio)) < 1e-9 and ratio >= 1, "rate_hz", self.config.rate_hz,
-                f"a divisor of the simulation rate {self.sim_rate_hz} Hz")
-        self.substeps = int(round(ratio))
-        self.dt = 1.0 / self.config.rate_hz
-        self.gains = self.config.gains or GAINS.get(self.aircraft_name, GAINS["c172p"])
-        self._s = _LoopState()
+    aircraft_name = property(lambda self: self.batch.aircraft_name)
+    sim_rate_hz = property(lambda self: self.batch.sim_rate_hz)
+    config = property(lambda self: self.batch.config)
+    gains = property(lambda self: self.batch.gains)
+    substeps = property(lambda self: self.batch.substeps)
+    dt = property(lambda self: self.batch.dt)
 
-    def reset(self, row: np.ndarray, trim: dict[str, float] | None = None) -> None:
+    def reset(self, row: ArrayLike, trim: Mapping[str, float] | None = None) -> None:
         """Start a flight from raw row *row* (holds its altitude and airspeed by default)."""
         if trim is not None:
-            self.trim = trim
-        self._s = _LoopState(h_ref=float(row[COL["geod-alt-ft"]]) * FT,
-                             v_ref=float(row[COL["vtrue-fps"]]) * FT)
+            self.trim = dict(trim)
+        self.batch.reset([0], np.asarray(row, dtype=float)[None, :],
+                         None if trim is None else trim_vector(trim)[None, :])
 
-    def controls(self, cmd: Command, row: np.ndarray) -> tuple[float, float, float, float]:
-        """Aileron, elevator, rudder, throttle for command *cmd* at state *row*.
+    def controls(self, cmd: Command, row: ArrayLike) -> tuple[float, float, float, float]:
+        """Aileron, elevator, rudder, throttle for command *cmd* at raw row *row*.
 
-        *row* is a raw JSBSim row (array, or the list of :meth:`Aircraft.run_rows`).
         Advances the loops' integrators (one autopilot interval).
         """
-        return self.law(cmd)(row)
+        u = self.batch.controls(CommandBatch.from_commands([cmd]),
+                                np.asarray(row, dtype=float)[None, :])
+        a, e, r, t = u[0].tolist()
+        return a, e, r, t
 
-    def law(self, cmd: Command) -> Callable[[Sequence[float]], tuple[float, float, float, float]]:
-        """The control law for a held command: ``law(cmd)(row)`` is :meth:`controls`.
+    @property
+    def state(self) -> LoopState:
+        b = self.batch
+        return LoopState(float(b.int_n[0]), float(b.int_v[0]), float(b.h_ref[0]),
+                         float(b.v_ref[0]))
 
-        :class:`Flight` holds one command over several autopilot intervals; what
-        depends only on the command, the gains, the limits and the trim is worked
-        out here once, and the returned function (which advances the loops'
-        integrators at every call) does the per-interval arithmetic on Python
-        floats.  The expressions are those of the control laws in the module
-        docstring, term for term in the same order, so the result is the same to
-        the bit whichever way it is called.  Limits are conditional expressions:
-        ``y = x if x > lo else lo; y if y < hi else hi`` is exactly
-        ``min(hi, max(lo, x))`` (NaN and signed zeros included: ``max(a, b)`` is
-        ``b if b > a else a``, ``min(a, b)`` is ``b if b < a else a``) without two
-        builtin calls.
-        Valid until the next :meth:`reset`.
-        """
-        g, c, s, dt = self.gains, self.config, self._s, self.dt
-        trim = self.trim
-        trim_a, trim_e = trim["fcs/aileron-cmd-norm"], trim["fcs/elevator-cmd-norm"]
-        trim_r = trim["fcs/rudder-cmd-norm"]
-        k_phi, k_p_ff, k_p = g.k_phi, g.k_p_ff, g.k_p
-        k_n, ki_n, k_q = g.k_n, g.ki_n, g.k_q
-        k_beta, k_r, k_r_ff = g.k_beta, g.k_r, g.k_r_ff
-        k_h, k_hdot, max_acc = g.k_h, g.k_hdot, g.max_level_accel
-        k_v, ki_v = g.k_v, g.ki_v
-        max_rr, min_n, max_n = c.max_roll_rate, c.min_load_factor, c.max_load_factor
-        bank = min(c.max_bank, max(-c.max_bank, cmd.bank))
-        bank_rate = cmd.bank_rate
-        level = cmd.load_factor is None
-        n_cmd = cmd.load_factor
-        n_offset = cmd.load_factor_offset
-        follow = n_offset != 0.0
-        throttle_cmd = cmd.throttle
-        if throttle_cmd is None:
-            trim_t = trim["fcs/throttle-cmd-norm"]
-            v_c = (s.v_ref if cmd.airspeed is None else cmd.airspeed) + cmd.airspeed_offset
-        cos, sin, pi, two_pi = math.cos, math.sin, math.pi, 2.0 * math.pi
-        lbf_slug = 4.4482216152605 / 14.593902937206364
-
-        def law(row: Sequence[float]) -> tuple[float, float, float, float]:
-            phi = row[_PHI]
-            theta = row[_THETA]
-            p, q, r = row[_P], row[_Q], row[_R]
-            vt = row[_VT] * FT
-            beta = row[_BETA]
-            h = row[_ALT] * FT
-            n = -row[_FZ] / row[_MASS] * lbf_slug / G0
-
-            # Roll (the bank error wrapped to [-pi, pi): (x + pi) % (2 pi) - pi).
-            p_cmd = k_phi * ((bank - phi + pi) % two_pi - pi) + bank_rate
-            p_cmd = p_cmd if p_cmd > -max_rr else -max_rr
-            p_cmd = p_cmd if p_cmd < max_rr else max_rr
-            aileron = trim_a + k_p_ff * p_cmd + k_p * (p_cmd - p)
-
-            # Pitch.
-            if level:
-                hdot = -row[_VD] * FT
-                cphi = cos(phi)
-                cphi = 0.2 if 0.2 > cphi else cphi  # = max(cphi, 0.2)
-                a_v = k_h * (s.h_ref - h) - k_hdot * hdot
-                a_v = a_v if a_v > -max_acc else -max_acc
-                a_v = a_v if a_v < max_acc else max_acc
-                if follow:
-                    s.h_ref = h  # the offset flies the path; the hold re-captures afterwards
-                    a_v = 0.0
-                n_c = cos(theta) / cphi + a_v / G0 + n_offset
-            else:
-                n_c = n_cmd
-            n_c = n_c if n_c > min_n else min_n
-            n_c = n_c if n_c < max_n else max_n
-            e_n = n_c - n
-            int_n = s.int_n + e_n * dt
-            int_n = int_n if int_n > -5.0 else -5.0
-            s.int_n = int_n = int_n if int_n < 5.0 else 5.0
-            elevator = trim_e - (k_n * e_n + ki_n * int_n) + k_q * q
-
-            # Yaw: coordinated turn (zero sideslip, yaw rate of a level turn).
-            r_turn = G0 * sin(phi) * cos(theta) / (1.0 if 1.0 > vt else vt)  # max(vt, 1.0)
-            rudder = trim_r + k_beta * beta + k_r * (r - r_turn) + k_r_ff * r_turn
-
-            # Speed.
-            if throttle_cmd is not None:
-                throttle = throttle_cmd
-            else:
-                e_v = v_c - vt
-                int_v = s.int_v + e_v * dt
-                int_v = int_v if int_v > -50.0 else -50.0
-                s.int_v = int_v = int_v if int_v < 50.0 else 50.0
-                throttle = trim_t + k_v * e_v + ki_v * int_v
-            return aileron, elevator, rudder, throttle
-
-        return law
-
-
-_PHI, _THETA = COL["phi-rad"], COL["theta-rad"]
-_P, _Q, _R = COL["pi-rad_sec"], COL["qi-rad_sec"], COL["ri-rad_sec"]
-_VT, _BETA, _ALT, _VD = COL["vtrue-fps"], COL["beta-rad"], COL["geod-alt-ft"], COL["v-down-fps"]
-_FZ, _MASS = COL["fbz-total-lbs"], COL["mass-slugs"]
+    #: The state under its former name (benchmarks/semantics_check.py reads it).
+    _s = state

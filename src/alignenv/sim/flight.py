@@ -1,66 +1,212 @@
-"""A flight: an :class:`Aircraft` flown by the :class:`Autopilot` along a schedule."""
+"""Flights: N :class:`Aircraft` flown by one batched autopilot (:class:`FlightBatch`), and
+the single :class:`Flight` (its N = 1 case) along a schedule."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
-from alignenv.errors import require
-from alignenv.sim.aircraft import N_RAW, Aircraft, AircraftConfig, InitialConditions
-from alignenv.sim.autopilot import Autopilot, AutopilotConfig, Command
+from alignenv.errors import SimulationDiverged, require
+from alignenv.sim.aircraft import (
+    COL,
+    N_RAW,
+    Aircraft,
+    AircraftConfig,
+    InitialConditions,
+    envelope_flags,
+    envelope_violation,
+)
+from alignenv.sim.autopilot import (
+    Autopilot,
+    AutopilotBatch,
+    AutopilotConfig,
+    Command,
+    CommandBatch,
+    trim_vector,
+)
 from alignenv.sim.truth import TruthBatch
 
+Array = NDArray[np.float64]
 Schedule = Callable[[float], Command]
 
 
-class Flight:
-    """Aircraft + autopilot, advanced in autopilot intervals.
+class FlightBatch:
+    """N aircraft of one configuration (one JSBSim ``FGFDMExec`` each) and one batched
+    autopilot, advanced together in autopilot intervals.
 
-    ``step(cmd, n_intervals)`` flies *n_intervals* autopilot intervals holding
-    *cmd* and returns the raw JSBSim rows of every simulation step
-    (``n_intervals * substeps`` rows, a view valid until the next call).
+    Per interval the control law runs once on (N,) arrays from the N last rows
+    (:class:`AutopilotBatch`), then every aircraft flies ``substeps`` JSBSim steps;
+    the envelope is checked on all rows of a call at once (:func:`envelope_flags`).
+
+    Failures are per slot: :attr:`failed` holds ``None`` or the
+    :class:`SimulationDiverged` reason (:attr:`errors` the exception).  A slot fails at
+    the first autopilot interval (the block of :meth:`step_controls`) whose rows leave
+    the envelope, with that interval's reason and message; its rows from that interval on
+    repeat its last good row (:attr:`last`), and it is not stepped again until reset.
+    (Within the call in which it fails it is stepped to the call's end; those rows are
+    discarded.)
+
+    Randomness is per slot: :meth:`reset` hands slot i's Generator to its aircraft only.
     """
 
     def __init__(self, config: AircraftConfig | None = None,
-                 autopilot: AutopilotConfig | None = None) -> None:
-        self.aircraft = Aircraft(config)
-        name = self.aircraft.config.name
-        self.autopilot = Autopilot(name, {}, self.aircraft.config.sim_rate_hz,
-                                   autopilot or AutopilotConfig.for_aircraft(name))
-        self._rows = np.zeros((0, N_RAW))
+                 autopilot: AutopilotConfig | None = None, n: int = 1) -> None:
+        require(int(n) == n and n >= 1, "n", n, "an integer >= 1")
+        self.n = int(n)
+        self.aircraft = [Aircraft(config) for _ in range(self.n)]
+        self.config = cfg = self.aircraft[0].config
+        assert cfg.envelope is not None
+        self.envelope = cfg.envelope
+        self.autopilot = AutopilotBatch(cfg.name, cfg.sim_rate_hz,
+                                        autopilot or AutopilotConfig.for_aircraft(cfg.name),
+                                        self.n)
+        self.control_min = self.aircraft[0].control_min
+        self.control_max = self.aircraft[0].control_max
+        #: The latest good raw row of every slot (N, N_RAW).
+        self.last = np.zeros((self.n, N_RAW))
+        #: Per slot: ``None`` or the reason of its :class:`SimulationDiverged`.
+        self.failed: list[str | None] = [None] * self.n
+        #: Per slot: ``None`` or the :class:`SimulationDiverged` that ended its flight.
+        self.errors: list[SimulationDiverged | None] = [None] * self.n
 
     @property
     def substeps(self) -> int:
         """Simulation steps per autopilot interval."""
         return self.autopilot.substeps
 
-    def reset(self, rng: np.random.Generator, ic: InitialConditions | None = None) -> np.ndarray:
-        row = self.aircraft.reset(rng, ic)
-        self.autopilot.reset(row, self.aircraft.trim_controls())
-        return row
+    @property
+    def dt(self) -> float:
+        """Simulation step [s]."""
+        return self.config.dt
 
-    def step(self, cmd: Command, n_intervals: int = 1) -> np.ndarray:
-        m = self.autopilot.substeps
-        n = n_intervals * m
-        if self._rows.shape[0] < n:
-            self._rows = np.zeros((n, N_RAW))
-        out = self._rows[:n]
-        ac = self.aircraft
-        # Python lists per step (no numpy per sub-step); one array copy per call.  The
-        # command is held: its control law is set up once (Autopilot.law, = controls).
-        rows: list[list[float]] = []
-        last: object = ac.last
-        if n_intervals > 0:
-            law = self.autopilot.law(cmd)
-            set_controls, run_rows = ac.set_controls, ac.run_rows
-            for _ in range(n_intervals):
-                set_controls(*law(last))  # type: ignore[arg-type]
-                block = run_rows(m)
-                rows += block
-                last = block[-1]
-        out[:] = rows
+    @property
+    def time(self) -> Array:
+        """Simulation time of every slot's last row [s] (N,)."""
+        return self.last[:, COL["sim-time-sec"]].copy()
+
+    def trim_controls(self, slot: int) -> dict[str, float]:
+        """Trimmed control positions of *slot*'s current initial condition."""
+        return self.aircraft[slot].trim_controls()
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, slots: Sequence[int], rngs: Sequence[np.random.Generator],
+              ics: Sequence[InitialConditions | None] | None = None) -> Array:
+        """New flights in *slots*: aircraft ``slots[j]`` is reset with ``rngs[j]`` at
+        ``ics[j]`` (``None``: the configured one), trimmed straight and level, and the
+        autopilot holds its altitude and airspeed.  Other slots are untouched.  Returns
+        the first rows (len(slots), N_RAW); a slot whose reset fails (trim, envelope) is
+        marked in :attr:`failed`."""
+        slots = [int(i) for i in slots]
+        ics = [None] * len(slots) if ics is None else list(ics)
+        require(len(rngs) == len(slots) and len(ics) == len(slots), "rngs", len(rngs),
+                f"one Generator (and initial condition) per slot ({len(slots)})")
+        trims = np.zeros((len(slots), 4))
+        for j, (i, rng, ic) in enumerate(zip(slots, rngs, ics, strict=True)):
+            ac = self.aircraft[i]
+            try:
+                self.last[i] = ac.reset(rng, ic)
+                self.failed[i], self.errors[i] = None, None
+                trims[j] = trim_vector(ac.trim_controls())
+            except SimulationDiverged as exc:
+                self.last[i] = ac.last
+                self.failed[i], self.errors[i] = exc.reason, exc
+        self.autopilot.reset(slots, self.last[slots], trims)
+        return self.last[slots].copy()
+
+    # ------------------------------------------------------------------- step
+    def step(self, cmd: CommandBatch, n_intervals: int = 1) -> Array:
+        """Fly *n_intervals* autopilot intervals holding *cmd* (one command per slot).
+
+        Returns the raw rows of every simulation step, (N, n_intervals * substeps, N_RAW).
+        """
+        require(len(cmd) == self.n, "cmd", len(cmd), f"a CommandBatch of {self.n} commands")
+        with np.errstate(all="ignore"):  # a slot failing within the call: NaN rows possible
+            return self._fly(n_intervals, self.substeps,
+                             lambda last: self.autopilot.controls(cmd, last))
+
+    def step_controls(self, controls: ArrayLike, n_steps: int) -> Array:
+        """Stick mode: hold absolute *controls* (N, 4) -- aileron, elevator, rudder,
+        throttle, clipped to the aircraft's ranges -- for *n_steps* simulation steps.
+
+        Returns the raw rows (N, n_steps, N_RAW); the envelope is checked over the block.
+        """
+        u = np.asarray(controls, dtype=float)
+        require(u.shape == (self.n, 4), "controls", u.shape, f"shape ({self.n}, 4)")
+        return self._fly(1, int(n_steps), lambda last: u)
+
+    def _fly(self, n_intervals: int, m: int, law: Callable[[Array], Array]) -> Array:
+        """Fly *n_intervals* blocks of *m* steps, the controls of each block from
+        ``law(last rows (N, N_RAW))``; check the envelope per block; mark failures."""
+        k = n_intervals * m
+        active = [i for i in range(self.n) if self.failed[i] is None]
+        blocks: list[list[list[float]]] = [[] for _ in range(self.n)]
+        last = self.last.copy()
+        for _ in range(n_intervals if active else 0):
+            u = np.minimum(np.maximum(law(last), self.control_min), self.control_max).tolist()
+            for i in active:
+                ac, rows = self.aircraft[i], blocks[i]
+                ac.write_controls(u[i])
+                rows += ac.advance(m)
+                last[i] = rows[-1]
+        out = np.empty((self.n, k, N_RAW))
+        for i in range(self.n):
+            if blocks[i]:
+                out[i] = blocks[i]
+            else:  # failed before this call
+                out[i] = self.last[i]
+        if active and k:
+            bad = envelope_flags(out, self.envelope).any(axis=0)  # (N, K)
+            for i in np.flatnonzero(bad.any(axis=1)).tolist():
+                j = int(np.argmax(bad[i])) // m  # the first failing block
+                exc = envelope_violation(out[i, j * m:(j + 1) * m], self.envelope)
+                self.failed[i], self.errors[i] = exc.reason, exc  # type: ignore[union-attr]
+                out[i, j * m:] = self.last[i] if j == 0 else out[i, j * m - 1]
+            for i in active:
+                self.last[i] = out[i, -1]
+                self.aircraft[i].accept(out[i, -1])
         return out
+
+
+class Flight:
+    """Aircraft + autopilot, advanced in autopilot intervals (:class:`FlightBatch` with
+    N = 1, which :attr:`batch` holds).
+
+    ``step(cmd, n_intervals)`` flies *n_intervals* autopilot intervals holding
+    *cmd* and returns the raw JSBSim rows of every simulation step
+    (``n_intervals * substeps`` rows).  A divergence raises :class:`SimulationDiverged`.
+    """
+
+    def __init__(self, config: AircraftConfig | None = None,
+                 autopilot: AutopilotConfig | None = None) -> None:
+        self.batch = FlightBatch(config, autopilot, 1)
+        self.aircraft = self.batch.aircraft[0]
+        self.autopilot = Autopilot(self.aircraft.config.name, {},
+                                   self.aircraft.config.sim_rate_hz,
+                                   batch=self.batch.autopilot)
+
+    @property
+    def substeps(self) -> int:
+        """Simulation steps per autopilot interval."""
+        return self.batch.substeps
+
+    def _raise(self) -> None:
+        exc = self.batch.errors[0]
+        if exc is not None:
+            raise exc
+
+    def reset(self, rng: np.random.Generator, ic: InitialConditions | None = None) -> Array:
+        self.batch.reset([0], [rng], [ic])
+        self._raise()
+        self.autopilot.trim = self.aircraft.trim_controls()
+        return self.aircraft.last
+
+    def step(self, cmd: Command, n_intervals: int = 1) -> Array:
+        self._raise()
+        rows = self.batch.step(CommandBatch.from_commands([cmd]), n_intervals)[0]
+        self._raise()
+        return rows
 
     def fly(self, schedule: Schedule, duration: float) -> TruthBatch:
         """Fly *schedule* (a function of time since the start) for *duration* seconds.
@@ -69,23 +215,23 @@ class Flight:
         """
         return TruthBatch.from_rows(self.fly_rows(schedule, duration))
 
-    def fly_rows(self, schedule: Schedule, duration: float) -> np.ndarray:
+    def fly_rows(self, schedule: Schedule, duration: float) -> Array:
         """The raw rows of :meth:`fly`: ``(n * substeps + 1, N_RAW)``, the current state
         first, then every simulation step of the *n* = duration / dt autopilot intervals."""
         require(duration > 0, "duration", duration, "> 0 s")
-        dt_ap = self.autopilot.dt
-        n = int(round(duration / dt_ap))
-        rows = np.empty((n * self.substeps + 1, N_RAW))
+        n = int(round(duration / self.autopilot.dt))
+        m = self.substeps
+        rows = np.empty((n * m + 1, N_RAW))
         rows[0] = self.aircraft.last
         t0 = float(self.aircraft.time)
         for i in range(n):
             cmd = schedule(float(self.aircraft.time) - t0)
-            rows[1 + i * self.substeps: 1 + (i + 1) * self.substeps] = self.step(cmd)
+            rows[1 + i * m: 1 + (i + 1) * m] = self.step(cmd)
         return rows
 
 
 def record_flight(schedule: Schedule, duration: float, seed: int = 0,
-                  config: AircraftConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
+                  config: AircraftConfig | None = None) -> tuple[Array, Array]:
     """``(first_row, rows)`` of a new flight of *duration* s along *schedule*.
 
     The aircraft (*config*, default the f16) is reset with ``default_rng(seed)``;

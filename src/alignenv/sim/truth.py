@@ -1,6 +1,7 @@
-"""Truth kinematics from raw JSBSim rows, in SI, batched over simulation steps.
+"""Truth kinematics from raw JSBSim rows, in SI, batched over simulation steps (and slots).
 
-:class:`TruthBatch` turns the raw rows of :meth:`Aircraft.run` into the
+:class:`TruthBatch` turns the raw rows of :meth:`Aircraft.run` (K, N_RAW), or of
+:meth:`FlightBatch.step` (N, K, N_RAW), into the
 quantities an ideal inertial sensor at the reference point (the centre of
 gravity) experiences, and :func:`at_point` carries them to any body-fixed
 point r (a lever arm):
@@ -40,20 +41,21 @@ _V = slice(COL["v-north-fps"], COL["v-down-fps"] + 1)
 
 
 def dcm_from_euler_batch(eul: Array) -> Array:
-    """``C_nb`` for rows of (roll, pitch, yaw), shape (N, 3) -> (N, 3, 3)."""
-    cf, sf = np.cos(eul[:, 0]), np.sin(eul[:, 0])
-    ct, st = np.cos(eul[:, 1]), np.sin(eul[:, 1])
-    cp, sp = np.cos(eul[:, 2]), np.sin(eul[:, 2])
-    C = np.empty((eul.shape[0], 3, 3))
-    C[:, 0, 0] = ct * cp
-    C[:, 0, 1] = sf * st * cp - cf * sp
-    C[:, 0, 2] = cf * st * cp + sf * sp
-    C[:, 1, 0] = ct * sp
-    C[:, 1, 1] = sf * st * sp + cf * cp
-    C[:, 1, 2] = cf * st * sp - sf * cp
-    C[:, 2, 0] = -st
-    C[:, 2, 1] = sf * ct
-    C[:, 2, 2] = cf * ct
+    """``C_nb`` for (roll, pitch, yaw) rows, shape (..., 3) -> (..., 3, 3) (the 3-2-1
+    rotation sequence: ``C_nb = R_z(psi)^T R_y(theta)^T R_x(phi)^T``)."""
+    cf, sf = np.cos(eul[..., 0]), np.sin(eul[..., 0])
+    ct, st = np.cos(eul[..., 1]), np.sin(eul[..., 1])
+    cp, sp = np.cos(eul[..., 2]), np.sin(eul[..., 2])
+    C = np.empty(eul.shape + (3,))
+    C[..., 0, 0] = ct * cp
+    C[..., 0, 1] = sf * st * cp - cf * sp
+    C[..., 0, 2] = cf * st * cp + sf * sp
+    C[..., 1, 0] = ct * sp
+    C[..., 1, 1] = sf * st * sp + cf * cp
+    C[..., 1, 2] = cf * st * sp - sf * cp
+    C[..., 2, 0] = -st
+    C[..., 2, 1] = sf * ct
+    C[..., 2, 2] = cf * ct
     return C
 
 
@@ -62,12 +64,13 @@ _FIELDS = ("t", "omega_ib_b", "omegadot_ib_b", "f_b", "euler", "C_nb", "v_n", "l
 
 
 class TruthBatch:
-    """SI truth for N consecutive simulation steps at the reference point (CG).
+    """SI truth for K consecutive simulation steps at the reference point (CG), of one
+    flight or of N flights (then every attribute has a leading slot axis N).
 
-    Attributes (N rows each)
-    ------------------------
+    Attributes (K rows each: (K,), (K, 3), C_nb (K, 3, 3); batched (N, K, ...))
+    ---------------------------------------------------------------------------
     t: time [s]; omega_ib_b [rad/s]; omegadot_ib_b [rad/s^2]; f_b specific
-    force [m/s^2]; euler (roll, pitch, yaw) [rad]; C_nb (N, 3, 3); v_n NED
+    force [m/s^2]; euler (roll, pitch, yaw) [rad]; C_nb; v_n NED
     velocity [m/s]; lat, lon geodetic [rad]; alt geodetic altitude [m];
     airspeed true airspeed [m/s]; alpha, beta aerodynamic angles [rad];
     load_factor normal load factor ``-f_z / g0`` [g].
@@ -101,12 +104,27 @@ class TruthBatch:
 
     @classmethod
     def from_rows(cls, rows: Array) -> TruthBatch:
-        """Convert raw rows of :meth:`Aircraft.run` (copies; safe to keep)."""
+        """Convert raw rows (K, N_RAW) of :meth:`Aircraft.run`, or (N, K, N_RAW) of
+        :meth:`FlightBatch.step` (copies; safe to keep)."""
         tb = cls.__new__(cls)
-        if not (isinstance(rows, np.ndarray) and rows.ndim == 2):
-            rows = np.atleast_2d(rows)
-        tb.__dict__["_rows"] = np.array(rows, dtype=float)
+        rows = np.array(rows, dtype=float, ndmin=2)
+        if rows.ndim not in (2, 3):
+            raise ValueError(f"rows: shape {rows.shape}; allowed: (K, N_RAW) or (N, K, N_RAW)")
+        tb.__dict__["_rows"] = rows
         return tb
+
+    def slot(self, i: int) -> TruthBatch:
+        """Slot *i* of a batched truth, as the truth of one flight (K rows)."""
+        rows = self.__dict__.get("_rows")
+        if rows is None or rows.ndim != 3:
+            raise ValueError("slot(): this TruthBatch is not batched over slots")
+        return TruthBatch.from_rows(rows[i])
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        """``(K,)`` for one flight, ``(N, K)`` for a batch."""
+        rows = self.__dict__.get("_rows")
+        return tuple(rows.shape[:-1]) if rows is not None else tuple(self.t.shape)
 
     def __getattr__(self, name: str) -> Any:
         # Only called for attributes not yet in __dict__: convert lazily from the rows.
@@ -119,39 +137,39 @@ class TruthBatch:
         return value
 
     def __repr__(self) -> str:
-        return f"TruthBatch(N={len(self)})"
+        return f"TruthBatch(shape={self.shape})"
 
     def __len__(self) -> int:
-        rows = self.__dict__.get("_rows")
-        return int(rows.shape[0]) if rows is not None else int(self.t.shape[0])
+        """The leading axis: K rows of one flight, N slots of a batch."""
+        return self.shape[0]
 
     @property
     def load_factor(self) -> Array:
         lf = self.__dict__.get("_load_factor")
         if lf is None:
-            lf = self.__dict__["_load_factor"] = -self.f_b[:, 2] / G0
+            lf = self.__dict__["_load_factor"] = -self.f_b[..., 2] / G0
         return lf
 
     def earth_rate_b(self) -> Array:
-        """Earth rate omega_ie in body axes (N, 3)."""
+        """Earth rate omega_ie in body axes, ``C_nb^T omega_ie_n`` (..., 3)."""
         w_n = np.stack(
             [earth.OMEGA_IE * np.cos(self.lat), np.zeros_like(self.lat),
-             -earth.OMEGA_IE * np.sin(self.lat)], axis=1)
-        return np.einsum("nji,nj->ni", self.C_nb, w_n)
+             -earth.OMEGA_IE * np.sin(self.lat)], axis=-1)
+        return np.einsum("...ji,...j->...i", self.C_nb, w_n)
 
     def transport_rate_n(self) -> Array:
-        """Transport rate omega_en in NED (N, 3)."""
+        """Transport rate omega_en in NED (..., 3)."""
         s2 = np.sin(self.lat) ** 2
         d = 1.0 - earth.E2 * s2
         rn = earth.A / np.sqrt(d)
         rm = earth.A * (1.0 - earth.E2) / (d * np.sqrt(d))
-        vn, ve = self.v_n[:, 0], self.v_n[:, 1]
+        vn, ve = self.v_n[..., 0], self.v_n[..., 1]
         return np.stack(
             [ve / (rn + self.alt), -vn / (rm + self.alt),
-             -ve * np.tan(self.lat) / (rn + self.alt)], axis=1)
+             -ve * np.tan(self.lat) / (rn + self.alt)], axis=-1)
 
     def omega_eb_b(self) -> Array:
-        """Body rate relative to the Earth, body axes (N, 3)."""
+        """Body rate relative to the Earth, body axes (..., 3)."""
         return self.omega_ib_b - self.earth_rate_b()
 
     def at_point(self, r_b: Array) -> PointTruth:
@@ -159,25 +177,25 @@ class TruthBatch:
         r_b = np.asarray(r_b, dtype=float)
         f_r = lever_arm_specific_force(self.f_b, self.omega_ib_b, self.omegadot_ib_b, r_b)
         v_rel_b = np.cross(self.omega_eb_b(), r_b)
-        v_r = self.v_n + np.einsum("nij,nj->ni", self.C_nb, v_rel_b)
-        dpos_n = np.einsum("nij,j->ni", self.C_nb, r_b)
+        v_r = self.v_n + np.einsum("...ij,...j->...i", self.C_nb, v_rel_b)
+        dpos_n = np.einsum("...ij,j->...i", self.C_nb, r_b)
         return PointTruth(f_b=f_r, omega_ib_b=self.omega_ib_b, v_n=v_r, offset_n=dpos_n)
 
 
 _CONVERT: dict[str, Callable[[Array], Array]] = {
-    "t": lambda r: r[:, COL["sim-time-sec"]].copy(),
-    "omega_ib_b": lambda r: r[:, _W].copy(),
-    "omegadot_ib_b": lambda r: r[:, _WD].copy(),
-    "f_b": lambda r: r[:, _F] * (LBF / SLUG) / r[:, COL["mass-slugs"], None],
-    "euler": lambda r: r[:, _EUL].copy(),
-    "C_nb": lambda r: dcm_from_euler_batch(r[:, _EUL]),
-    "v_n": lambda r: r[:, _V] * FT,
-    "lat": lambda r: r[:, COL["lat-geod-rad"]].copy(),
-    "lon": lambda r: r[:, COL["long-gc-rad"]].copy(),
-    "alt": lambda r: r[:, COL["geod-alt-ft"]] * FT,
-    "airspeed": lambda r: r[:, COL["vtrue-fps"]] * FT,
-    "alpha": lambda r: r[:, COL["alpha-rad"]].copy(),
-    "beta": lambda r: r[:, COL["beta-rad"]].copy(),
+    "t": lambda r: r[..., COL["sim-time-sec"]].copy(),
+    "omega_ib_b": lambda r: r[..., _W].copy(),
+    "omegadot_ib_b": lambda r: r[..., _WD].copy(),
+    "f_b": lambda r: r[..., _F] * (LBF / SLUG) / r[..., COL["mass-slugs"], None],
+    "euler": lambda r: r[..., _EUL].copy(),
+    "C_nb": lambda r: dcm_from_euler_batch(r[..., _EUL]),
+    "v_n": lambda r: r[..., _V] * FT,
+    "lat": lambda r: r[..., COL["lat-geod-rad"]].copy(),
+    "lon": lambda r: r[..., COL["long-gc-rad"]].copy(),
+    "alt": lambda r: r[..., COL["geod-alt-ft"]] * FT,
+    "airspeed": lambda r: r[..., COL["vtrue-fps"]] * FT,
+    "alpha": lambda r: r[..., COL["alpha-rad"]].copy(),
+    "beta": lambda r: r[..., COL["beta-rad"]].copy(),
 }
 assert set(_CONVERT) == set(_FIELDS)
 
