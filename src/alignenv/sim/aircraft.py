@@ -7,7 +7,7 @@ initial condition is computed once and cached, so a reset is cheap.
 Per simulation step only a fixed set of JSBSim properties is read, through
 cached ``FGPropertyNode`` objects, into one raw row (:data:`RAW_FIELDS`).
 Everything else (unit conversion, DCMs, lever-arm kinematics, the envelope
-checks of :func:`envelope_flags`) is done on whole batches of rows in numpy,
+checks of :func:`outside_envelope`) is done on whole batches of rows in numpy,
 for one aircraft or for N (:class:`alignenv.sim.flight.FlightBatch`).
 """
 
@@ -213,43 +213,55 @@ def default_envelope(name: str) -> Envelope:
     return Envelope()
 
 
-#: The envelope checks in the order of :func:`envelope_flags`, as
-#: :class:`SimulationDiverged` reasons.
+#: The envelope checks in order, as :class:`SimulationDiverged` reasons: non-finite row;
+#: altitude below, above; airspeed below, above; |normal load factor| above the limit.
 ENVELOPE_REASONS = ("non_finite_state", "ground_contact", "altitude_envelope",
                     "airspeed_envelope", "airspeed_envelope", "load_factor_envelope")
+_ENVELOPE_COLUMNS = [_ALT, _VT, _FZ]
+_ENVELOPE_SCALE = np.array([FT, FT, LBF / (SLUG * G0)])
 
 
-def envelope_flags(rows: Array, env: Envelope) -> NDArray[np.bool_]:
-    """Per raw row (shape (..., N_RAW)), which envelope check it fails: a (6, ...) bool
-    array in the order of :data:`ENVELOPE_REASONS` (non-finite; altitude below, above;
-    airspeed below, above; |normal load factor| ``|F_z| / (m g0)`` above the limit)."""
-    alt = rows[..., _ALT] * FT
-    vt = rows[..., _VT] * FT
-    nz = rows[..., _FZ] / rows[..., _MASS] * (LBF / (SLUG * G0))
-    with np.errstate(invalid="ignore"):
-        return np.stack([~np.isfinite(rows).all(axis=-1), alt < env.min_altitude,
-                         alt > env.max_altitude, vt < env.min_airspeed, vt > env.max_airspeed,
-                         np.abs(nz) > env.max_load_factor])
+def _envelope_quantities(rows: Array) -> Array:
+    """Altitude [m], true airspeed [m/s] and normal load factor ``-F_z / (m g0)`` up to the
+    sign [g] of raw rows (..., N_RAW) -> (..., 3)."""
+    q = rows[..., _ENVELOPE_COLUMNS] * _ENVELOPE_SCALE
+    q[..., 2] /= rows[..., _MASS]
+    return q
+
+
+def _envelope_bounds(env: Envelope) -> tuple[Array, Array]:
+    return (np.array([env.min_altitude, env.min_airspeed, -env.max_load_factor]),
+            np.array([env.max_altitude, env.max_airspeed, env.max_load_factor]))
+
+
+def outside_envelope(rows: Array, env: Envelope) -> NDArray[np.bool_]:
+    """Per raw row (..., N_RAW): non-finite, or altitude, airspeed or |load factor| outside
+    *env* (...,)."""
+    lo, hi = _envelope_bounds(env)
+    q = _envelope_quantities(rows)
+    return ~(np.isfinite(rows).all(axis=-1) & ((q >= lo) & (q <= hi)).all(axis=-1))
 
 
 def envelope_violation(rows: Array, env: Envelope) -> SimulationDiverged | None:
-    """The :class:`SimulationDiverged` of the first failed check of raw rows (K, N_RAW)
-    (checks in the order of :data:`ENVELOPE_REASONS`), or ``None``."""
-    failed = envelope_flags(rows, env).any(axis=-1)
-    if not failed.any():
+    """The :class:`SimulationDiverged` of raw rows (K, N_RAW) -- the first of the checks of
+    :data:`ENVELOPE_REASONS` that a row fails -- or ``None``."""
+    if not outside_envelope(rows, env).any():
         return None
-    kind = int(np.argmax(failed))
-    alt, vt = rows[:, _ALT] * FT, rows[:, _VT] * FT
-    nz = np.abs(rows[:, _FZ] / rows[:, _MASS] * (LBF / (SLUG * G0)))
-    message = (
-        "JSBSim returned a non-finite state",
-        f"altitude {alt.min():.1f} m below {env.min_altitude} m",
-        f"altitude {alt.max():.1f} m above {env.max_altitude} m",
-        f"airspeed {vt.min():.1f} m/s below {env.min_airspeed} m/s",
-        f"airspeed {vt.max():.1f} m/s above {env.max_airspeed} m/s",
-        f"|load factor| {nz.max():.2f} g above {env.max_load_factor} g",
-    )[kind]
-    return SimulationDiverged(ENVELOPE_REASONS[kind], message)
+    lo, hi = _envelope_bounds(env)
+    q = _envelope_quantities(rows)
+    alt, vt, nz = q[:, 0], q[:, 1], np.abs(q[:, 2])
+    checks = (
+        (not np.isfinite(rows).all(), "JSBSim returned a non-finite state"),
+        (alt.min() < lo[0], f"altitude {alt.min():.1f} m below {env.min_altitude} m"),
+        (alt.max() > hi[0], f"altitude {alt.max():.1f} m above {env.max_altitude} m"),
+        (vt.min() < lo[1], f"airspeed {vt.min():.1f} m/s below {env.min_airspeed} m/s"),
+        (vt.max() > hi[1], f"airspeed {vt.max():.1f} m/s above {env.max_airspeed} m/s"),
+        (nz.max() > hi[2], f"|load factor| {nz.max():.2f} g above {env.max_load_factor} g"),
+    )
+    for reason, (failed, message) in zip(ENVELOPE_REASONS, checks, strict=True):
+        if failed:
+            return SimulationDiverged(reason, message)
+    return None  # pragma: no cover - outside_envelope found a row
 
 
 @dataclass
@@ -510,7 +522,7 @@ class Aircraft:
         """Run *n_steps* JSBSim steps and read the raw row after each (one list per step).
 
         Unchecked, and :attr:`last` is not updated: the caller checks the rows
-        (:func:`envelope_flags`) and records the last good one with :meth:`accept`.
+        (:func:`outside_envelope`) and records the last good one with :meth:`accept`.
         """
         run, get = self._fdm.run, self._get
         rows = []

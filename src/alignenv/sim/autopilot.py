@@ -165,24 +165,40 @@ class CommandBatch:
                  airspeed_offset: ArrayLike = 0.0, load_factor: ArrayLike | None = None, *,
                  airspeed: ArrayLike | None = None, throttle: ArrayLike | None = None,
                  bank_rate: ArrayLike = 0.0) -> None:
-        nan = np.nan
-        fields = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (
-            bank, load_factor_offset, airspeed_offset,
-            nan if load_factor is None else load_factor, nan if airspeed is None else airspeed,
-            nan if throttle is None else throttle, bank_rate)))
-        require(fields[0].ndim == 1, "bank", np.shape(bank), "(N,) arrays (or scalars "
-                "broadcast against one)")
-        (self.bank, self.load_factor_offset, self.airspeed_offset, self.load_factor,
-         self.airspeed, self.throttle, self.bank_rate) = (f.copy() for f in fields)
+        self.bank = np.array(bank, dtype=float)
+        require(self.bank.ndim == 1, "bank", self.bank.shape, "an (N,) array")
+        n = self.bank.shape[0]
+
+        def field(value: ArrayLike | None, name: str) -> Array:
+            a = np.array(np.nan if value is None else value, dtype=float)
+            if a.shape != (n,):
+                require(a.ndim == 0, name, a.shape, f"a scalar or an ({n},) array like bank")
+                a = np.full(n, float(a))
+            return a
+
+        self.load_factor_offset = field(load_factor_offset, "load_factor_offset")
+        self.airspeed_offset = field(airspeed_offset, "airspeed_offset")
+        self.load_factor = field(load_factor, "load_factor")
+        self.airspeed = field(airspeed, "airspeed")
+        self.throttle = field(throttle, "throttle")
+        self.bank_rate = field(bank_rate, "bank_rate")
+        #: Per slot: altitude hold (no load factor commanded), the hold following the
+        #: aircraft (an offset flown), direct throttle, airspeed held from the start.
+        self.level = np.isnan(self.load_factor)
+        self.follow = self.level & (self.load_factor_offset != 0.0)
+        self.direct = ~np.isnan(self.throttle)
+        self.hold_airspeed = np.isnan(self.airspeed)
 
     @classmethod
     def from_commands(cls, commands: Sequence[Command]) -> CommandBatch:
         """One slot per :class:`Command` (``None`` fields become NaN)."""
-        def col(name: str) -> list[float]:
-            return [math.nan if (v := getattr(c, name)) is None else v for c in commands]
-        return cls(col("bank"), col("load_factor_offset"), col("airspeed_offset"),
-                   col("load_factor"), airspeed=col("airspeed"), throttle=col("throttle"),
-                   bank_rate=col("bank_rate"))
+        nan = math.nan
+        f = np.array([(c.bank, c.load_factor_offset, c.airspeed_offset,
+                       nan if c.load_factor is None else c.load_factor,
+                       nan if c.airspeed is None else c.airspeed,
+                       nan if c.throttle is None else c.throttle, c.bank_rate)
+                      for c in commands], dtype=float).reshape(-1, 7).T
+        return cls(f[0], f[1], f[2], f[3], airspeed=f[4], throttle=f[5], bank_rate=f[6])
 
     def __len__(self) -> int:
         return int(self.bank.shape[0])
@@ -262,42 +278,39 @@ class AutopilotBatch:
         x = rows[:, _LAW_INDEX] * _LAW_SCALE
         x[:, 9] /= rows[:, _MASS]
         phi, theta, p, q, r, vt, beta, h, hdot, n = x.T
+        cos_theta = np.cos(theta)
         trim_a, trim_e, trim_r, trim_t = self.trim.T
+        u = np.empty((rows.shape[0], 4))
 
         # Roll: p_c = k_phi wrap(phi_c - phi) + phi_c_dot (wrap to [-pi, pi)), limited.
         bank = _clip(cmd.bank, -c.max_bank, c.max_bank)
         bank_error = (bank - phi + math.pi) % (2.0 * math.pi) - math.pi
         p_cmd = _clip(g.k_phi * bank_error + cmd.bank_rate, -c.max_roll_rate, c.max_roll_rate)
-        aileron = trim_a + g.k_p_ff * p_cmd + g.k_p * (p_cmd - p)
+        u[:, 0] = trim_a + g.k_p_ff * p_cmd + g.k_p * (p_cmd - p)
 
         # Pitch: in level mode n_c = cos(theta) / cos(phi) + sat(k_h (h_ref - h) - k_hdot hdot)
         # / g0 + offset; while an offset is flown the held altitude follows the aircraft.
-        level = np.isnan(cmd.load_factor)
-        follow = level & (cmd.load_factor_offset != 0.0)
         a_v = _clip(g.k_h * (self.h_ref - h) - g.k_hdot * hdot,
                     -g.max_level_accel, g.max_level_accel)
-        a_v[follow] = 0.0
-        self.h_ref[follow] = h[follow]
-        n_level = np.cos(theta) / np.maximum(np.cos(phi), 0.2) + a_v / G0 \
-            + cmd.load_factor_offset
-        n_c = _clip(np.where(level, n_level, cmd.load_factor), c.min_load_factor,
+        a_v = np.where(cmd.follow, 0.0, a_v)
+        self.h_ref = np.where(cmd.follow, h, self.h_ref)
+        n_level = cos_theta / np.maximum(np.cos(phi), 0.2) + a_v / G0 + cmd.load_factor_offset
+        n_c = _clip(np.where(cmd.level, n_level, cmd.load_factor), c.min_load_factor,
                     c.max_load_factor)
         e_n = n_c - n
         self.int_n = _clip(self.int_n + e_n * dt, -5.0, 5.0)
-        elevator = trim_e - (g.k_n * e_n + g.ki_n * self.int_n) + g.k_q * q
+        u[:, 1] = trim_e - (g.k_n * e_n + g.ki_n * self.int_n) + g.k_q * q
 
         # Yaw: zero sideslip and the yaw rate of a level turn, r_turn = g0 sin(phi) cos(theta) / V.
-        r_turn = G0 * np.sin(phi) * np.cos(theta) / np.maximum(vt, 1.0)
-        rudder = trim_r + g.k_beta * beta + g.k_r * (r - r_turn) + g.k_r_ff * r_turn
+        r_turn = G0 * np.sin(phi) * cos_theta / np.maximum(vt, 1.0)
+        u[:, 2] = trim_r + g.k_beta * beta + g.k_r * (r - r_turn) + g.k_r_ff * r_turn
 
         # Speed: PI on true airspeed (the integrator holds while a throttle is commanded).
-        direct = ~np.isnan(cmd.throttle)
-        v_c = np.where(np.isnan(cmd.airspeed), self.v_ref, cmd.airspeed) + cmd.airspeed_offset
+        v_c = np.where(cmd.hold_airspeed, self.v_ref, cmd.airspeed) + cmd.airspeed_offset
         e_v = v_c - vt
-        self.int_v = np.where(direct, self.int_v, _clip(self.int_v + e_v * dt, -50.0, 50.0))
-        throttle = np.where(direct, cmd.throttle, trim_t + g.k_v * e_v + g.ki_v * self.int_v)
-        return np.stack([aileron, elevator, rudder, throttle], axis=1)
-
+        self.int_v = np.where(cmd.direct, self.int_v, _clip(self.int_v + e_v * dt, -50.0, 50.0))
+        u[:, 3] = np.where(cmd.direct, cmd.throttle, trim_t + g.k_v * e_v + g.ki_v * self.int_v)
+        return u
 
 @dataclass
 class LoopState:

@@ -15,8 +15,8 @@ from alignenv.sim.aircraft import (
     Aircraft,
     AircraftConfig,
     InitialConditions,
-    envelope_flags,
     envelope_violation,
+    outside_envelope,
 )
 from alignenv.sim.autopilot import (
     Autopilot,
@@ -37,16 +37,17 @@ class FlightBatch:
     autopilot, advanced together in autopilot intervals.
 
     Per interval the control law runs once on (N,) arrays from the N last rows
-    (:class:`AutopilotBatch`), then every aircraft flies ``substeps`` JSBSim steps;
-    the envelope is checked on all rows of a call at once (:func:`envelope_flags`).
+    (:class:`AutopilotBatch`), then every aircraft flies ``substeps`` JSBSim steps and
+    the interval's rows of all aircraft are checked against the envelope at once
+    (:func:`outside_envelope`).
 
     Failures are per slot: :attr:`failed` holds ``None`` or the
     :class:`SimulationDiverged` reason (:attr:`errors` the exception).  A slot fails at
     the first autopilot interval (the block of :meth:`step_controls`) whose rows leave
-    the envelope, with that interval's reason and message; its rows from that interval on
-    repeat its last good row (:attr:`last`), and it is not stepped again until reset.
-    (Within the call in which it fails it is stepped to the call's end; those rows are
-    discarded.)
+    the envelope, with that interval's reason and message (those of
+    :meth:`Aircraft.run`); its rows from that interval on repeat its last good row
+    (:attr:`last`), and it is not stepped again until reset.  (Stepping a crashed
+    aircraft on can leave JSBSim unable to trim a new initial condition.)
 
     Randomness is per slot: :meth:`reset` hands slot i's Generator to its aircraft only.
     """
@@ -122,9 +123,8 @@ class FlightBatch:
         Returns the raw rows of every simulation step, (N, n_intervals * substeps, N_RAW).
         """
         require(len(cmd) == self.n, "cmd", len(cmd), f"a CommandBatch of {self.n} commands")
-        with np.errstate(all="ignore"):  # a slot failing within the call: NaN rows possible
-            return self._fly(n_intervals, self.substeps,
-                             lambda last: self.autopilot.controls(cmd, last))
+        return self._fly(n_intervals, self.substeps,
+                         lambda last: self.autopilot.controls(cmd, last))
 
     def step_controls(self, controls: ArrayLike, n_steps: int) -> Array:
         """Stick mode: hold absolute *controls* (N, 4) -- aileron, elevator, rudder,
@@ -138,34 +138,34 @@ class FlightBatch:
 
     def _fly(self, n_intervals: int, m: int, law: Callable[[Array], Array]) -> Array:
         """Fly *n_intervals* blocks of *m* steps, the controls of each block from
-        ``law(last rows (N, N_RAW))``; check the envelope per block; mark failures."""
-        k = n_intervals * m
-        active = [i for i in range(self.n) if self.failed[i] is None]
-        blocks: list[list[list[float]]] = [[] for _ in range(self.n)]
-        last = self.last.copy()
-        for _ in range(n_intervals if active else 0):
+        ``law(last rows (N, N_RAW))``; check every block; a slot whose block leaves the
+        envelope fails there (its rows from there on repeat its last good row)."""
+        out = np.empty((self.n, n_intervals * m, N_RAW))
+        out[:] = self.last[:, None, :]
+        last = self.last
+        for j in range(n_intervals):
+            active = [i for i in range(self.n) if self.failed[i] is None]
+            if not active:
+                break
             u = np.minimum(np.maximum(law(last), self.control_min), self.control_max).tolist()
+            blocks = []
             for i in active:
-                ac, rows = self.aircraft[i], blocks[i]
+                ac = self.aircraft[i]
                 ac.write_controls(u[i])
-                rows += ac.advance(m)
-                last[i] = rows[-1]
-        out = np.empty((self.n, k, N_RAW))
-        for i in range(self.n):
-            if blocks[i]:
-                out[i] = blocks[i]
-            else:  # failed before this call
-                out[i] = self.last[i]
-        if active and k:
-            bad = envelope_flags(out, self.envelope).any(axis=0)  # (N, K)
-            for i in np.flatnonzero(bad.any(axis=1)).tolist():
-                j = int(np.argmax(bad[i])) // m  # the first failing block
-                exc = envelope_violation(out[i, j * m:(j + 1) * m], self.envelope)
-                self.failed[i], self.errors[i] = exc.reason, exc  # type: ignore[union-attr]
-                out[i, j * m:] = self.last[i] if j == 0 else out[i, j * m - 1]
-            for i in active:
-                self.last[i] = out[i, -1]
-                self.aircraft[i].accept(out[i, -1])
+                blocks.append(ac.advance(m))
+            block = np.array(blocks)  # (A, m, N_RAW)
+            bad = outside_envelope(block, self.envelope).any(axis=1)
+            if bad.any():
+                for a in np.flatnonzero(bad).tolist():
+                    i = active[a]
+                    exc = envelope_violation(block[a], self.envelope)
+                    self.failed[i], self.errors[i] = exc.reason, exc  # type: ignore[union-attr]
+                    block[a] = last[i]
+                    out[i, j * m:] = last[i]
+            out[active, j * m:(j + 1) * m] = block
+            last[active] = block[:, -1]
+        for i, ac in enumerate(self.aircraft):
+            ac.accept(last[i])
         return out
 
 
