@@ -153,7 +153,7 @@ class FlightBatch:
                 ac = self.aircraft[i]
                 ac.write_controls(u[i])
                 blocks.append(ac.advance(m))
-            block = np.array(blocks)  # (A, m, N_RAW)
+            block = np.array(blocks, dtype=float)  # (A, m, N_RAW)
             bad = outside_envelope(block, self.envelope).any(axis=1)
             if bad.any():
                 for a in np.flatnonzero(bad).tolist():
