@@ -4,12 +4,13 @@
 * :mod:`~alignenv.sensors.model` / :mod:`~alignenv.sensors.presets` -- the IMU
   error model (Lipton eq. 2.4-55, sensitive-axis cone §2.4.2.1, plus noise,
   Gauss-Markov bias instability, quantization, saturation) and its presets;
-* :mod:`~alignenv.sensors.imu` -- :class:`Imu`, draws an episode's errors and
-  corrupts batches of increments;
+* :mod:`~alignenv.sensors.imu` -- :class:`ImuBatch` (N slots) and its N = 1 case
+  :class:`Imu`: draw an episode's errors and corrupt batches of increments;
 * :mod:`~alignenv.sensors.mounting` -- slave mounting, true misalignment,
   lever arm, slave truth;
 * :mod:`~alignenv.sensors.flexure` -- quasi-static and dynamic wing flexure;
-* :mod:`~alignenv.sensors.master` -- master INS and alignment-error metrics;
+* :mod:`~alignenv.sensors.master` -- master INS (:class:`MasterInsBatch`, :class:`MasterIns`)
+  and alignment-error metrics;
 * :mod:`~alignenv.sensors.allan` -- overlapping Allan deviation.
 
 All quantities SI; randomness only from the ``numpy.random.Generator`` passed in.
@@ -20,10 +21,11 @@ from __future__ import annotations
 
 from .allan import allan_deviation, gauss_markov_avar, white_noise_avar
 from .flexure import Flexure, FlexureConfig, gm2_discrete
-from .imu import Imu, ImuErrors, TriadDraw, cone_axes, draw_cone_half_angles
+from .imu import TRIADS, Imu, ImuBatch, ImuErrors, TriadDraw, cone_axes, draw_cone_half_angles
 from .increments import integrate_increments, substeps_per_interval
 from .master import (
     MasterIns,
+    MasterInsBatch,
     MasterInsConfig,
     mounting_error,
     total_alignment_error,
@@ -54,12 +56,15 @@ __all__ = [
     "DEFAULT_LEVER_ARM_M",
     "PRESETS",
     "TERMS",
+    "TRIADS",
     "Flexure",
     "FlexureConfig",
     "Imu",
+    "ImuBatch",
     "ImuErrorModel",
     "ImuErrors",
     "MasterIns",
+    "MasterInsBatch",
     "MasterInsConfig",
     "Mounting",
     "MountingConfig",

@@ -1,22 +1,26 @@
 """The IMU: draws an episode's instrument errors once and corrupts batches of increments.
 
-See :mod:`alignenv.sensors.model` for the measurement equation.  Randomness:
-the :class:`numpy.random.Generator` passed to :meth:`Imu.reset` seeds five
-independent child streams (per-episode constants, gyro noise, gyro
-instability, accel noise, accel instability).  All constants are always drawn
-(scaled by their sigma), and each stream is used only by its own term, so
-switching a term off leaves every other term's realization bit-for-bit
-unchanged -- convenient for Monte Carlo studies that isolate one error source.
+See :mod:`alignenv.sensors.model` for the measurement equation.  :class:`ImuBatch` holds
+N IMUs of one error model, one per *slot* (an aircraft, an episode), and is the one
+implementation of that equation; :class:`Imu` is its N = 1 case with the single-episode API.
+
+Randomness, per slot: the :class:`numpy.random.Generator` passed to the slot's reset seeds
+five independent child streams (per-episode constants, gyro noise, gyro instability, accel
+noise, accel instability).  All constants are always drawn (scaled by their sigma), and each
+stream is used only by its own term, so switching a term off leaves every other term's
+realization bit-for-bit unchanged -- convenient for Monte Carlo studies that isolate one
+error source.  A slot's output depends on its own Generator only: not on N, not on its slot
+index, not on the other slots.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.signal import lfilter
 
 from alignenv.errors import require
 
@@ -24,17 +28,20 @@ from .model import ImuErrorModel, TriadErrors
 
 Array = NDArray[np.float64]
 
-__all__ = ["Imu", "ImuErrors", "TriadDraw", "cone_axes", "draw_cone_half_angles"]
+__all__ = ["TRIADS", "Imu", "ImuBatch", "ImuErrors", "TriadDraw", "cone_axes",
+           "draw_cone_half_angles"]
 
-# Reference directions p_i (azimuth zero) and q_i = e_i x p_i for nominal axes e_i = x, y, z.
-#: Largest batch whose Gauss-Markov recursion is unrolled into a matrix product.
-_GM_UNROLL_MAX = 64
+#: The triad axis of :class:`ImuBatch`'s stacked arrays: index 0 gyro, 1 accelerometer.
+TRIADS = ("gyro", "accel")
+#: Longest block of samples whose Gauss-Markov recursion is one matrix product (its
+#: lower-triangular matrix has block^2 entries); longer batches run block after block.
+_GM_BLOCK = 64
 
-_Gen, _PCG = np.random.Generator, np.random.PCG64  # Generator(PCG64(s)) = default_rng(s)
+# Nominal axes e_i and the reference directions p_i (azimuth zero) and q_i = e_i x p_i:
+# (e, p, q) = (x, y, z), (y, z, x), (z, x, y) for i = x, y, z.
 _E = np.eye(3)
 _P = _E[[1, 2, 0]]
 _Q = _E[[2, 0, 1]]
-_E_L, _P_L, _Q_L = _E.tolist(), _P.tolist(), _Q.tolist()
 
 
 def cone_axes(alpha: Array, eta: Array) -> Array:
@@ -42,18 +49,10 @@ def cone_axes(alpha: Array, eta: Array) -> Array:
 
     ``u_i = cos(alpha_i) e_i + sin(alpha_i) (cos(eta_i) p_i + sin(eta_i) q_i)``
     with ``(e, p, q)`` cyclic (Lipton Fig. 2-13b); the angle between ``u_i``
-    and ``e_i`` is exactly ``alpha_i``.
+    and ``e_i`` is exactly ``alpha_i``.  *alpha*, *eta*: ``(..., 3)`` -> ``(..., 3, 3)``.
     """
-    a = np.asarray(alpha, dtype=float)
-    e = np.asarray(eta, dtype=float)
-    if a.shape == (3,) and e.shape == (3,):
-        # The same products and sums per element on Python floats (the 0/1 entries of
-        # e, p, q included, so even the signs of zeros agree).
-        ca, sa, ce, se = (np.cos(a).tolist(), np.sin(a).tolist(), np.cos(e).tolist(),
-                          np.sin(e).tolist())
-        return np.array([[ca[i] * _E_L[i][j] + sa[i] * (ce[i] * _P_L[i][j] + se[i] * _Q_L[i][j])
-                          for j in range(3)] for i in range(3)])
-    a, e = a[:, None], e[:, None]
+    a = np.asarray(alpha, dtype=float)[..., None]
+    e = np.asarray(eta, dtype=float)[..., None]
     return np.cos(a) * _E + np.sin(a) * (np.cos(e) * _P + np.sin(e) * _Q)
 
 
@@ -133,72 +132,285 @@ class ImuErrors:
         return self.accel.axes
 
 
-class _TriadChannel:
-    """Per-triad running state: Gauss-Markov bias and quantizer residual."""
+def slot_indices(slots: Sequence[int] | NDArray[np.integer], n: int) -> NDArray[np.intp]:
+    """*slots* as an index array, checked: distinct integers in ``[0, n)``."""
+    idx = np.asarray(slots, dtype=np.intp).reshape(-1)
+    require(bool(np.all((idx >= 0) & (idx < n))) and np.unique(idx).size == idx.size,
+            "slots", list(idx), f"distinct slot indices in [0, {n})")
+    return idx
 
-    def __init__(self, cfg: TriadErrors, draw: TriadDraw, dt: float,
-                 noise_rng: np.random.Generator, gm_rng: np.random.Generator) -> None:
-        self.cfg, self.draw, self.dt = cfg, draw, dt
-        self.noise_rng, self.gm_rng = noise_rng, gm_rng
-        self.phi = math.exp(-dt / cfg.bias_correlation_time)
-        self.gm_gain = cfg.bias_instability_sigma * math.sqrt(-math.expm1(-2.0 * dt /
-                                                                         cfg.bias_correlation_time))
+
+def _draw_triad(cfg: TriadErrors, rng: np.random.Generator) -> tuple[Array, Array, Array, Array]:
+    """One triad's standard draws from the constants stream, in their order: bias and
+    scale-factor normals, cone half-angles (scaled), cone azimuths."""
+    zb = rng.standard_normal(3)
+    zs = rng.standard_normal(3)
+    alpha = draw_cone_half_angles(rng, cfg.axis_rms, cfg.axis_distribution)
+    eta = rng.uniform(0.0, 2.0 * math.pi, 3)
+    return zb, zs, alpha, eta
+
+
+class ImuBatch:
+    """N strapdown IMUs (gyro triad + accelerometer triad) of one error model, one per slot.
+
+    Parameters
+    ----------
+    model: the error magnitudes (a preset from :mod:`alignenv.sensors.presets`), shared by
+        the slots; each slot draws its own errors at :meth:`reset`.
+    n: number of slots.
+    rate_hz: IMU output rate [Hz] (default 120); the interval is ``T = 1 / rate_hz``.
+
+    Attributes
+    ----------
+    Per slot, the triad axis first (index 0 gyro, 1 accel: :data:`TRIADS`):
+
+    bias: (2, N, 3) turn-on bias a0 [rad/s | m/s^2].
+    scale_factor: (2, N, 3) Delta a1 [-].
+    axis_tilt: (2, N, 3) cone half-angle alpha_sa of each instrument [rad].
+    axis_azimuth: (2, N, 3) cone azimuth eta in [0, 2 pi) [rad].
+    axes: (2, N, 3, 3) true unit sensitive axes, row i for instrument i.
+    bias_instability: (2, N, 3) current Gauss-Markov bias state b [rad/s | m/s^2].
+
+    ``gyro_bias``, ``accel_axes``, ... are the per-triad views ((N, 3), (N, 3, 3));
+    :meth:`errors` gives one slot's draws as :class:`ImuErrors`.  Every slot must be reset
+    before the first :meth:`measure`.
+    """
+
+    def __init__(self, model: ImuErrorModel, n: int, rate_hz: float = 120.0) -> None:
+        require(isinstance(model, ImuErrorModel), "model", model, "an ImuErrorModel")
+        require(isinstance(n, (int, np.integer)) and not isinstance(n, bool) and n >= 1,
+                "n", n, "an int >= 1")
+        require(math.isfinite(rate_hz) and rate_hz > 0.0, "rate_hz", rate_hz, "finite > 0 [Hz]")
+        self.model = model
+        self.n = int(n)
+        self.rate_hz = float(rate_hz)
+        self.dt = dt = 1.0 / self.rate_hz
+        cfgs = (model.gyro, model.accel)
+        self._cfgs = cfgs
+
+        def per_triad(name: str) -> Array:
+            return np.array([float(getattr(c, name)) for c in cfgs])
+
+        self._bias_sigma = per_triad("bias_sigma")
+        self._scale_factor_sigma = per_triad("scale_factor_sigma")
+        self._axis_on = per_triad("axis_rms") > 0.0
+        # First-order Gauss-Markov bias, exactly discretized at the interval T:
+        # b_k = phi b_{k-1} + g w_k, phi = exp(-T / tau), g = sigma sqrt(1 - phi^2)
+        # (stationary: Var b_k = sigma^2), w_k unit white noise.
+        tau = per_triad("bias_correlation_time")
+        self._gm_sigma = per_triad("bias_instability_sigma")
+        self._phi = np.exp(-dt / tau)
+        self._gm_gain = self._gm_sigma * np.sqrt(-np.expm1(-2.0 * dt / tau))
+        self._gm_on = self._gm_sigma > 0.0
+        self._gm_blocks: dict[int, tuple[Array, Array]] = {}
+        # White noise N sqrt(T) w per interval; saturation and quantization of the increment.
+        self._noise_std = per_triad("noise_density") * math.sqrt(dt)
+        self._noise_on = self._noise_std > 0.0
+        self._sat = (per_triad("saturation") * dt)[:, None, None, None]
+        self._saturated = bool(np.isfinite(self._sat).any())
+        self._lsb = per_triad("quantization")
+
+        shape = (2, self.n, 3)
+        self.bias = np.zeros(shape)
+        self.scale_factor = np.zeros(shape)
+        self.axis_tilt = np.zeros(shape)
+        self.axis_azimuth = np.zeros(shape)
+        self.axes = np.tile(np.eye(3), (2, self.n, 1, 1))
+        self._gm = np.zeros(shape)
+        self._residual = np.zeros(shape)
+        # x @ proj == (1 + Delta a1_i) (u_i . x); bias_dt = a0 T
+        self._proj = self.axes.copy()
+        self._bias_dt = np.zeros((2, self.n, 1, 3))
+        self._noise_rngs: list[list[np.random.Generator | None]] = [[None] * self.n,
+                                                                    [None] * self.n]
+        self._gm_rngs: list[list[np.random.Generator | None]] = [[None] * self.n,
+                                                                 [None] * self.n]
+        self._ready = np.zeros(self.n, dtype=bool)
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, slots: Sequence[int], rngs: Sequence[np.random.Generator]) -> None:
+        """New episodes in *slots*: constants, stationary Gauss-Markov states, zero quantizer
+        residuals, each slot drawn from its Generator in *rngs* only (the other slots keep
+        their state)."""
+        idx = slot_indices(slots, self.n)
+        rngs = list(rngs)
+        require(len(rngs) == idx.size, "rngs", f"{len(rngs)} Generators",
+                f"one per slot ({idx.size})")
+        z = np.empty((4, 2, idx.size, 3))  # zb, zs, alpha, eta per triad and slot
+        z_gm = np.empty((2, idx.size, 3))
+        for j, (i, rng) in enumerate(zip(idx, rngs, strict=True)):
+            require(isinstance(rng, np.random.Generator), "rng", rng,
+                    "a numpy.random.Generator")
+            # The four words as a uint32 array: the entropy words of the list of Python ints
+            # (each below 2**32), so the same streams, without the per-int coercion that
+            # numpy repeats in every spawned child (see scenario.run._streams).
+            ss = np.random.SeedSequence(
+                rng.integers(0, 2**32, size=4, dtype=np.uint64).astype(np.uint32))
+            const, g_noise, g_gm, a_noise, a_gm = (np.random.default_rng(c)
+                                                   for c in ss.spawn(5))
+            for t, cfg in enumerate(self._cfgs):
+                z[:, t, j] = _draw_triad(cfg, const)
+            self._noise_rngs[0][i], self._noise_rngs[1][i] = g_noise, a_noise
+            self._gm_rngs[0][i], self._gm_rngs[1][i] = g_gm, a_gm
+            z_gm[0, j] = g_gm.standard_normal(3)
+            z_gm[1, j] = a_gm.standard_normal(3)
+        zb, zs, alpha, eta = z
+        per_triad = (slice(None), None, None)
+        self.bias[:, idx] = self._bias_sigma[per_triad] * zb
+        self.scale_factor[:, idx] = self._scale_factor_sigma[per_triad] * zs
+        self.axis_tilt[:, idx] = alpha
+        self.axis_azimuth[:, idx] = eta
+        axes = np.where(self._axis_on[:, None, None, None], cone_axes(alpha, eta), np.eye(3))
+        self.axes[:, idx] = axes
         # Stationary start: b_0 ~ N(0, sigma^2).
-        self.gm = cfg.bias_instability_sigma * gm_rng.standard_normal(3)
-        self.residual = np.zeros(3)
-        self._gm_cache: dict[int, tuple[Array, Array]] = {}
-        self.proj = draw.axes.T * (1.0 + draw.scale_factor)  # x @ proj == (1+sf) * (u_i . x)
-        self.const = draw.bias * dt
-        self.noise_std = cfg.noise_density * math.sqrt(dt)
-        self.sat = cfg.saturation * dt
+        self._gm[:, idx] = self._gm_sigma[per_triad] * z_gm
+        self._residual[:, idx] = 0.0
+        self._proj[:, idx] = axes.swapaxes(-1, -2) * (1.0 + self.scale_factor[:, idx])[
+            :, :, None, :]
+        self._bias_dt[:, idx, 0] = self.bias[:, idx] * self.dt
+        self._ready[idx] = True
 
-    def _gm_matrices(self, n: int) -> tuple[Array, Array]:
-        m = self._gm_cache.get(n)
-        if m is None:
-            k = np.arange(n)
-            lag = k[:, None] - k[None, :]
-            T = np.where(lag >= 0, self.gm_gain * self.phi ** np.maximum(lag, 0), 0.0)
-            m = (T, (self.phi ** (k + 1.0))[:, None])
-            if len(self._gm_cache) < 16:
-                self._gm_cache[n] = m
-        return m
+    # ---------------------------------------------------------------- measure
+    def measure(self, dtheta_true: Array, dv_true: Array) -> tuple[Array, Array]:
+        """Measured increments ``(N, K, 3)`` of both triads from the true increments
+        ``(N, K, 3)`` in the case frame (model: :mod:`alignenv.sensors.model`)::
 
-    def measure(self, x: Array) -> Array:
-        cfg = self.cfg
-        y = x @ self.proj + self.const
-        n = x.shape[0]
-        if n == 0:
-            return y
-        if cfg.bias_instability_sigma > 0.0:
-            w = self.gm_rng.standard_normal((n, 3))
-            # b_k = phi b_{k-1} + g w_k (exact discretization of the first-order GM).
-            if n <= _GM_UNROLL_MAX:
-                # Unrolled for the small batches of the per-step path:
-                # b_k = sum_{i<=k} g phi^(k-i) w_i + phi^(k+1) b_{-1}, one small matrix
-                # product (cached per batch size) instead of lfilter's call overhead.
-                T, pw = self._gm_matrices(n)
-                b = T @ w + pw * self.gm
-            else:
-                b, _ = lfilter([self.gm_gain], [1.0, -self.phi], w, axis=0,
-                               zi=(self.phi * self.gm)[None, :])
-            self.gm = b[-1].copy()
-            y += b * self.dt
-        if cfg.noise_density > 0.0:
-            y += self.noise_std * self.noise_rng.standard_normal((n, 3))
-        if math.isfinite(self.sat):
-            np.minimum(np.maximum(y, -self.sat, out=y), self.sat, out=y)  # = np.clip
-        if cfg.quantization > 0.0:
-            q = cfg.quantization
-            s = np.cumsum(y, axis=0)
-            s += self.residual
-            emitted = np.round(s / q) * q
-            self.residual = s[-1] - emitted[-1]
-            y = np.diff(emitted, axis=0, prepend=np.zeros((1, 3)))
-        return y
+            y_i = (1 + Delta a1_i) (u_i . x) + (a0_i + b_i) T + N sqrt(T) w_i,
+
+        then saturated at +-range T and quantized with the residual carried.  Consecutive
+        calls continue each slot's episode (Gauss-Markov states and quantizer residuals
+        carry over), so one call with K samples equals successive calls with the samples
+        split in any way, up to float rounding.
+        """
+        dth = np.asarray(dtheta_true, dtype=float)
+        dv = np.asarray(dv_true, dtype=float)
+        require(dth.ndim == 3 and dth.shape[0] == self.n and dth.shape[2] == 3,
+                "dtheta_true.shape", dth.shape, f"({self.n}, K, 3)")
+        if dv.shape != dth.shape:
+            require(False, "dv_true.shape", dv.shape, f"{dth.shape}")
+        require(bool(self._ready.all()), "slots", list(np.flatnonzero(~self._ready)),
+                "reset before measure")
+        x = np.stack((dth, dv))  # (2, N, K, 3)
+        # Lipton eq. 2.4-55: scale factor and misaligned axes, turn-on bias
+        y = x @ self._proj + self._bias_dt
+        k = x.shape[2]
+        if k == 0:
+            return y[0], y[1]
+        if self._gm_on.any():  # + b_i T, the bias instability
+            y += self._gauss_markov(self._normals(self._gm_rngs, self._gm_on, k)) * self.dt
+        if self._noise_on.any():  # + N sqrt(T) w_i, angle / velocity random walk
+            y += self._noise_std[:, None, None, None] * self._normals(self._noise_rngs,
+                                                                      self._noise_on, k)
+        if self._saturated:
+            np.clip(y, -self._sat, self._sat, out=y)
+        for t in np.flatnonzero(self._lsb > 0.0):
+            y[t] = self._quantize(t, y[t])
+        return y[0], y[1]
+
+    def _normals(self, streams: list[list[np.random.Generator | None]], on: NDArray[np.bool_],
+                 k: int) -> Array:
+        """Unit normals (2, N, K, 3), each slot's from its own stream of the triads that are
+        *on* (zeros for the others, whose streams are not drawn)."""
+        w = np.zeros((2, self.n, k, 3))
+        for t in np.flatnonzero(on):
+            for i, g in enumerate(streams[t]):
+                g.standard_normal(out=w[t, i])  # type: ignore[union-attr]
+        return w
+
+    def _gauss_markov(self, w: Array) -> Array:
+        """The bias states ``b_1 .. b_K`` (2, N, K, 3) driven by the unit normals *w*; the
+        last one is carried to the next call.
+
+        ``b_k = phi b_{k-1} + g w_k`` unrolled over a block of samples after ``b_0``:
+        ``b_j = sum_{i <= j} g phi^(j-i) w_i + phi^j b_0`` (j, i = 1 ..), one product
+        with the lower-triangular matrix ``T[j, i] = g phi^(j-i)``; batches longer than
+        :data:`_GM_BLOCK` run block after block.
+        """
+        k = w.shape[2]
+        b = np.empty_like(w)
+        b_prev = self._gm[:, :, None, :]
+        for start in range(0, k, _GM_BLOCK):
+            stop = min(start + _GM_BLOCK, k)
+            T, decay = self._gm_block(stop - start)
+            b[:, :, start:stop] = T @ w[:, :, start:stop] + decay * b_prev
+            b_prev = b[:, :, stop - 1:stop]
+        self._gm = b[:, :, -1].copy()
+        return b
+
+    def _gm_block(self, m: int) -> tuple[Array, Array]:
+        """``T`` (2, 1, m, m) and ``phi^j`` (2, 1, m, 1), j = 1 .. m, per triad (cached)."""
+        block = self._gm_blocks.get(m)
+        if block is None:
+            j = np.arange(m)
+            lag = j[:, None] - j[None, :]
+            phi = self._phi[:, None, None]
+            T = np.where(lag >= 0, self._gm_gain[:, None, None] * phi ** np.maximum(lag, 0), 0.0)
+            decay = phi ** (j + 1.0)[:, None]
+            block = self._gm_blocks[m] = (T[:, None], decay[:, None])
+        return block
+
+    def _quantize(self, t: int, y: Array) -> Array:
+        """Quantizer of triad *t* on ``y`` (N, K, 3): emit whole LSBs of the running sum of
+        the increments plus the residual left from the previous call, carry the new one."""
+        lsb = self._lsb[t]
+        s = np.cumsum(y, axis=1) + self._residual[t][:, None, :]
+        emitted = np.round(s / lsb) * lsb
+        self._residual[t] = s[:, -1] - emitted[:, -1]
+        return np.diff(emitted, axis=1, prepend=np.zeros((self.n, 1, 3)))
+
+    # -------------------------------------------------------------- accessors
+    @property
+    def bias_instability(self) -> Array:
+        """Current Gauss-Markov bias states (2, N, 3) [rad/s | m/s^2] (a copy)."""
+        return self._gm.copy()
+
+    @property
+    def gyro_bias_instability(self) -> Array:
+        """Current Gauss-Markov gyro bias states (N, 3) [rad/s]."""
+        return self._gm[0].copy()
+
+    @property
+    def accel_bias_instability(self) -> Array:
+        """Current Gauss-Markov accelerometer bias states (N, 3) [m/s^2]."""
+        return self._gm[1].copy()
+
+    @property
+    def gyro_bias(self) -> Array:
+        return self.bias[0]
+
+    @property
+    def accel_bias(self) -> Array:
+        return self.bias[1]
+
+    @property
+    def gyro_scale_factor(self) -> Array:
+        return self.scale_factor[0]
+
+    @property
+    def accel_scale_factor(self) -> Array:
+        return self.scale_factor[1]
+
+    @property
+    def gyro_axes(self) -> Array:
+        return self.axes[0]
+
+    @property
+    def accel_axes(self) -> Array:
+        return self.axes[1]
+
+    def errors(self, i: int) -> ImuErrors:
+        """Slot *i*'s drawn constants (copies)."""
+        gyro, accel = (TriadDraw(bias=self.bias[t, i].copy(),
+                                 scale_factor=self.scale_factor[t, i].copy(),
+                                 axis_tilt=self.axis_tilt[t, i].copy(),
+                                 axis_azimuth=self.axis_azimuth[t, i].copy(),
+                                 axes=self.axes[t, i].copy()) for t in range(2))
+        return ImuErrors(gyro=gyro, accel=accel)
 
 
 class Imu:
-    """One strapdown IMU (gyro triad + accelerometer triad) with drawn truth errors.
+    """One strapdown IMU (gyro triad + accelerometer triad) with drawn truth errors: the
+    N = 1 case of :class:`ImuBatch`.
 
     Parameters
     ----------
@@ -209,122 +421,60 @@ class Imu:
     Attributes
     ----------
     errors: :class:`ImuErrors`, the drawn constants (bias, scale factor, axes).
+    batch: the :class:`ImuBatch` of one slot that holds the state.
     """
 
     def __init__(self, model: ImuErrorModel, rng: np.random.Generator,
                  rate_hz: float = 120.0) -> None:
-        require(isinstance(model, ImuErrorModel), "model", model, "an ImuErrorModel")
-        require(isinstance(rng, np.random.Generator), "rng", rng, "a numpy.random.Generator")
-        require(math.isfinite(rate_hz) and rate_hz > 0.0, "rate_hz", rate_hz, "finite > 0 [Hz]")
-        self.model = model
-        self.rate_hz = float(rate_hz)
-        self.dt = 1.0 / self.rate_hz
+        self.batch = ImuBatch(model, 1, rate_hz)
         self.reset(rng)
+
+    @classmethod
+    def of_batch(cls, batch: ImuBatch) -> Imu:
+        """The single-IMU view of a one-slot *batch* (shares its state)."""
+        require(isinstance(batch, ImuBatch) and batch.n == 1, "batch", batch,
+                "an ImuBatch with n = 1")
+        imu = cls.__new__(cls)
+        imu.batch = batch
+        return imu
+
+    @property
+    def model(self) -> ImuErrorModel:
+        return self.batch.model
+
+    @property
+    def rate_hz(self) -> float:
+        return self.batch.rate_hz
+
+    @property
+    def dt(self) -> float:
+        return self.batch.dt
 
     def reset(self, rng: np.random.Generator) -> None:
         """Draw a new episode: constants, initial Gauss-Markov states, zero quantizer residual."""
-        require(isinstance(rng, np.random.Generator), "rng", rng, "a numpy.random.Generator")
-        # The four words as a uint32 array: the entropy words of the list of Python ints
-        # (each below 2**32), so the same streams, without the per-int coercion that numpy
-        # repeats in every spawned child (see scenario.run._streams).
-        ss = np.random.SeedSequence(
-            rng.integers(0, 2**32, size=4, dtype=np.uint64).astype(np.uint32))
-        const, g_noise, g_gm, a_noise, a_gm = (_Gen(_PCG(c)) for c in ss.spawn(5))
-        gd = self._draw(self.model.gyro, const)
-        ad = self._draw(self.model.accel, const)
-        self.errors = ImuErrors(gyro=gd, accel=ad)
-        self._gyro = _TriadChannel(self.model.gyro, gd, self.dt, g_noise, g_gm)
-        self._accel = _TriadChannel(self.model.accel, ad, self.dt, a_noise, a_gm)
-        g, a = self._gyro, self._accel
-        # Both triads with the same chain (Gauss-Markov bias, white noise, no quantizer,
-        # both saturated or neither): measured as one stacked (2, N, 3) batch.
-        self._paired = (g.cfg.bias_instability_sigma > 0.0 and a.cfg.bias_instability_sigma > 0.0
-                        and g.cfg.noise_density > 0.0 and a.cfg.noise_density > 0.0
-                        and g.cfg.quantization <= 0.0 and a.cfg.quantization <= 0.0
-                        and math.isfinite(g.sat) == math.isfinite(a.sat))
-        if self._paired:
-            # each (3, 3) block keeps the memory order of its triad's proj (F order:
-            # numpy's product of a single row takes a layout-dependent BLAS path)
-            self._proj2 = np.array([g.proj.T, a.proj.T]).transpose(0, 2, 1) \
-                if g.proj.flags.f_contiguous and a.proj.flags.f_contiguous \
-                else np.array([g.proj, a.proj])
-            self._paired = bool(g.proj.flags.f_contiguous == a.proj.flags.f_contiguous)
-            self._const2 = np.array([g.const, a.const])[:, None, :]
-            self._std2 = np.array([g.noise_std, a.noise_std])[:, None, None]
-            self._sat2 = np.array([g.sat, a.sat])[:, None, None]
-            self._nsat2 = -self._sat2
-            self._clip2 = math.isfinite(g.sat)
-            self._gm_pair_cache: dict[int, tuple[Array, Array]] = {}
-            self._gain2 = np.array([g.gm_gain, a.gm_gain])
-            self._phi2 = np.array([g.phi, a.phi])
+        self.batch.reset([0], [rng])
 
-    @staticmethod
-    def _draw(cfg: TriadErrors, rng: np.random.Generator) -> TriadDraw:
-        zb = rng.standard_normal(3)
-        zs = rng.standard_normal(3)
-        alpha = draw_cone_half_angles(rng, cfg.axis_rms, cfg.axis_distribution)
-        eta = rng.uniform(0.0, 2.0 * math.pi, 3)
-        axes = cone_axes(alpha, eta) if cfg.axis_rms > 0.0 else np.eye(3)
-        return TriadDraw(bias=cfg.bias_sigma * zb, scale_factor=cfg.scale_factor_sigma * zs,
-                         axis_tilt=alpha, axis_azimuth=eta, axes=axes)
+    @property
+    def errors(self) -> ImuErrors:
+        return self.batch.errors(0)
 
     @property
     def gyro_bias_instability(self) -> Array:
         """Current Gauss-Markov gyro bias state (3,) [rad/s]."""
-        return self._gyro.gm.copy()
+        return self.batch.gyro_bias_instability[0]
 
     @property
     def accel_bias_instability(self) -> Array:
         """Current Gauss-Markov accelerometer bias state (3,) [m/s^2]."""
-        return self._accel.gm.copy()
+        return self.batch.accel_bias_instability[0]
 
     def measure(self, dtheta_true: Array, dv_true: Array) -> tuple[Array, Array]:
-        """Measured increments ``(N, 3)`` from true increments ``(N, 3)`` in the case frame.
-
-        Consecutive calls continue the same episode (Gauss-Markov states and
-        the quantizer residual carry over), so one call with ``N`` rows equals
-        successive calls with the rows split in any way, up to float rounding.
-        """
+        """Measured increments ``(K, 3)`` from true increments ``(K, 3)`` in the case frame
+        (:meth:`ImuBatch.measure` of one slot)."""
         dth = np.asarray(dtheta_true, dtype=float)
         dv = np.asarray(dv_true, dtype=float)
-        require(dth.ndim == 2 and dth.shape[1] == 3, "dtheta_true.shape", dth.shape, "(N, 3)")
+        require(dth.ndim == 2 and dth.shape[1] == 3, "dtheta_true.shape", dth.shape, "(K, 3)")
         if dv.shape != dth.shape:
             require(False, "dv_true.shape", dv.shape, f"{dth.shape}")
-        if (self._paired and 0 < dth.shape[0] <= _GM_UNROLL_MAX and dth.flags.c_contiguous
-                and dv.flags.c_contiguous):  # (C-order inputs: the layout of the stack)
-            return self._measure_pair(dth, dv)
-        return self._gyro.measure(dth), self._accel.measure(dv)
-
-    def _measure_pair(self, dth: Array, dv: Array) -> tuple[Array, Array]:
-        """:meth:`_TriadChannel.measure` of both triads in one stacked pass (same draws from
-        the same streams, the same operations per element, in the same order)."""
-        g, a = self._gyro, self._accel
-        n = dth.shape[0]
-        x = np.empty((2, n, 3))
-        x[0] = dth
-        x[1] = dv
-        y = x @ self._proj2 + self._const2
-        w = np.empty((2, n, 3))
-        g.gm_rng.standard_normal(out=w[0])
-        a.gm_rng.standard_normal(out=w[1])
-        m = self._gm_pair_cache.get(n)
-        if m is None:
-            (Tg, pg), (Ta, pa) = g._gm_matrices(n), a._gm_matrices(n)
-            m = (np.array([Tg, Ta]), np.array([pg, pa]))
-            if len(self._gm_pair_cache) < 16:
-                self._gm_pair_cache[n] = m
-        gm = np.empty((2, 1, 3))
-        gm[0, 0] = g.gm
-        gm[1, 0] = a.gm
-        # b_k = phi b_{k-1} + g w_k, unrolled (see _TriadChannel.measure)
-        b = m[0] @ w + m[1] * gm
-        g.gm = b[0, -1].copy()
-        a.gm = b[1, -1].copy()
-        y += b * self.dt
-        e = np.empty((2, n, 3))
-        g.noise_rng.standard_normal(out=e[0])
-        a.noise_rng.standard_normal(out=e[1])
-        y += self._std2 * e
-        if self._clip2:
-            np.minimum(np.maximum(y, self._nsat2, out=y), self._sat2, out=y)  # = np.clip
-        return y[0], y[1]
+        g, a = self.batch.measure(dth[None], dv[None])
+        return g[0], a[0]

@@ -16,7 +16,8 @@ attitude is
 
 so ``psi_n`` is the rotation from the true to the indicated NED frame.  The
 master IMU (at the CG, in master axes) is an :class:`~alignenv.sensors.imu.Imu`
-with its own error model (navigation grade by default).
+with its own error model (navigation grade by default).  :class:`MasterInsBatch` holds N
+masters (slots); :class:`MasterIns` is its N = 1 case.
 
 Defaults are *assumed* (the thesis gives no numbers): a navigation-grade INS
 in flight, level 0.05 mrad (10 arcsec), heading 0.5 mrad (0.03 deg),
@@ -26,6 +27,7 @@ velocity noise 0.01 m/s, position 1 m.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -33,9 +35,9 @@ from numpy.typing import NDArray
 
 from alignenv.errors import ConfigError, require
 from alignenv.nav.earth import radii
-from alignenv.nav.rotations import dcm_from_rotvec, whole_angle
+from alignenv.nav.rotations import dcm_from_rotvec_batch, whole_angle
 
-from .imu import Imu
+from .imu import Imu, ImuBatch, slot_indices
 from .model import ImuErrorModel
 from .presets import navigation
 
@@ -43,6 +45,7 @@ Array = NDArray[np.float64]
 
 __all__ = [
     "MasterIns",
+    "MasterInsBatch",
     "MasterInsConfig",
     "mounting_error",
     "total_alignment_error",
@@ -73,58 +76,129 @@ class MasterInsConfig:
                 self.imu_rate_hz, "finite > 0 [Hz]")
 
 
+class MasterInsBatch:
+    """The master INS of N slots (episodes): ``MasterInsBatch(config, n)``, then
+    :meth:`reset` the slots.
+
+    Attributes
+    ----------
+    attitude_error_n: (N, 3) constant memory error psi (NED rotation vector) [rad]
+        (also ``memory_error``).
+    position_error_n: (N, 3) constant position error (NED) [m].
+    imu: the masters' :class:`~alignenv.sensors.imu.ImuBatch`.
+    """
+
+    def __init__(self, config: MasterInsConfig | None, n: int) -> None:
+        self.config = MasterInsConfig() if config is None else config
+        require(isinstance(self.config, MasterInsConfig), "config", self.config,
+                "MasterInsConfig")
+        self.imu = ImuBatch(self.config.imu, n, self.config.imu_rate_hz)
+        self.n = self.imu.n
+        self.attitude_error_n = np.zeros((self.n, 3))
+        self.position_error_n = np.zeros((self.n, 3))
+        self._C_ind_n = np.tile(np.eye(3), (self.n, 1, 1))  # C_{n_ind n} per slot
+        self._vel_rngs: list[np.random.Generator | None] = [None] * self.n
+
+    @property
+    def memory_error(self) -> Array:
+        """(N, 3) the master's memory error psi_n [rad] (= ``attitude_error_n``)."""
+        return self.attitude_error_n
+
+    def reset(self, slots: Sequence[int], rngs: Sequence[np.random.Generator]) -> None:
+        """New episodes in *slots*: each slot's IMU errors, then its memory and position
+        errors and its velocity-noise stream, from its Generator in *rngs* only."""
+        idx = slot_indices(slots, self.n)
+        rngs = list(rngs)
+        self.imu.reset(idx, rngs)  # checks the Generators; consumes each one's IMU draws first
+        c = self.config
+        z = np.array([rng.standard_normal(6) for rng in rngs]).reshape(idx.size, 6)
+        for i, rng in zip(idx, rngs, strict=True):
+            # = np.random.default_rng(seed)
+            self._vel_rngs[i] = np.random.Generator(np.random.PCG64(rng.integers(0, 2**63)))
+        sigma = np.array([c.level_sigma, c.level_sigma, c.heading_sigma])
+        self.attitude_error_n[idx] = sigma * z[:, :3]
+        self.position_error_n[idx] = c.position_sigma * z[:, 3:]
+        self._C_ind_n[idx] = dcm_from_rotvec_batch(-self.attitude_error_n[idx])
+
+    def indicated_attitude(self, C_nm: Array) -> Array:
+        """Indicated ``C_nm`` (N, 3, 3) or (N, K, 3, 3) from the true one:
+        ``exp(-[psi_n x]) @ C_nm``."""
+        C = np.asarray(C_nm, dtype=float)
+        require(C.ndim >= 3 and C.shape[0] == self.n and C.shape[-2:] == (3, 3),
+                "C_nm.shape", C.shape, f"({self.n}, 3, 3) or ({self.n}, K, 3, 3)")
+        return self._C_ind_n.reshape((self.n,) + (1,) * (C.ndim - 3) + (3, 3)) @ C
+
+    def indicated_velocity(self, v_n: Array) -> Array:
+        """Indicated NED velocity (N, 3) or (N, K, 3): truth + white noise (fresh draws per
+        call, each slot's from its own stream)."""
+        v = np.asarray(v_n, dtype=float)
+        require(v.ndim >= 2 and v.shape[0] == self.n and v.shape[-1] == 3, "v_n.shape",
+                v.shape, f"({self.n}, 3) or ({self.n}, K, 3)")
+        e = np.empty(v.shape)
+        for i, g in enumerate(self._vel_rngs):
+            g.standard_normal(out=e[i])  # type: ignore[union-attr]
+        return v + self.config.velocity_noise_sigma * e
+
+    def indicated_position(self, lat: Array, lon: Array, alt: Array) -> tuple[Array, Array, Array]:
+        """Indicated geodetic positions (N,) [rad, rad, m]: truth + the constant NED offset."""
+        lat, lon, alt = (np.asarray(v, dtype=float).reshape(self.n) for v in (lat, lon, alt))
+        rm, rn = np.array([radii(float(p)) for p in lat]).T
+        dn, de, dd = self.position_error_n.T
+        return lat + dn / (rm + alt), lon + de / ((rn + alt) * np.cos(lat)), alt - dd
+
+    def measure(self, dtheta_true_m: Array, dv_true_m: Array) -> tuple[Array, Array]:
+        """The master IMUs' increments (N, K, 3) from the true CG increments in master axes."""
+        return self.imu.measure(dtheta_true_m, dv_true_m)
+
+
 class MasterIns:
     """The master INS of one episode: ``MasterIns(config, rng)``; :meth:`reset` redraws.
+    The N = 1 case of :class:`MasterInsBatch`.
 
     Attributes
     ----------
     attitude_error_n: (3,) constant memory error psi (NED rotation vector) [rad].
     position_error_n: (3,) constant position error (NED) [m].
     imu: the master's :class:`~alignenv.sensors.imu.Imu`.
+    batch: the :class:`MasterInsBatch` of one slot that holds the state.
     """
 
     def __init__(self, config: MasterInsConfig | None = None,
                  rng: np.random.Generator | None = None) -> None:
-        self.config = MasterInsConfig() if config is None else config
-        require(isinstance(self.config, MasterInsConfig), "config", self.config,
-                "MasterInsConfig")
+        self.batch = MasterInsBatch(config, 1)
+        self.config = self.batch.config
         if not isinstance(rng, np.random.Generator):
             raise ConfigError(f"rng={rng!r} is invalid; allowed: a numpy.random.Generator")
-        self.imu = Imu(self.config.imu, rng, self.config.imu_rate_hz)
-        self.reset(rng, _imu=False)
+        self.imu = Imu.of_batch(self.batch.imu)
+        self.reset(rng)
 
-    def reset(self, rng: np.random.Generator, _imu: bool = True) -> None:
+    def reset(self, rng: np.random.Generator) -> None:
         """Draw a new episode's memory error (and redraw the IMU's errors)."""
-        require(isinstance(rng, np.random.Generator), "rng", rng, "a numpy.random.Generator")
-        if _imu:
-            self.imu.reset(rng)
-        c = self.config
-        z = rng.standard_normal(6)
-        self.attitude_error_n = np.array([c.level_sigma * z[0], c.level_sigma * z[1],
-                                          c.heading_sigma * z[2]])
-        self.position_error_n = c.position_sigma * z[3:]
-        self._C_ind_n = dcm_from_rotvec(-self.attitude_error_n)  # C_{n_ind n}
-        # = np.random.default_rng(seed)
-        self._vel_rng = np.random.Generator(np.random.PCG64(rng.integers(0, 2**63)))
+        self.batch.reset([0], [rng])
+
+    @property
+    def attitude_error_n(self) -> Array:
+        return self.batch.attitude_error_n[0].copy()
+
+    @property
+    def position_error_n(self) -> Array:
+        return self.batch.position_error_n[0].copy()
 
     def indicated_attitude(self, C_nm: Array) -> Array:
         """Indicated ``C_nm`` (3, 3) or (K, 3, 3) from the true one."""
-        return self._C_ind_n @ np.asarray(C_nm, dtype=float)
+        return self.batch.indicated_attitude(np.asarray(C_nm, dtype=float)[None])[0]
 
     def indicated_velocity(self, v_n: Array) -> Array:
         """Indicated NED velocity (3,) or (K, 3): truth + white noise (fresh draws per call)."""
-        v = np.asarray(v_n, dtype=float)
-        return v + self.config.velocity_noise_sigma * self._vel_rng.standard_normal(v.shape)
+        return self.batch.indicated_velocity(np.asarray(v_n, dtype=float)[None])[0]
 
     def indicated_position(self, lat: float, lon: float, alt: float) -> tuple[float, float, float]:
         """Indicated geodetic position [rad, rad, m]: truth + the constant NED offset."""
-        rm, rn = radii(lat)
-        dn, de, dd = self.position_error_n
-        return (float(lat + dn / (rm + alt)), float(lon + de / ((rn + alt) * math.cos(lat))),
-                float(alt - dd))
+        la, lo, al = self.batch.indicated_position(lat, lon, alt)
+        return float(la[0]), float(lo[0]), float(al[0])
 
     def measure(self, dtheta_true_m: Array, dv_true_m: Array) -> tuple[Array, Array]:
-        """The master IMU's increments (N, 3) from the true CG increments in master axes."""
+        """The master IMU's increments (K, 3) from the true CG increments in master axes."""
         return self.imu.measure(dtheta_true_m, dv_true_m)
 
 
