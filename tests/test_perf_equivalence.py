@@ -20,7 +20,7 @@ from alignenv.errors import ConfigError, FilterDiverged
 from alignenv.estimation.kalman import floor_covariance, update, update_diag
 from alignenv.nav import rotations
 from alignenv.nav.kinematics import IncrementIntegrator, cross, paired_increments
-from alignenv.sensors import Imu, preset
+from alignenv.sensors import TERMS, Imu, preset
 from alignenv.sensors.flexure import Flexure, FlexureConfig
 from alignenv.sensors.mounting import rotate_back_coefficients, rotate_back_pair
 from alignenv.sim.aircraft import COL, N_RAW, AircraftConfig
@@ -146,27 +146,34 @@ def test_floor_covariance_raises_on_non_finite(bad: np.ndarray) -> None:
 
 
 @pytest.mark.parametrize("name", ["tactical", "navigation", "consumer", "lipton1967"])
-def test_imu_paired_measure_equals_per_triad(name: str) -> None:
+def test_imu_triads_are_independent_and_batch_split_invariant(name: str) -> None:
+    """The IMU measures both triads in one stacked pass (issue 14 removed the per-triad
+    path): each triad's output equals that of an IMU whose other triad is perfect, and a
+    sequence of batches (single rows, more than one Gauss-Markov block of 64, more than one
+    pre-drawn block of 256 normals) equals one call with all rows (to rounding)."""
     model = preset(name)
-    for seed in range(6):
-        a = Imu(model, np.random.default_rng(seed))
-        b = Imu(model, np.random.default_rng(seed))
-        b._paired = False  # the per-triad reference path
+    lengths = (24, 24, 1, 70, 24, 1, 2, 3, 12, 300)
+    for seed in range(4):
         rng = np.random.default_rng(100 + seed)
-        # 70 > the unrolled batch size (lfilter path); single rows take numpy's
-        # layout-dependent vector-matrix path; the strided input is measured per triad
-        for n in (24, 24, 1, 70, 24, 1, 2, 3, 12):
-            dth = rng.standard_normal((n, 3)) * 1e-3
-            dv = rng.standard_normal((n, 3)) * 10.0 ** rng.uniform(-3, 1)
+        xs = [(rng.standard_normal((n, 3)) * 1e-3,
+               rng.standard_normal((n, 3)) * 10.0 ** rng.uniform(-3, 1)) for n in lengths]
+        a = Imu(model, np.random.default_rng(seed))
+        gyro_only = Imu(replace(model, accel=model.accel.without(*TERMS)),
+                        np.random.default_rng(seed))
+        accel_only = Imu(replace(model, gyro=model.gyro.without(*TERMS)),
+                         np.random.default_rng(seed))
+        parts = []
+        for dth, dv in xs:
             ga, aa = a.measure(dth, dv)
-            gb, ab = b.measure(dth, dv)
-            assert np.array_equal(ga, gb) and np.array_equal(aa, ab)
-            assert np.array_equal(a.gyro_bias_instability, b.gyro_bias_instability)
-            assert np.array_equal(a.accel_bias_instability, b.accel_bias_instability)
-        both = rng.standard_normal((24, 6))
-        assert all(np.array_equal(u, v) for u, v in zip(a.measure(both[:, :3], both[:, 3:]),
-                                                        b.measure(both[:, :3], both[:, 3:]),
-                                                        strict=True))
+            parts.append((ga, aa))
+            np.testing.assert_allclose(ga, gyro_only.measure(dth, dv)[0], rtol=1e-13, atol=0)
+            np.testing.assert_allclose(aa, accel_only.measure(dth, dv)[1], rtol=1e-13, atol=0)
+        one = Imu(model, np.random.default_rng(seed))
+        g1, a1 = one.measure(np.vstack([x[0] for x in xs]), np.vstack([x[1] for x in xs]))
+        np.testing.assert_allclose(np.vstack([p[0] for p in parts]), g1, rtol=1e-12, atol=1e-20)
+        np.testing.assert_allclose(np.vstack([p[1] for p in parts]), a1, rtol=1e-12, atol=1e-18)
+        np.testing.assert_allclose(a.gyro_bias_instability, one.gyro_bias_instability,
+                                   rtol=1e-12, atol=0)
 
 
 def _whole_angle_ref(C: np.ndarray) -> float:

@@ -150,6 +150,53 @@ def _draw_triad(cfg: TriadErrors, rng: np.random.Generator) -> tuple[Array, Arra
     return zb, zs, alpha, eta
 
 
+class _Normals:
+    """Unit normals ``(2, N, K, 3)`` from one stream per (triad, slot), drawn ahead in blocks.
+
+    A Generator's standard normals do not depend on how the draws are split (``(a, 3)``
+    then ``(b, 3)`` are the rows of one ``(a + b, 3)`` draw), so taking K rows per call
+    from a slot's block gives the numbers of a direct draw of K rows, while the Python
+    loop over the slots runs once per block instead of once per call.  Triads that are
+    off have no stream and read zeros.
+    """
+
+    def __init__(self, on: NDArray[np.bool_], n: int, block: int = 256) -> None:
+        self.triads = tuple(int(t) for t in np.flatnonzero(on))
+        self.streams: list[list[np.random.Generator | None]] = [[None] * n, [None] * n]
+        self._buf = np.zeros((2, n, block, 3))
+        self._pos = np.zeros(n, dtype=np.intp)  # slot i's unread rows: pos[i] .. end[i]
+        self._end = np.zeros(n, dtype=np.intp)
+        self._rows = np.arange(n)[:, None]
+
+    def reset(self, i: int, streams: tuple[np.random.Generator, np.random.Generator]) -> None:
+        """Slot *i* reads from these (gyro, accel) streams from now on."""
+        self.streams[0][i], self.streams[1][i] = streams
+        self._pos[i] = self._end[i] = 0
+
+    def take(self, k: int) -> Array:
+        stale = np.flatnonzero(self._pos + k > self._end)
+        if stale.size:
+            self._refill(stale, k)
+        out = self._buf[:, self._rows, self._pos[:, None] + np.arange(k)]
+        self._pos += k
+        return out
+
+    def _refill(self, slots: NDArray[np.intp], k: int) -> None:
+        """Move the unread rows of *slots* to the front and draw the rest of their block."""
+        if k > self._buf.shape[2]:
+            buf = np.zeros(self._buf.shape[:2] + (k, 3))
+            buf[:, :, :self._buf.shape[2]] = self._buf
+            self._buf = buf
+        length = self._buf.shape[2]
+        for i in slots:
+            p, e = self._pos[i], self._end[i]
+            for t in self.triads:
+                row = self._buf[t, i]
+                row[:e - p] = row[p:e].copy()
+                self.streams[t][i].standard_normal(out=row[e - p:])  # type: ignore[union-attr]
+            self._pos[i], self._end[i] = 0, length
+
+
 class ImuBatch:
     """N strapdown IMUs (gyro triad + accelerometer triad) of one error model, one per slot.
 
@@ -201,14 +248,18 @@ class ImuBatch:
         self._gm_sigma = per_triad("bias_instability_sigma")
         self._phi = np.exp(-dt / tau)
         self._gm_gain = self._gm_sigma * np.sqrt(-np.expm1(-2.0 * dt / tau))
-        self._gm_on = self._gm_sigma > 0.0
+        self._gm_on = bool(np.any(self._gm_sigma > 0.0))
         self._gm_blocks: dict[int, tuple[Array, Array]] = {}
         # White noise N sqrt(T) w per interval; saturation and quantization of the increment.
         self._noise_std = per_triad("noise_density") * math.sqrt(dt)
-        self._noise_on = self._noise_std > 0.0
+        self._noise_on = bool(np.any(self._noise_std > 0.0))
         self._sat = (per_triad("saturation") * dt)[:, None, None, None]
         self._saturated = bool(np.isfinite(self._sat).any())
         self._lsb = per_triad("quantization")
+        self._quantized = tuple(int(t) for t in np.flatnonzero(self._lsb > 0.0))
+        # the per-slot streams of the noise and of the Gauss-Markov driving noise
+        self._noise_w = _Normals(self._noise_std > 0.0, self.n)
+        self._gm_w = _Normals(self._gm_sigma > 0.0, self.n)
 
         shape = (2, self.n, 3)
         self.bias = np.zeros(shape)
@@ -221,10 +272,6 @@ class ImuBatch:
         # x @ proj == (1 + Delta a1_i) (u_i . x); bias_dt = a0 T
         self._proj = self.axes.copy()
         self._bias_dt = np.zeros((2, self.n, 1, 3))
-        self._noise_rngs: list[list[np.random.Generator | None]] = [[None] * self.n,
-                                                                    [None] * self.n]
-        self._gm_rngs: list[list[np.random.Generator | None]] = [[None] * self.n,
-                                                                 [None] * self.n]
         self._ready = np.zeros(self.n, dtype=bool)
 
     # ------------------------------------------------------------------ reset
@@ -250,8 +297,8 @@ class ImuBatch:
                                                    for c in ss.spawn(5))
             for t, cfg in enumerate(self._cfgs):
                 z[:, t, j] = _draw_triad(cfg, const)
-            self._noise_rngs[0][i], self._noise_rngs[1][i] = g_noise, a_noise
-            self._gm_rngs[0][i], self._gm_rngs[1][i] = g_gm, a_gm
+            self._noise_w.reset(i, (g_noise, a_noise))
+            self._gm_w.reset(i, (g_gm, a_gm))
             z_gm[0, j] = g_gm.standard_normal(3)
             z_gm[1, j] = a_gm.standard_normal(3)
         zb, zs, alpha, eta = z
@@ -288,34 +335,23 @@ class ImuBatch:
                 "dtheta_true.shape", dth.shape, f"({self.n}, K, 3)")
         if dv.shape != dth.shape:
             require(False, "dv_true.shape", dv.shape, f"{dth.shape}")
-        require(bool(self._ready.all()), "slots", list(np.flatnonzero(~self._ready)),
-                "reset before measure")
+        if not self._ready.all():
+            require(False, "slots", list(np.flatnonzero(~self._ready)), "reset before measure")
         x = np.stack((dth, dv))  # (2, N, K, 3)
         # Lipton eq. 2.4-55: scale factor and misaligned axes, turn-on bias
         y = x @ self._proj + self._bias_dt
         k = x.shape[2]
         if k == 0:
             return y[0], y[1]
-        if self._gm_on.any():  # + b_i T, the bias instability
-            y += self._gauss_markov(self._normals(self._gm_rngs, self._gm_on, k)) * self.dt
-        if self._noise_on.any():  # + N sqrt(T) w_i, angle / velocity random walk
-            y += self._noise_std[:, None, None, None] * self._normals(self._noise_rngs,
-                                                                      self._noise_on, k)
+        if self._gm_on:  # + b_i T, the bias instability
+            y += self._gauss_markov(self._gm_w.take(k)) * self.dt
+        if self._noise_on:  # + N sqrt(T) w_i, angle / velocity random walk
+            y += self._noise_std[:, None, None, None] * self._noise_w.take(k)
         if self._saturated:
             np.clip(y, -self._sat, self._sat, out=y)
-        for t in np.flatnonzero(self._lsb > 0.0):
+        for t in self._quantized:
             y[t] = self._quantize(t, y[t])
         return y[0], y[1]
-
-    def _normals(self, streams: list[list[np.random.Generator | None]], on: NDArray[np.bool_],
-                 k: int) -> Array:
-        """Unit normals (2, N, K, 3), each slot's from its own stream of the triads that are
-        *on* (zeros for the others, whose streams are not drawn)."""
-        w = np.zeros((2, self.n, k, 3))
-        for t in np.flatnonzero(on):
-            for i, g in enumerate(streams[t]):
-                g.standard_normal(out=w[t, i])  # type: ignore[union-attr]
-        return w
 
     def _gauss_markov(self, w: Array) -> Array:
         """The bias states ``b_1 .. b_K`` (2, N, K, 3) driven by the unit normals *w*; the
