@@ -154,47 +154,44 @@ class _Normals:
     """Unit normals ``(2, N, K, 3)`` from one stream per (triad, slot), drawn ahead in blocks.
 
     A Generator's standard normals do not depend on how the draws are split (``(a, 3)``
-    then ``(b, 3)`` are the rows of one ``(a + b, 3)`` draw), so taking K rows per call
-    from a slot's block gives the numbers of a direct draw of K rows, while the Python
-    loop over the slots runs once per block instead of once per call.  Triads that are
-    off have no stream and read zeros.
+    then ``(b, 3)`` are the rows of one ``(a + b, 3)`` draw), so reading K rows per call
+    from a slot's pre-drawn block gives the numbers of a direct draw of K rows, while the
+    Python loop over the slots runs once per block instead of once per call.  All slots
+    share the read position (a slot reset mid-block draws its new stream's rows from that
+    position on), so a read is one slice.  Triads that are off have no stream and read zeros.
     """
 
     def __init__(self, on: NDArray[np.bool_], n: int, block: int = 256) -> None:
         self.triads = tuple(int(t) for t in np.flatnonzero(on))
         self.streams: list[list[np.random.Generator | None]] = [[None] * n, [None] * n]
         self._buf = np.zeros((2, n, block, 3))
-        self._pos = np.zeros(n, dtype=np.intp)  # slot i's unread rows: pos[i] .. end[i]
-        self._end = np.zeros(n, dtype=np.intp)
-        self._rows = np.arange(n)[:, None]
+        self._pos = block  # rows pos .. end of the block are unread, for every slot
 
     def reset(self, i: int, streams: tuple[np.random.Generator, np.random.Generator]) -> None:
         """Slot *i* reads from these (gyro, accel) streams from now on."""
         self.streams[0][i], self.streams[1][i] = streams
-        self._pos[i] = self._end[i] = 0
+        for t in self.triads:
+            streams[t].standard_normal(out=self._buf[t, i, self._pos:])
 
     def take(self, k: int) -> Array:
-        stale = np.flatnonzero(self._pos + k > self._end)
-        if stale.size:
-            self._refill(stale, k)
-        out = self._buf[:, self._rows, self._pos[:, None] + np.arange(k)]
+        """The next *k* rows of every slot (a view, valid until the next call)."""
+        if self._pos + k > self._buf.shape[2]:
+            self._refill(k)
+        out = self._buf[:, :, self._pos:self._pos + k]
         self._pos += k
         return out
 
-    def _refill(self, slots: NDArray[np.intp], k: int) -> None:
-        """Move the unread rows of *slots* to the front and draw the rest of their block."""
-        if k > self._buf.shape[2]:
-            buf = np.zeros(self._buf.shape[:2] + (k, 3))
-            buf[:, :, :self._buf.shape[2]] = self._buf
-            self._buf = buf
-        length = self._buf.shape[2]
-        for i in slots:
-            p, e = self._pos[i], self._end[i]
-            for t in self.triads:
-                row = self._buf[t, i]
-                row[:e - p] = row[p:e].copy()
-                self.streams[t][i].standard_normal(out=row[e - p:])  # type: ignore[union-attr]
-            self._pos[i], self._end[i] = 0, length
+    def _refill(self, k: int) -> None:
+        """Move the unread rows to the front and draw the rest of a block of at least *k*."""
+        unread = self._buf[:, :, self._pos:]
+        buf = np.zeros(self._buf.shape[:2] + (max(self._buf.shape[2], k), 3))
+        r = unread.shape[2]
+        buf[:, :, :r] = unread
+        for t in self.triads:
+            for i, g in enumerate(self.streams[t]):
+                if g is not None:
+                    g.standard_normal(out=buf[t, i, r:])
+        self._buf, self._pos = buf, 0
 
 
 class ImuBatch:
@@ -273,6 +270,7 @@ class ImuBatch:
         self._proj = self.axes.copy()
         self._bias_dt = np.zeros((2, self.n, 1, 3))
         self._ready = np.zeros(self.n, dtype=bool)
+        self._all_ready = False
 
     # ------------------------------------------------------------------ reset
     def reset(self, slots: Sequence[int], rngs: Sequence[np.random.Generator]) -> None:
@@ -297,10 +295,10 @@ class ImuBatch:
                                                    for c in ss.spawn(5))
             for t, cfg in enumerate(self._cfgs):
                 z[:, t, j] = _draw_triad(cfg, const)
-            self._noise_w.reset(i, (g_noise, a_noise))
+            z_gm[0, j] = g_gm.standard_normal(3)  # the initial states first, then
+            z_gm[1, j] = a_gm.standard_normal(3)  # the streams' driving noise
             self._gm_w.reset(i, (g_gm, a_gm))
-            z_gm[0, j] = g_gm.standard_normal(3)
-            z_gm[1, j] = a_gm.standard_normal(3)
+            self._noise_w.reset(i, (g_noise, a_noise))
         zb, zs, alpha, eta = z
         per_triad = (slice(None), None, None)
         self.bias[:, idx] = self._bias_sigma[per_triad] * zb
@@ -316,6 +314,7 @@ class ImuBatch:
             :, :, None, :]
         self._bias_dt[:, idx, 0] = self.bias[:, idx] * self.dt
         self._ready[idx] = True
+        self._all_ready = bool(self._ready.all())
 
     # ---------------------------------------------------------------- measure
     def measure(self, dtheta_true: Array, dv_true: Array) -> tuple[Array, Array]:
@@ -335,7 +334,7 @@ class ImuBatch:
                 "dtheta_true.shape", dth.shape, f"({self.n}, K, 3)")
         if dv.shape != dth.shape:
             require(False, "dv_true.shape", dv.shape, f"{dth.shape}")
-        if not self._ready.all():
+        if not self._all_ready:
             require(False, "slots", list(np.flatnonzero(~self._ready)), "reset before measure")
         x = np.stack((dth, dv))  # (2, N, K, 3)
         # Lipton eq. 2.4-55: scale factor and misaligned axes, turn-on bias
@@ -347,8 +346,8 @@ class ImuBatch:
             y += self._gauss_markov(self._gm_w.take(k)) * self.dt
         if self._noise_on:  # + N sqrt(T) w_i, angle / velocity random walk
             y += self._noise_std[:, None, None, None] * self._noise_w.take(k)
-        if self._saturated:
-            np.clip(y, -self._sat, self._sat, out=y)
+        if self._saturated:  # = np.clip(y, -sat, sat)
+            np.minimum(np.maximum(y, -self._sat, out=y), self._sat, out=y)
         for t in self._quantized:
             y[t] = self._quantize(t, y[t])
         return y[0], y[1]
@@ -362,16 +361,15 @@ class ImuBatch:
         with the lower-triangular matrix ``T[j, i] = g phi^(j-i)``; batches longer than
         :data:`_GM_BLOCK` run block after block.
         """
-        k = w.shape[2]
-        b = np.empty_like(w)
-        b_prev = self._gm[:, :, None, :]
-        for start in range(0, k, _GM_BLOCK):
-            stop = min(start + _GM_BLOCK, k)
-            T, decay = self._gm_block(stop - start)
-            b[:, :, start:stop] = T @ w[:, :, start:stop] + decay * b_prev
-            b_prev = b[:, :, stop - 1:stop]
+        blocks = []
+        b = self._gm[:, :, None, :]
+        for start in range(0, w.shape[2], _GM_BLOCK):
+            wb = w[:, :, start:start + _GM_BLOCK]
+            T, decay = self._gm_block(wb.shape[2])
+            b = T @ wb + decay * b[:, :, -1:]
+            blocks.append(b)
         self._gm = b[:, :, -1].copy()
-        return b
+        return blocks[0] if len(blocks) == 1 else np.concatenate(blocks, axis=2)
 
     def _gm_block(self, m: int) -> tuple[Array, Array]:
         """``T`` (2, 1, m, m) and ``phi^j`` (2, 1, m, 1), j = 1 .. m, per triad (cached)."""
