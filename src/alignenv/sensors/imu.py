@@ -281,11 +281,12 @@ class ImuBatch:
         rngs = list(rngs)
         require(len(rngs) == idx.size, "rngs", f"{len(rngs)} Generators",
                 f"one per slot ({idx.size})")
+        for rng in rngs:
+            require(isinstance(rng, np.random.Generator), "rng", rng,
+                    "a numpy.random.Generator")
         z = np.empty((4, 2, idx.size, 3))  # zb, zs, alpha, eta per triad and slot
         z_gm = np.empty((2, idx.size, 3))
         for j, (i, rng) in enumerate(zip(idx, rngs, strict=True)):
-            require(isinstance(rng, np.random.Generator), "rng", rng,
-                    "a numpy.random.Generator")
             # The four words as a uint32 array: the entropy words of the list of Python ints
             # (each below 2**32), so the same streams, without the per-int coercion that
             # numpy repeats in every spawned child (see scenario.run._streams).
