@@ -337,7 +337,7 @@ class ImuBatch:
             require(False, "dv_true.shape", dv.shape, f"{dth.shape}")
         if not self._all_ready:
             require(False, "slots", list(np.flatnonzero(~self._ready)), "reset before measure")
-        x = np.stack((dth, dv))  # (2, N, K, 3)
+        x = np.array((dth, dv))  # (2, N, K, 3)
         # Lipton eq. 2.4-55: scale factor and misaligned axes, turn-on bias
         y = x @ self._proj + self._bias_dt
         k = x.shape[2]
