@@ -2,7 +2,11 @@
 
 * :func:`lever_arm_specific_force`: the specific force at a body-fixed point;
 * :func:`step_delta_v`: the velocity increment of one step of JSBSim's discrete flight;
-* :class:`IncrementIntegrator`: ideal IMU increments of JSBSim's discrete flight.
+* :func:`discrete_increments`, :class:`IncrementIntegrator`: ideal IMU increments of
+  JSBSim's discrete flight, batched over a leading slot axis N.
+
+Everything broadcasts over leading axes: a single series is (K, 3), a batch of N slots
+(N, K, 3).
 """
 
 from __future__ import annotations
@@ -16,72 +20,39 @@ Array = NDArray[np.float64]
 
 
 def cross(a: Array, b: Array) -> Array:
-    """Row-wise cross product of (..., 3) arrays (a fast ``numpy.cross`` for 3-vectors).
+    """Row-wise cross product of (..., 3) arrays, broadcasting like ``numpy.cross``.
 
-    ``numpy.cross`` spends most of its time on axis handling for the small
-    batches of the per-step hot path; this writes the three components directly.
+    Components ``(a1 b2 - a2 b1, a2 b0 - a0 b2, a0 b1 - a1 b0)``: both rolled products
+    in one gather per operand (columns 0-2 of ``p`` hold ``a1 b2, a2 b0, a0 b1``, columns
+    3-5 ``a2 b1, a0 b2, a1 b0``), which for the small arrays of the per-step path costs a
+    fraction of ``numpy.cross``'s axis handling.
     """
-    if (isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.dtype == np.float64
-            and b.dtype == np.float64 and a.ndim and b.ndim):
-        # Both rolled products in one gather per operand: columns 0-2 of p hold
-        # (a1 b2, a2 b0, a0 b1), columns 3-5 (a2 b1, a0 b2, a1 b0); their difference is the
-        # per-element arithmetic below (two gathers, one product, one difference: four
-        # numpy calls where the rolled form took seven).
-        p = a.take(_IA, axis=-1) * b.take(_IB, axis=-1)
-        return p[..., :3] - p[..., 3:]
-    sa, sb = np.shape(a), np.shape(b)
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    out = np.empty(sa if sa == sb else np.broadcast_shapes(sa, sb))
-    out[..., 0] = a1 * b2 - a2 * b1
-    out[..., 1] = a2 * b0 - a0 * b2
-    out[..., 2] = a0 * b1 - a1 * b0
-    return out
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    p = a.take(_IA, axis=-1) * b.take(_IB, axis=-1)
+    return p[..., :3] - p[..., 3:]
 
 
 _IA = np.array([1, 2, 0, 2, 0, 1])
 _IB = np.array([2, 0, 1, 1, 2, 0])
 
 
-#: [r x] per lever arm (x cross r == x @ [r x] for rows x), built once per point.
-_SKEW_R: dict[tuple[float, float, float], Array] = {}
-
-
-def _skew_r(r: Array) -> Array:
-    key = (float(r[0]), float(r[1]), float(r[2]))
-    Sr = _SKEW_R.get(key)
-    if Sr is None:
-        Sr = np.array([[0.0, -key[2], key[1]], [key[2], 0.0, -key[0]],
-                       [-key[1], key[0], 0.0]])
-        if len(_SKEW_R) < 64:
-            _SKEW_R[key] = Sr
-    return Sr
-
-
 def lever_arm_specific_force(f: Array | float, omega: Array, omegadot: Array, r: Array) -> Array:
     """Specific force at body point *r*: ``f + omegadot x r + omega x (omega x r)``.
 
-    All arguments in body axes; *f*, *omega*, *omegadot* may be (3,) or (N, 3).
-    *omega* must be the inertial rate omega_ib (thesis §3.6.3: the slave
+    All arguments in body axes, broadcasting over leading axes: *f*, *omega*,
+    *omegadot* (3,), (K, 3) or (N, K, 3); *r* (3,) (one point for all) or per slot
+    (N, 1, 3).  *omega* must be the inertial rate omega_ib (thesis §3.6.3: the slave
     accelerometers sense the master's motion plus the lever-arm terms).
     """
-    r = np.asarray(r, dtype=float)
-    w = np.asarray(omega, dtype=float)
-    wd = np.asarray(omegadot, dtype=float)
-    f = np.asarray(f, dtype=float)
-    if r.shape == (3,) and w.ndim == 2 and wd.shape == w.shape:
-        # One point for the whole batch: x cross r == x @ [r x], and
-        # w x (w x r) == w (w . r) - r |w|^2 (no per-row cross products).
-        ww = (w * w).sum(axis=1)
-        return f + wd @ _skew_r(r) + (w @ r)[:, None] * w - ww[:, None] * r
-    r = np.broadcast_to(r, np.shape(f))
-    return f + cross(wd, r) + cross(w, cross(w, r))
+    return f + lever_arm_acceleration(omega, omegadot, r)
 
 
 def lever_arm_acceleration(omega: Array, omegadot: Array, r: Array) -> Array:
     """Acceleration of body point *r* relative to the origin,
-    ``omegadot x r + omega x (omega x r)``: :func:`lever_arm_specific_force` with ``f = 0``."""
-    return lever_arm_specific_force(0.0, omega, omegadot, r)
+    ``omegadot x r + omega x (omega x r)`` (shapes as :func:`lever_arm_specific_force`)."""
+    r = np.asarray(r, dtype=np.float64)
+    return cross(omegadot, r) + cross(omega, cross(omega, r))
 
 
 def step_delta_v(f_start: Array, f_before: Array, dth_before: Array, dth: Array,
@@ -99,8 +70,45 @@ def step_delta_v(f_start: Array, f_before: Array, dth_before: Array, dth: Array,
     return (F - 0.5 * cross(dth, F)) * dt
 
 
+def _prepend(first: Array, rows: Array) -> Array:
+    """``first`` (..., 3) as row 0 before *rows* (..., K, 3) -> (..., K+1, 3)."""
+    return np.concatenate([first[..., None, :], rows], axis=-2)
+
+
+def discrete_increments(state: tuple[Array, Array, Array, Array], omega: Array, f: Array,
+                        dt: float) -> tuple[Array, Array, tuple[Array, Array, Array, Array]]:
+    """Per-step increments of JSBSim's discrete flight (:class:`IncrementIntegrator`).
+
+    *state* ``(omega_prev, f_prev2, f_prev, dth_prev)`` (..., 3): the rate and specific
+    force of the last state seen, the specific force of the state before it and the
+    angle increment of the step that ended at the last state.  *omega*, *f* (..., K, 3):
+    the K new states.  Step j runs from state j-1 to state j (state -1 the last one seen):
+
+    * ``dtheta_j = omega_{j-1} dt`` (rectangular Euler: the rate at the step's start);
+    * ``dv_j = step_delta_v(f_{j-1}, f_{j-2}, dtheta_{j-1}, dtheta_j, dt)`` (Adams-Bashforth 2).
+
+    Returns ``(dtheta, dv)`` (..., K, 3) and the state after the K states.
+    """
+    omega_prev, f_prev2, f_prev, dth_prev = state
+    w = _prepend(omega_prev, omega)  # (..., K+1, 3): the rates at the steps' starts, then last
+    fa = _prepend(f_prev2, _prepend(f_prev, f))  # (..., K+2, 3)
+    dth = w[..., :-1, :] * dt
+    dth_before = _prepend(dth_prev, dth[..., :-1, :])
+    dv = step_delta_v(fa[..., 1:-1, :], fa[..., :-2, :], dth_before, dth, dt)
+    new_state = (w[..., -1, :], fa[..., -2, :], fa[..., -1, :], dth[..., -1, :])
+    return dth, dv, tuple(np.array(x) for x in new_state)  # type: ignore[return-value]
+
+
+def _interval_sums(x: Array, substeps: int) -> Array:
+    """Sums of consecutive blocks of *substeps* rows of (..., K, 3) -> (..., K/m, 3)."""
+    if substeps == 1:
+        return x
+    return x.reshape(*x.shape[:-2], -1, substeps, 3).sum(axis=-2)
+
+
 class IncrementIntegrator:
-    """Ideal IMU increments (delta-theta, delta-v) consistent with JSBSim's discrete flight.
+    """Ideal IMU increments (delta-theta, delta-v) consistent with JSBSim's discrete flight,
+    for N slots at once: ``IncrementIntegrator(dt, substeps, n=1)``.
 
     JSBSim advances attitude by rectangular Euler with the rate at the start
     of each step and inertial velocity by 2nd-order Adams-Bashforth
@@ -113,71 +121,96 @@ class IncrementIntegrator:
     * ``dtheta_k = omega_k dt``
     * ``dv_k = (F_k - dtheta_k x F_k / 2) dt`` with
       ``F_k = 1.5 f_k - 0.5 C_{b_k b_{k-1}} f_{k-1}`` (first order in the
-      step's rotation, which is below 1e-2 rad at 120 Hz),
+      step's rotation, which is below 1e-2 rad at 120 Hz; :func:`step_delta_v`),
 
     and the increments of an IMU interval of *substeps* steps are their sums
     (what the instruments integrate; coning and sculling are the strapdown's
-    job).  The integrator carries the previous step across calls.
+    job).  The integrator carries the previous step of every slot across calls
+    (state arrays (N, 3)).
+
+    Shapes: ``reset(slots, omega0 (S, 3), f0 (S, 3))``, ``__call__(omega (N, K, 3),
+    f (N, K, 3)) -> (N, K/substeps, 3)`` twice.  With ``n = 1`` the single forms
+    ``reset(omega0 (3,), f0 (3,))`` and ``__call__((K, 3), (K, 3)) -> (K/substeps, 3)``
+    are the same computation.
     """
 
-    def __init__(self, dt: float, substeps: int = 1) -> None:
+    def __init__(self, dt: float, substeps: int = 1, n: int = 1) -> None:
         if substeps < 1:
             raise ValueError(f"substeps={substeps} must be >= 1")
+        if n < 1:
+            raise ValueError(f"n={n} must be >= 1")
         self.dt = float(dt)
         self.substeps = int(substeps)
-        self._omega_prev = np.zeros(3)
-        self._f_prev = np.zeros(3)
-        self._f_prev2 = np.zeros(3)
-        self._dth_prev = np.zeros(3)
+        self.n = int(n)
+        self._omega_prev = np.zeros((n, 3))
+        self._f_prev2 = np.zeros((n, 3))
+        self._f_prev = np.zeros((n, 3))
+        self._dth_prev = np.zeros((n, 3))
 
-    def reset(self, omega0: Array, f0: Array) -> None:
-        """Start after a reset: *omega0*, *f0* are the truth of the first state."""
-        self._omega_prev = np.array(omega0, dtype=float)
-        self._f_prev = np.array(f0, dtype=float)
-        self._f_prev2 = np.array(f0, dtype=float)
-        self._dth_prev = self._omega_prev * self.dt
-
-    def set_previous_rate(self, omega: Array) -> None:
-        """Correct the rate of the last state seen (the start of the next step)."""
-        self._omega_prev = np.array(omega, dtype=float)
-
-    def step_increments(self, omega: Array, f: Array) -> tuple[Array, Array]:
-        """Per-step increments for the steps that end at the N states *omega*, *f* (N, 3)."""
-        n = omega.shape[0]
-        dt = self.dt
-        w = np.empty((n + 1, 3))
-        w[0] = self._omega_prev
-        w[1:] = omega
-        fa = np.empty((n + 2, 3))
-        fa[0] = self._f_prev2
-        fa[1] = self._f_prev
-        fa[2:] = f
-        dth = w[:-1] * dt  # step j uses the rate at its start
-        dth_before = np.empty_like(dth)
-        dth_before[0] = self._dth_prev
-        dth_before[1:] = dth[:-1]
-        f_start = fa[1:-1]
-        f_before = fa[:-2]
-        dv = step_delta_v(f_start, f_before, dth_before, dth, dt)
-        self._omega_prev = w[-1].copy()
-        self._f_prev2 = fa[-2].copy()
-        self._f_prev = fa[-1].copy()
-        self._dth_prev = dth[-1].copy()
-        return dth, dv
-
-    def _state(self) -> tuple[Array, Array, Array, Array]:
+    # The state as one tuple (what discrete_increments takes and returns).
+    @property
+    def state(self) -> tuple[Array, Array, Array, Array]:
+        """``(omega_prev, f_prev2, f_prev, dth_prev)``, each (N, 3)."""
         return self._omega_prev, self._f_prev2, self._f_prev, self._dth_prev
 
+    @state.setter
+    def state(self, value: tuple[Array, Array, Array, Array]) -> None:
+        self._omega_prev, self._f_prev2, self._f_prev, self._dth_prev = value
+
+    def reset(self, *args: Any) -> None:
+        """Start after a reset: ``reset(slots, omega0 (S, 3), f0 (S, 3))`` with the truth
+        of each reset slot's first state (``reset(omega0 (3,), f0 (3,))`` when N = 1).
+        The other slots are unchanged."""
+        if len(args) == 2:
+            slots, omega0, f0 = [0], np.reshape(args[0], (1, 3)), np.reshape(args[1], (1, 3))
+        else:
+            slots, omega0, f0 = args
+        idx = np.asarray(slots, dtype=np.intp)
+        omega0 = np.asarray(omega0, dtype=np.float64)
+        f0 = np.asarray(f0, dtype=np.float64)
+        self._omega_prev[idx] = omega0
+        self._f_prev[idx] = f0
+        self._f_prev2[idx] = f0
+        self._dth_prev[idx] = omega0 * self.dt
+
+    def set_previous_rate(self, omega: Array, slots: Any = None) -> None:
+        """Correct the rate of the last state seen (the start of the next step): *omega*
+        (N, 3) for every slot, (S, 3) for the given *slots*, or (3,) when N = 1."""
+        omega = np.asarray(omega, dtype=np.float64)
+        if slots is None:
+            self._omega_prev = np.array(np.broadcast_to(omega, (self.n, 3)))
+        else:
+            self._omega_prev[np.asarray(slots, dtype=np.intp)] = omega
+
+    def _batched(self, omega: Array, f: Array) -> tuple[Array, Array, bool]:
+        omega = np.asarray(omega, dtype=np.float64)
+        f = np.asarray(f, dtype=np.float64)
+        single = omega.ndim == 2
+        if single:
+            if self.n != 1:
+                raise ValueError(f"(K, 3) states need n == 1, not n={self.n}: pass (N, K, 3)")
+            omega, f = omega[None], f[None]
+        if omega.shape[0] != self.n or f.shape != omega.shape:
+            raise ValueError(f"omega {omega.shape} and f {f.shape} must both be "
+                             f"(N={self.n}, K, 3)")
+        return omega, f, single
+
+    def step_increments(self, omega: Array, f: Array) -> tuple[Array, Array]:
+        """Per-step increments (N, K, 3) for the steps that end at the K states *omega*,
+        *f* (N, K, 3) of every slot (or (K, 3) when N = 1); advances the state."""
+        omega, f, single = self._batched(omega, f)
+        dth, dv, self.state = discrete_increments(self.state, omega, f, self.dt)
+        return (dth[0], dv[0]) if single else (dth, dv)
+
     def __call__(self, omega: Array, f: Array) -> tuple[Array, Array]:
-        """IMU-interval increments (N / substeps, 3) for N new states."""
-        dth, dv = self.step_increments(omega, f)
+        """IMU-interval increments (N, K / substeps, 3) for K new states (N, K, 3)
+        (or (K / substeps, 3) for (K, 3) when N = 1)."""
         m = self.substeps
-        if dth.shape[0] % m:
-            raise ValueError(
-                f"the number of steps ({dth.shape[0]}) must be a multiple of substeps={m}")
-        if m == 1:
-            return dth, dv
-        return dth.reshape(-1, m, 3).sum(axis=1), dv.reshape(-1, m, 3).sum(axis=1)
+        k = np.shape(omega)[-2]
+        if k % m:
+            raise ValueError(f"the number of steps ({k}) must be a multiple of substeps={m}")
+        dth, dv = self.step_increments(omega, f)
+        return _interval_sums(dth, m), _interval_sums(dv, m)
 
 
 def paired_increments(ia: IncrementIntegrator, ib: IncrementIntegrator, omega_a: Array,
@@ -185,41 +218,27 @@ def paired_increments(ia: IncrementIntegrator, ib: IncrementIntegrator, omega_a:
                       f_b: Array) -> tuple[tuple[Array, Array], tuple[Array, Array]]:
     """``(ia(omega_a, f_a), ib(omega_b, f_b))`` computed as one stacked batch.
 
-    Two integrators of the same step and substeps (the master and the slave of
-    the alignment pipeline) fed the same number of states: the arithmetic per
-    element is that of :meth:`IncrementIntegrator.step_increments` (one pass of
-    numpy operations on ``(2, N, 3)`` arrays instead of two on ``(N, 3)``).
+    Two integrators of the same step, substeps and N (the master and the slave of
+    the alignment pipeline) fed the same number of states (N, K, 3) (or (K, 3) when
+    N = 1): their states and inputs are stacked to (2, N, ...) and go through
+    :func:`discrete_increments` once.  Anything else falls back to two calls.
     """
-    if (ia.dt != ib.dt or ia.substeps != ib.substeps or omega_a.shape != omega_b.shape
-            or f_a.shape != omega_a.shape or f_b.shape != omega_b.shape):
+    same = (ia.dt == ib.dt and ia.substeps == ib.substeps and ia.n == ib.n
+            and np.shape(omega_a) == np.shape(omega_b) == np.shape(f_a) == np.shape(f_b))
+    if not same:
         return ia(omega_a, f_a), ib(omega_b, f_b)
-    n = omega_a.shape[0]
     m = ia.substeps
-    if n % m:
-        raise ValueError(f"the number of steps ({n}) must be a multiple of substeps={m}")
-    dt = ia.dt
-    w = np.empty((2, n + 1, 3))
-    fa = np.empty((2, n + 2, 3))
-    dth_before = np.empty((2, n, 3))
-    for i, (integ, om, f) in enumerate(((ia, omega_a, f_a), (ib, omega_b, f_b))):
-        omega_prev, f_prev2, f_prev, dth_prev = integ._state()
-        w[i, 0] = omega_prev
-        w[i, 1:] = om
-        fa[i, 0] = f_prev2
-        fa[i, 1] = f_prev
-        fa[i, 2:] = f
-        dth_before[i, 0] = dth_prev
-    dth = w[:, :-1] * dt  # step j uses the rate at its start
-    dth_before[:, 1:] = dth[:, :-1]
-    f_start = fa[:, 1:-1]
-    f_before = fa[:, :-2]
-    dv = step_delta_v(f_start, f_before, dth_before, dth, dt)
-    for i, integ in enumerate((ia, ib)):
-        integ._omega_prev = w[i, -1].copy()
-        integ._f_prev2 = fa[i, -2].copy()
-        integ._f_prev = fa[i, -1].copy()
-        integ._dth_prev = dth[i, -1].copy()
-    if m != 1:
-        dth = dth.reshape(2, -1, m, 3).sum(axis=2)
-        dv = dv.reshape(2, -1, m, 3).sum(axis=2)
+    k = np.shape(omega_a)[-2]
+    if k % m:
+        raise ValueError(f"the number of steps ({k}) must be a multiple of substeps={m}")
+    wa, fa, single = ia._batched(omega_a, f_a)
+    wb, fb, _ = ib._batched(omega_b, f_b)
+    state = tuple(np.stack(pair) for pair in zip(ia.state, ib.state, strict=True))
+    dth, dv, new = discrete_increments(state, np.stack([wa, wb]), np.stack([fa, fb]),  # type: ignore[arg-type]
+                                       ia.dt)
+    ia.state = tuple(x[0] for x in new)  # type: ignore[assignment]
+    ib.state = tuple(x[1] for x in new)  # type: ignore[assignment]
+    dth, dv = _interval_sums(dth, m), _interval_sums(dv, m)
+    if single:
+        dth, dv = dth[:, 0], dv[:, 0]
     return (dth[0], dv[0]), (dth[1], dv[1])
