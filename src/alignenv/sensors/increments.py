@@ -54,10 +54,10 @@ def integrate_increments(
     Parameters
     ----------
     omega_samples, f_samples:
-        ``(N * substeps + 1, 3)`` samples of the angular rate [rad/s] and the
-        specific force [m/s^2] in the sensor's own axes, at the simulation
-        times ``t_0, t_0 + dt_sim, ...`` (both ends of every interval included;
-        consecutive intervals share their boundary sample).
+        ``(M * substeps + 1, 3)`` samples (or ``(N, M * substeps + 1, 3)`` for N slots) of
+        the angular rate [rad/s] and the specific force [m/s^2] in the sensor's own axes,
+        at the simulation times ``t_0, t_0 + dt_sim, ...`` (both ends of every interval
+        included; consecutive intervals share their boundary sample).
     dt_sim:
         Simulation step [s].
     substeps:
@@ -66,22 +66,23 @@ def integrate_increments(
     Returns
     -------
     (dtheta, dv):
-        ``(N, 3)`` increments [rad], [m/s] by the composite trapezoidal rule.
+        ``(M, 3)`` (or ``(N, M, 3)``) increments [rad], [m/s] by the composite
+        trapezoidal rule.
     """
     require(int(substeps) == substeps and substeps >= 1, "substeps", substeps, "integer >= 1")
     require(np.isfinite(dt_sim) and dt_sim > 0, "dt_sim", dt_sim, "> 0")
     w = np.asarray(omega_samples, dtype=float)
     f = np.asarray(f_samples, dtype=float)
-    require(w.ndim == 2 and w.shape[1] == 3, "omega_samples.shape", w.shape, "(N*substeps+1, 3)")
+    require(w.ndim in (2, 3) and w.shape[-1] == 3, "omega_samples.shape", w.shape,
+            "(M*substeps+1, 3) or (N, M*substeps+1, 3)")
     require(f.shape == w.shape, "f_samples.shape", f.shape, f"equal to omega_samples {w.shape}")
-    k = w.shape[0] - 1
-    require(k >= substeps and k % substeps == 0, "omega_samples.shape[0]", w.shape[0],
-            f"N*substeps+1 with substeps={substeps}, N >= 1")
-    n = k // substeps
-    return _trapz_blocks(w, dt_sim, n, substeps), _trapz_blocks(f, dt_sim, n, substeps)
+    k = w.shape[-2] - 1
+    require(k >= substeps and k % substeps == 0, "omega_samples.shape[-2]", w.shape[-2],
+            f"M*substeps+1 with substeps={substeps}, M >= 1")
+    return _trapz_blocks(w, dt_sim, substeps), _trapz_blocks(f, dt_sim, substeps)
 
 
-def _trapz_blocks(x: Array, h: float, n: int, m: int) -> Array:
-    # Sum over each block of m sub-intervals of h * (x_j + x_{j+1}) / 2.
-    seg = 0.5 * h * (x[:-1] + x[1:])  # (n*m, 3) per sub-step integrals
-    return seg.reshape(n, m, 3).sum(axis=1)
+def _trapz_blocks(x: Array, h: float, m: int) -> Array:
+    """Sum over each block of m sub-intervals of ``h (x_j + x_{j+1}) / 2``."""
+    seg = 0.5 * h * (x[..., :-1, :] + x[..., 1:, :])  # (..., M*m, 3) per sub-step integrals
+    return seg.reshape(*seg.shape[:-2], -1, m, 3).sum(axis=-2)

@@ -8,6 +8,8 @@ nominal orientation ``C_ms_nominal`` and an unknown true misalignment ``mu``
     C_ms_true = C_ms_nominal @ exp([mu x])
 
 (for ``C_ms_nominal = I`` the misalignment is the same vector in master axes).
+:class:`MountingBatch` holds N slots' mountings (``C_ms_true`` (N, 3, 3)); :class:`Mounting`
+is one slot of it.
 ``mu`` is what a transfer-alignment estimator must find.  With wing flexure
 (:mod:`alignenv.sensors.flexure`) the slave is further rotated by the flexure
 angle ``theta_m`` (master axes) at each instant:
@@ -29,14 +31,15 @@ geometric estimates, not F-16 station data.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from alignenv.errors import require
 from alignenv.nav.kinematics import cross, lever_arm_specific_force
-from alignenv.nav.rotations import dcm_from_rotvec, rodrigues_coefficients
+from alignenv.nav.rotations import dcm_from_rotvec_batch, rodrigues_coefficients
 
 from .increments import integrate_increments
 
@@ -45,8 +48,12 @@ Array = NDArray[np.float64]
 __all__ = [
     "DEFAULT_LEVER_ARM_M",
     "Mounting",
+    "MountingBatch",
     "MountingConfig",
     "lever_arm_specific_force",
+    "rotate_back",
+    "rotate_back_coefficients",
+    "rotate_back_pair",
     "slave_true_increments",
     "slave_truth_samples",
 ]
@@ -95,9 +102,53 @@ class MountingConfig:
                 "lever_arm_m", self.lever_arm_m, "3 finite values, |r| < 100 m")
 
 
-@dataclass
+class MountingBatch:
+    """The mountings of N slots: ``MountingBatch(config, n)``; :meth:`reset` draws per slot.
+
+    Attributes
+    ----------
+    C_ms_nominal: (3, 3) nominal slave-to-master DCM (the same for every slot).
+    C_ms_true: (N, 3, 3) true slave-to-master DCMs, ``C_ms_nominal @ exp([mu x])``.
+    misalignment: (N, 3) the true misalignment rotation vectors mu, slave axes [rad].
+    lever_arm_m: (3,) slave position relative to the CG, master axes [m].
+    """
+
+    def __init__(self, config: MountingConfig, n: int) -> None:
+        require(isinstance(config, MountingConfig), "config", config, "MountingConfig")
+        require(int(n) == n and n >= 1, "n", n, "an integer >= 1")
+        self.config, self.n = config, int(n)
+        self.C_ms_nominal = np.asarray(config.C_ms_nominal, dtype=float).copy()
+        self.lever_arm_m = np.asarray(config.lever_arm_m, dtype=float).copy()
+        self.misalignment = np.zeros((self.n, 3))
+        self.C_ms_true = np.broadcast_to(self.C_ms_nominal, (self.n, 3, 3)).copy()
+
+    def reset(self, slots: Sequence[int], rngs: Sequence[np.random.Generator],
+              misalignments: Sequence[Array | None] | None = None) -> None:
+        """Draw the true misalignment of each slot in *slots* from its Generator (3 normals,
+        always consumed): ``mu = misalignment_sigma * z``, unless a fixed misalignment is
+        given for the slot (*misalignments*, None or (3,) per slot) or in the config."""
+        cfg = self.config
+        idx = np.asarray(slots, dtype=np.intp).reshape(-1)
+        require(len(rngs) == idx.size, "rngs", len(rngs), f"one Generator per slot ({idx.size})")
+        fixed = [None] * idx.size if misalignments is None else list(misalignments)
+        require(len(fixed) == idx.size, "misalignments", len(fixed),
+                f"None or one entry per slot ({idx.size})")
+        sigma = np.asarray(cfg.misalignment_sigma, dtype=float)
+        mu = np.empty((idx.size, 3))
+        for j, (rng, mu_j) in enumerate(zip(rngs, fixed, strict=True)):
+            require(isinstance(rng, np.random.Generator), "rng", rng, "a numpy.random.Generator")
+            z = rng.standard_normal(3)
+            if mu_j is None:
+                mu_j = cfg.misalignment
+            mu[j] = sigma * z if mu_j is None else np.asarray(mu_j, dtype=float)
+        self.misalignment[idx] = mu
+        self.C_ms_true[idx] = self.C_ms_nominal @ dcm_from_rotvec_batch(mu)
+
+
 class Mounting:
     """An episode's slave mounting: ``Mounting(config, rng)``; :meth:`reset` redraws.
+
+    One slot of :class:`MountingBatch` (``self.batch``).
 
     Attributes
     ----------
@@ -106,30 +157,21 @@ class Mounting:
     lever_arm_m: (3,) slave position relative to the CG, master axes [m].
     """
 
-    config: MountingConfig
-    rng: np.random.Generator
-    C_ms_nominal: Array = field(init=False)
-    C_ms_true: Array = field(init=False)
-    misalignment: Array = field(init=False)
-    lever_arm_m: Array = field(init=False)
-
-    def __post_init__(self) -> None:
-        require(isinstance(self.config, MountingConfig), "config", self.config, "MountingConfig")
-        self.reset(self.rng)
+    def __init__(self, config: MountingConfig, rng: np.random.Generator) -> None:
+        self.config = config
+        self.batch = MountingBatch(config, 1)
+        self.reset(rng)
 
     def reset(self, rng: np.random.Generator) -> None:
         """Draw the episode's true misalignment (3 normals, always consumed)."""
-        require(isinstance(rng, np.random.Generator), "rng", rng, "a numpy.random.Generator")
-        cfg = self.config
-        z = rng.standard_normal(3)
-        if cfg.misalignment is None:
-            mu = np.asarray(cfg.misalignment_sigma, dtype=float) * z
-        else:
-            mu = np.asarray(cfg.misalignment, dtype=float).copy()
-        self.misalignment = mu
-        self.C_ms_nominal = np.asarray(cfg.C_ms_nominal, dtype=float).copy()
-        self.C_ms_true = self.C_ms_nominal @ dcm_from_rotvec(mu)
-        self.lever_arm_m = np.asarray(cfg.lever_arm_m, dtype=float).copy()
+        self.rng = rng
+        self.batch.reset([0], [rng])
+        b = self.batch
+        # fresh arrays per draw (callers may cache on their identity)
+        self.C_ms_nominal = b.C_ms_nominal.copy()
+        self.C_ms_true = b.C_ms_true[0].copy()
+        self.misalignment = b.misalignment[0].copy()
+        self.lever_arm_m = b.lever_arm_m.copy()
 
 
 def slave_truth_samples(omega_ib_m: Array, omegadot_ib_m: Array, f_m: Array, C_ms: Array,
@@ -139,11 +181,11 @@ def slave_truth_samples(omega_ib_m: Array, omegadot_ib_m: Array, f_m: Array, C_m
 
     Parameters
     ----------
-    omega_ib_m, omegadot_ib_m, f_m: ``(K, 3)`` master-body truth at the CG.
-    C_ms: (3, 3) true rigid mounting ``C_ms_true``.
+    omega_ib_m, omegadot_ib_m, f_m: ``(K, 3)`` or ``(N, K, 3)`` master-body truth at the CG.
+    C_ms: (3, 3) or (N, 3, 3) true rigid mounting ``C_ms_true``.
     lever_arm_m: (3,) slave position relative to the CG, master axes [m].
-    flex_angle_m, flex_rate_m: optional ``(K, 3)`` flexure angle and rate at
-        the slave, master axes (from :class:`alignenv.sensors.flexure.Flexure`).
+    flex_angle_m, flex_rate_m: optional flexure angle and rate at the slave, master axes,
+        shaped like *omega_ib_m* (from :class:`alignenv.sensors.flexure.Flexure`).
 
     Returns
     -------
@@ -151,7 +193,8 @@ def slave_truth_samples(omega_ib_m: Array, omegadot_ib_m: Array, f_m: Array, C_m
         ``omega_is_s = C_sm(t) (omega_ib_m + theta_dot_m)`` -- the flexure
         rotation rate is taken as ``theta_dot`` (exact to first order in the
         mrad-sized flexure angle); ``f_s = C_sm(t) f_r`` with ``f_r`` the
-        rigid-body specific force at the slave (:func:`lever_arm_specific_force`).
+        rigid-body specific force at the slave (:func:`lever_arm_specific_force`)
+        and ``C_sm(t) = C_sm exp(-[theta x])``.
         The translational acceleration of the pylon from wing bending is not
         modelled: the slave sits on the flexure rotation axis.
     """
@@ -164,39 +207,39 @@ def slave_truth_samples(omega_ib_m: Array, omegadot_ib_m: Array, f_m: Array, C_m
     th = np.asarray(flex_angle_m, dtype=float)
     require(th.shape == w.shape, "flex_angle_m.shape", th.shape, f"{w.shape}")
     w_s = w if flex_rate_m is None else w + np.asarray(flex_rate_m, dtype=float)
-    # C_sm(t) v = C_sm exp(-[theta x]) v; exp(-[theta x]) v by Rodrigues on the vectors
-    # (v - a theta x v + b theta x (theta x v)), no (K, 3, 3) matrices.
     return rotate_back_pair(th, rotate_back_coefficients(th), w_s, f_r, C)
 
 
 def rotate_back_coefficients(phi: Array) -> tuple[Array, Array, Array]:
     """The Rodrigues coefficients ``sin(t)/t``, ``(1 - cos t)/t^2``
     (:func:`~alignenv.nav.rotations.rodrigues_coefficients`) and ``t^2`` per row of
-    *phi* (K, 3), each as a (K, 1) column, for :func:`rotate_back_pair`."""
+    *phi* (..., 3), each as a (..., 1) column, for :func:`rotate_back`."""
     th2 = (phi * phi).sum(axis=-1)
     a, b = rodrigues_coefficients(th2)
-    return a[:, None], b[:, None], th2[:, None]
+    return a[..., None], b[..., None], th2[..., None]
+
+
+def rotate_back(phi: Array, coef: tuple[Array, Array, Array], v: Array, C: Array) -> Array:
+    """``C^T exp(-[phi x]) v`` row-wise (as rows: ``(exp([phi x])^T v) @ C``) for rotation
+    vectors *phi* (..., K, 3), vectors *v* broadcasting against them and *C* (3, 3) or
+    (N, 3, 3); by Rodrigues on the vectors, no (K, 3, 3) matrices::
+
+        exp(-[phi x]) v = v - a phi x v + b phi x (phi x v)
+                        = v - a phi x v + b (phi (phi . v) - v |phi|^2)
+
+    with ``(a, b, |phi|^2)`` = *coef* from :func:`rotate_back_coefficients`.
+    """
+    a, b, th2 = coef
+    pv = (phi * v).sum(axis=-1)[..., None]
+    return (v - a * cross(phi, v) + b * (phi * pv - v * th2)) @ C
 
 
 def rotate_back_pair(phi: Array, coef: tuple[Array, Array, Array], v1: Array, v2: Array,
                      C: Array) -> tuple[Array, Array]:
-    """``(exp([phi x])^T v) @ C`` row-wise for two (K, 3) batches *v1*, *v2* sharing the
-    rotation vectors *phi* (K, 3), in one pass: ``v - a phi x v + b (phi (phi . v) - v |phi|^2)``
-    with *coef* from :func:`rotate_back_coefficients` (the same arithmetic per element as one
-    batch at a time)."""
-    a, b, th2 = coef
-    k = phi.shape[0]
-    v = np.empty((2, k, 3))
-    v[0] = v1
-    v[1] = v2
-    pv = (phi * v).sum(axis=2)[:, :, None]
-    out = v - a * cross(phi, v) + b * (phi * pv - v * th2)  # cross broadcasts phi
-    if not C.flags.c_contiguous:
-        # numpy's product of a single row with an F-order matrix takes another BLAS path
-        # than a block of rows: keep the two products apart
-        return out[0] @ C, out[1] @ C
-    rot = out.reshape(2 * k, 3) @ C
-    return rot[:k], rot[k:]
+    """:func:`rotate_back` of two batches *v1*, *v2* (shaped like *phi*) sharing the
+    rotation vectors *phi*, in one stacked pass."""
+    out = rotate_back(phi, coef, np.stack([v1, v2]), C)
+    return out[0], out[1]
 
 
 def slave_true_increments(omega_ib_m: Array, omegadot_ib_m: Array, f_m: Array, dt_sim: float,
