@@ -15,6 +15,9 @@ beta between the vectors the two systems see (§2.4.4).
   It is propagated with the *exact* discrete transition ``Phi = expm(A dt)``
   and process covariance ``Q_d`` (Van Loan), and starts stationary.
 
+:class:`FlexureBatch` holds N slots' flexure states (``x`` (N, 3, 2)), each slot drawing
+from its own Generator; :class:`Flexure` is one slot of it.
+
 The total flexure angle ``theta_m = theta_qs + theta_dyn`` rotates the slave,
 ``C_ms(t) = exp([theta_m x]) C_ms_true``, and its rate adds to the slave's
 angular rate (see :func:`alignenv.sensors.mounting.slave_truth_samples`).
@@ -41,6 +44,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -51,10 +55,10 @@ from alignenv.errors import require
 
 Array = NDArray[np.float64]
 
-__all__ = ["Flexure", "FlexureConfig", "gm2_discrete"]
+__all__ = ["Flexure", "FlexureBatch", "FlexureConfig", "gm2_discrete"]
 
 _CHUNK = 128
-#: Discrete models (Phi, L) per (config, dt): a new episode's Flexure reuses them.
+#: Discrete models (Phi, L) per (config, dt): a new episode's FlexureBatch reuses them.
 _MODELS: dict[tuple[object, float], tuple[Array, Array]] = {}
 
 
@@ -116,48 +120,164 @@ def _gm2_cached(omega_n: float, zeta: float, sigma: float, dt: float) -> tuple[A
     return Phi, 0.5 * (Qd + Qd.T)
 
 
-class Flexure:
-    """Flexure state of one slave station; ``Flexure(config, rng, dt)``.
+def _discrete_model(config: FlexureConfig, dt: float) -> tuple[Array, Array]:
+    """``(Phi, L)`` (3, 2, 2) per axis, ``L L^T = Q_d`` (memoized per (config, dt))."""
+    key = (config, dt)
+    model = _MODELS.get(key)
+    if model is None:
+        phis, chols = [], []
+        for a in range(3):
+            Phi, Qd = gm2_discrete(config.natural_frequency[a], config.damping[a],
+                                   config.sigma[a], dt)
+            phis.append(Phi)
+            chols.append(_psd_sqrt(Qd))
+        model = (np.array(phis), np.array(chols))
+        if len(_MODELS) < 64:
+            _MODELS[key] = model
+    return model[0].copy(), model[1].copy()
+
+
+class FlexureBatch:
+    """Flexure states of N slave stations; ``FlexureBatch(config, n, dt)``.
 
     *dt* is the step at which samples are produced (the simulation step, or
-    the IMU interval).  :meth:`sample` takes the load factor at the current
-    time and the next K steps and returns the angle and rate at those K+1
-    times, the first being the current state (so consecutive batches that
-    share their boundary sample, as in
+    the IMU interval).  :meth:`sample` takes per slot the load factor at the current
+    time and the next K steps, ``nz`` (N, K+1), and returns the angle and rate
+    (N, K+1, 3) at those K+1 times, the first being the current state (so consecutive
+    batches that share their boundary sample, as in
     :func:`~alignenv.sensors.increments.integrate_increments`, line up).
+
+    Randomness: :meth:`reset` gives each slot a child Generator seeded by one draw
+    from the slot's Generator; the slot's dynamic flexure draws only from it, time-major
+    (so splitting a run into batches consumes the same normals).  Non-finite load
+    factors make that slot's angles non-finite and touch no other slot.
+    """
+
+    def __init__(self, config: FlexureConfig, n: int, dt: float) -> None:
+        require(isinstance(config, FlexureConfig), "config", config, "FlexureConfig")
+        require(math.isfinite(dt) and dt > 0.0, "dt", dt, "finite > 0 [s]")
+        require(int(n) == n and n >= 1, "n", n, "an integer >= 1")
+        self.config, self.n, self.dt = config, int(n), float(dt)
+        self.Phi, self.L = _discrete_model(config, self.dt)  # (3, 2, 2) each
+        self._droop = np.asarray(config.droop_per_g, dtype=float)
+        self._sigma = np.asarray(config.sigma, dtype=float)
+        self._wn = np.asarray(config.natural_frequency, dtype=float)
+        self._static = not any(config.sigma)
+        self._cache: dict[int, tuple[Array, Array]] = {}
+        #: (N, 3, 2) dynamic state per slot and master axis: (theta, theta').
+        self.x = np.zeros((self.n, 3, 2))
+        self._rngs: list[np.random.Generator | None] = [None] * self.n
+
+    def reset(self, slots: Sequence[int], rngs: Sequence[np.random.Generator]) -> None:
+        """Start new episodes in *slots* from the stationary distribution of the dynamic
+        part: ``theta = sigma z_0``, ``theta' = omega_n sigma z_1``."""
+        idx = np.asarray(slots, dtype=np.intp).reshape(-1)
+        require(len(rngs) == idx.size, "rngs", len(rngs), f"one Generator per slot ({idx.size})")
+        for i, rng in zip(idx.tolist(), rngs, strict=True):
+            require(isinstance(rng, np.random.Generator), "rng", rng, "a numpy.random.Generator")
+            child = np.random.default_rng(rng.integers(0, 2**63))
+            z = child.standard_normal((3, 2))
+            self._rngs[i] = child
+            self.x[i] = np.stack([self._sigma * z[:, 0], self._wn * self._sigma * z[:, 1]],
+                                 axis=1)
+
+    def angles(self, nz: Array) -> Array:
+        """Flexure angle (N, K+1, 3), master axes, at the times of *nz* (N, K+1): the current
+        state and the next K steps (advances the state by K steps)::
+
+            theta = droop_per_g (n_z - 1) + theta_dyn
+        """
+        nz = np.asarray(nz, dtype=float)
+        angle = (nz - 1.0)[..., None] * self._droop
+        if self._static:
+            # No dynamic part (every sigma is zero): its state is exactly zero forever.
+            return angle
+        return self._dynamic(nz.shape[-1] - 1)[..., 0] + angle
+
+    def sample(self, nz: Array, nz_rate: Array | None = None) -> tuple[Array, Array]:
+        """Flexure angle and rate ``(N, K+1, 3)`` (master axes) at the times of *nz*
+        (N, K+1); the rate of the quasi-static part is ``droop_per_g * nz_rate`` with
+        *nz_rate* (N, K+1) d(nz)/dt [g/s], by default ``numpy.gradient(nz, dt)`` along
+        the time axis (zero for a single sample)."""
+        nz = np.asarray(nz, dtype=float)
+        if nz_rate is None:
+            nzd = (np.zeros_like(nz) if nz.shape[-1] < 2
+                   else np.gradient(nz, self.dt, axis=-1))
+        else:
+            nzd = np.asarray(nz_rate, dtype=float)
+        angle = (nz - 1.0)[..., None] * self._droop
+        rate = nzd[..., None] * self._droop
+        if self._static:
+            return angle, rate
+        dyn = self._dynamic(nz.shape[-1] - 1)
+        return dyn[..., 0] + angle, dyn[..., 1] + rate
+
+    def _dynamic(self, k: int) -> Array:
+        """Dynamic state (N, K+1, 3, 2) at the current time and the next *k* steps
+        (advances)."""
+        # Each slot's normals, time-major, from its own stream: (N, k, 3, 2).
+        w = np.stack([rng.standard_normal((k, 3, 2)) if rng is not None
+                      else np.zeros((k, 3, 2)) for rng in self._rngs])
+        dyn = np.empty((self.n, k + 1, 3, 2))
+        dyn[:, 0] = self.x
+        done = 0
+        while done < k:
+            m = min(_CHUNK, k - done)
+            dyn[:, done + 1: done + 1 + m] = self._propagate(dyn[:, done], w[:, done: done + m])
+            done += m
+        self.x = dyn[:, -1].copy()
+        return dyn
+
+    def _propagate(self, x0: Array, w: Array) -> Array:
+        """States x_1..x_m (N, m, 3, 2) from x0 (N, 3, 2) and unit normals w (N, m, 3, 2)::
+
+            x_j = Phi^j x_0 + sum_{i=1..j} Phi^(j-i) L w_i,   j = 1..m
+
+        as one block-Toeplitz matrix product per axis: F (3, 2m, 2) and T (3, 2m, 2m),
+        cached per m."""
+        n, m = w.shape[0], w.shape[1]
+        if m not in self._cache:
+            pw = np.empty((m + 1, 3, 2, 2))
+            pw[0] = np.eye(2)
+            for j in range(1, m + 1):
+                pw[j] = self.Phi @ pw[j - 1]
+            pl = pw[:m] @ self.L  # Phi^l L, l = 0..m-1
+            jj, ii = np.meshgrid(np.arange(m), np.arange(m), indexing="ij")
+            lag = jj - ii
+            T = np.where((lag >= 0)[:, :, None, None, None], pl[np.clip(lag, 0, None)], 0.0)
+            # (j, i, a, x, y) -> (a, j x, i y)
+            T = np.ascontiguousarray(T.transpose(2, 0, 3, 1, 4).reshape(3, 2 * m, 2 * m))
+            F = np.ascontiguousarray(pw[1:].transpose(1, 0, 2, 3).reshape(3, 2 * m, 2))
+            self._cache[m] = (F, T)
+        F, T = self._cache[m]
+        w_a = w.transpose(0, 2, 1, 3).reshape(n, 3, 2 * m, 1)  # (N, axis, time x state, 1)
+        x = F @ x0[..., None] + T @ w_a  # (N, 3, 2m, 1)
+        return x.reshape(n, 3, m, 2).transpose(0, 2, 1, 3)
+
+
+class Flexure:
+    """Flexure state of one slave station; ``Flexure(config, rng, dt)``: one slot of
+    :class:`FlexureBatch` (``self.batch``).
+
+    :meth:`sample` takes the load factor at the current time and the next K steps
+    and returns the angle and rate at those K+1 times, the first being the current
+    state.
     """
 
     def __init__(self, config: FlexureConfig, rng: np.random.Generator, dt: float) -> None:
-        require(isinstance(config, FlexureConfig), "config", config, "FlexureConfig")
-        require(math.isfinite(dt) and dt > 0.0, "dt", dt, "finite > 0 [s]")
-        self.config, self.dt = config, float(dt)
-        key = (config, self.dt)
-        model = _MODELS.get(key)
-        if model is None:
-            phis, chols = [], []
-            for a in range(3):
-                Phi, Qd = gm2_discrete(config.natural_frequency[a], config.damping[a],
-                                       config.sigma[a], self.dt)
-                phis.append(Phi)
-                chols.append(_psd_sqrt(Qd))
-            model = (np.array(phis), np.array(chols))
-            if len(_MODELS) < 64:
-                _MODELS[key] = model
-        self.Phi = model[0].copy()  # (3, 2, 2)
-        self.L = model[1].copy()  # (3, 2, 2), L L^T = Q_d
-        self._droop = np.asarray(config.droop_per_g, dtype=float)
-        self._cache: dict[int, tuple[Array, Array]] = {}
-        self._static = not any(config.sigma)
+        self.batch = FlexureBatch(config, 1, dt)
+        self.config, self.dt = config, self.batch.dt
+        self.Phi, self.L = self.batch.Phi, self.batch.L
         self.reset(rng)
+
+    @property
+    def x(self) -> Array:
+        """(3, 2) dynamic state per master axis: (theta, theta')."""
+        return self.batch.x[0]
 
     def reset(self, rng: np.random.Generator) -> None:
         """Start a new episode from the stationary distribution of the dynamic part."""
-        require(isinstance(rng, np.random.Generator), "rng", rng, "a numpy.random.Generator")
-        self._rng = np.random.Generator(np.random.PCG64(rng.integers(0, 2**63)))  # = default_rng
-        s = np.asarray(self.config.sigma, dtype=float)
-        wn = np.asarray(self.config.natural_frequency, dtype=float)
-        z = self._rng.standard_normal((3, 2))
-        self.x = np.stack([s * z[:, 0], wn * s * z[:, 1]], axis=1)  # (3, 2): theta, theta'
+        self.batch.reset([0], [rng])
 
     def sample(self, nz: Array, nz_rate: Array | None = None) -> tuple[Array, Array]:
         """Flexure angle and rate ``(K+1, 3)`` (master axes) at the times of *nz*.
@@ -168,79 +288,25 @@ class Flexure:
         nz_rate: optional ``(K+1,)`` d(nz)/dt [g/s]; by default
             ``numpy.gradient(nz, dt)`` (zero for a single sample).
         """
-        nz = np.atleast_1d(np.asarray(nz, dtype=float))
-        require(nz.ndim == 1 and nz.size >= 1 and bool(np.all(np.isfinite(nz))), "nz",
-                nz.shape, "(K+1,) finite load factors [g]")
-        k = nz.size - 1
-        if nz_rate is None:
-            nzd = _gradient(nz, self.dt)
-        else:
-            nzd = np.asarray(nz_rate, dtype=float)
-            require(nzd.shape == nz.shape, "nz_rate.shape", nzd.shape, f"{nz.shape}")
-        angle = (nz - 1.0)[:, None] * self._droop
-        rate = nzd[:, None] * self._droop
-        if self._static:
-            # No dynamic part (every sigma is zero): its state is exactly zero forever.
-            return angle, rate
-        dyn = self._dynamic(k)
-        return dyn[:, :, 0] + angle, dyn[:, :, 1] + rate
+        nz = self._check(nz)
+        if nz_rate is not None:
+            nz_rate = np.asarray(nz_rate, dtype=float)
+            require(nz_rate.shape == nz.shape, "nz_rate.shape", nz_rate.shape, f"{nz.shape}")
+            nz_rate = nz_rate[None]
+        angle, rate = self.batch.sample(nz[None], nz_rate)
+        return angle[0], rate[0]
 
     def angles(self, nz: Array) -> Array:
         """The angle of :meth:`sample` alone (same values and state update), without the
         rate: for callers that take the rate from the angles (the alignment pipeline)."""
-        nz = np.asarray(nz, dtype=float)
-        if nz.ndim != 1 or nz.size < 1 or not math.isfinite(float(nz.sum())):
-            return self.sample(nz)[0]  # validates (and raises) like sample
-        angle = (nz - 1.0)[:, None] * self._droop
-        if self._static:
-            return angle
-        return self._dynamic(nz.size - 1)[:, :, 0] + angle
+        return self.batch.angles(self._check(nz)[None])[0]
 
-    def _dynamic(self, k: int) -> Array:
-        """Dynamic state (K+1, 3, 2) at the current time and the next *k* steps (advances)."""
-        dyn = np.empty((k + 1, 3, 2))
-        dyn[0] = self.x
-        done = 0
-        while done < k:
-            n = min(_CHUNK, k - done)
-            dyn[done + 1: done + 1 + n] = self._propagate(dyn[done], n)
-            done += n
-        self.x = dyn[-1].copy()
-        return dyn
-
-    def _propagate(self, x0: Array, n: int) -> Array:
-        # x_j = Phi^j x0 + sum_{i=1..j} Phi^(j-i) L w_i, j = 1..n, as one block-Toeplitz
-        # matrix product per axis: (3, 2n, 2n) @ (3, 2n) (cached per n).
-        if n not in self._cache:
-            pw = np.empty((n + 1, 3, 2, 2))
-            pw[0] = np.eye(2)
-            for j in range(1, n + 1):
-                pw[j] = self.Phi @ pw[j - 1]
-            pl = pw[:n] @ self.L  # Phi^m L, m = 0..n-1
-            jj, ii = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-            lag = jj - ii
-            T = np.where((lag >= 0)[:, :, None, None, None], pl[np.clip(lag, 0, None)], 0.0)
-            # (j, i, a, x, y) -> (a, j x, i y)
-            T = np.ascontiguousarray(T.transpose(2, 0, 3, 1, 4).reshape(3, 2 * n, 2 * n))
-            F = np.ascontiguousarray(pw[1:].transpose(1, 0, 2, 3).reshape(3, 2 * n, 2))
-            self._cache[n] = (F, T)
-        F, T = self._cache[n]
-        # Time-major draws, so splitting a run into batches consumes the same normals.
-        w = self._rng.standard_normal((n, 3, 2)).transpose(1, 0, 2).reshape(3, 2 * n, 1)
-        x = F @ x0[:, :, None] + T @ w  # (3, 2n, 1)
-        return x.reshape(3, n, 2).transpose(1, 0, 2)
-
-
-def _gradient(f: Array, dt: float) -> Array:
-    """``numpy.gradient(f, dt)`` of a 1-D array (same formulas; zero for one sample)."""
-    n = f.shape[0]
-    if n < 2:
-        return np.zeros(n)
-    out = np.empty(n)
-    out[1:-1] = (f[2:] - f[:-2]) / (2.0 * dt)
-    out[0] = (f[1] - f[0]) / dt
-    out[-1] = (f[-1] - f[-2]) / dt
-    return out
+    @staticmethod
+    def _check(nz: Array) -> Array:
+        nz = np.atleast_1d(np.asarray(nz, dtype=float))
+        require(nz.ndim == 1 and nz.size >= 1 and bool(np.all(np.isfinite(nz))), "nz",
+                nz.shape, "(K+1,) finite load factors [g]")
+        return nz
 
 
 def _psd_sqrt(Q: Array) -> Array:
