@@ -24,15 +24,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from alignenv.estimation.filter import TransferAlignmentFilter
-from alignenv.nav.kinematics import (
-    IncrementIntegrator,
-    lever_arm_specific_force,
-    paired_increments,
-)
+from alignenv.nav.kinematics import IncrementIntegrator, paired_increments
 from alignenv.nav.rotations import dcm_from_rotvec, rotvec_from_dcm, whole_angle
 from alignenv.scenario.config import ScenarioConfig
-from alignenv.sensors import Flexure, Imu, MasterIns, Mounting, slave_truth_samples
-from alignenv.sensors.mounting import rotate_back_coefficients, rotate_back_pair
+from alignenv.sensors import Flexure, Imu, MasterIns, Mounting
+from alignenv.sensors.station import SlaveStation
 from alignenv.sim.aircraft import InitialConditions
 from alignenv.sim.autopilot import Command
 from alignenv.sim.flight import Flight
@@ -71,7 +67,6 @@ class AlignmentRun:
         self.reference = reference
         self._m_integ = IncrementIntegrator(self.dt_sim, self.imu_sub)
         self._s_integ = IncrementIntegrator(self.dt_sim, self.imu_sub)
-        self._prev_nz = 1.0
         self.updates: list = []
         self._err_cache: tuple[Array, Array, Array] | None = None
         #: Optional recorder of the truth and both IMUs' increments (off: None); see
@@ -110,9 +105,8 @@ class AlignmentRun:
         self._rigid = cfg.flexure.is_rigid
         tb = TruthBatch.from_rows(row[None, :])
         self.truth = tb
-        self._prev_nz = float(tb.load_factor[0])
-        self.flex_angle = np.zeros(3)
-        w_s, f_s = self._slave_samples(tb, np.array([self._prev_nz]), first=True)
+        self.station = SlaveStation(self.mounting.batch, self.flexure.batch, self.dt_sim)
+        w_s, f_s = self._slave_samples(tb, tb.load_factor, first=True)
         self._m_integ.reset(tb.omega_ib_b[0], tb.f_b[0])
         self._s_integ.reset(w_s[0], f_s[0])
         self.filter.reset(np.asarray(mcfg.C_ms_nominal))
@@ -124,57 +118,18 @@ class AlignmentRun:
             self.recorder.start(self)
 
     def _slave_samples(self, tb: TruthBatch, nz: Array, first: bool = False) -> tuple[Array, Array]:
-        """Slave truth per row.  With flexure, the flexure rate of row j is the forward
-        difference ``(theta_{j+1} - theta_j) / dt`` -- the rate JSBSim's rectangular step
-        convention (and so :class:`IncrementIntegrator`) applies from row j to j+1 -- so the
-        integrated slave rate matches the applied flexure rotation exactly.  The last row's
-        rate is provisional (backward difference) and is corrected in the increment
-        integrator when the next batch brings theta_{j+1}."""
-        if self._rigid:
-            return slave_truth_samples(tb.omega_ib_b, tb.omegadot_ib_b, tb.f_b,
-                                       self.mounting.C_ms_true, self.mounting.lever_arm_m)
-        nz_all = nz if first else np.concatenate([[self._prev_nz], nz])
-        a = self.flexure.angles(nz_all)
-        dt = self.dt_sim
-        k = a.shape[0] - (0 if first else 1)
+        """Slave truth per row from the slave station (:class:`~alignenv.sensors.station.
+        SlaveStation`, N = 1): *first* starts it at the reset row; otherwise the station
+        also corrects the previous batch's provisional last flexure rate in the slave's
+        increment integrator."""
+        st = self.station
         if first:
-            flex_a, flex_r = a, np.zeros_like(a)
+            w_s, f_s = st.reset([0], tb, nz)
         else:
-            # fwd[j] = (a[j+1] - a[j]) / dt: rows prev .. K-1 (= np.diff(a, axis=0) / dt);
-            # the last row's rate repeats the one before it (provisional).
-            fwd = np.empty((k + 1, 3))
-            np.subtract(a[1:], a[:-1], out=fwd[:k])
-            fwd[:k] /= dt
-            fwd[k] = fwd[k - 1]
-            flex_a = a[1:]
-            flex_r = fwd[1:]
-        # slave_truth_samples' flexure branch, keeping the Rodrigues coefficients of the
-        # last row for the correction of its provisional rate by the next batch.
-        w = tb.omega_ib_b
-        C = self.mounting.C_ms_true
-        f_r = lever_arm_specific_force(tb.f_b, w, tb.omegadot_ib_b, self.mounting.lever_arm_m)
-        coef = rotate_back_coefficients(flex_a)
-        if not first:
-            self._correct_previous_rate(fwd[0])
-        self.flex_angle = flex_a[-1].copy()
-        self._last_flex = (flex_a[-1].tolist(), w[-1].tolist(),
-                           tuple(float(c[-1, 0]) for c in coef))
-        return rotate_back_pair(flex_a, coef, w + flex_r, f_r, C)
-
-    def _correct_previous_rate(self, rate: Array) -> None:
-        """Replace the provisional flexure rate of the previous batch's last row:
-        ``C_sm exp(-[theta x]) (omega + rate)`` for that row (slave_truth_samples' arithmetic)."""
-        (p0, p1, p2), (o0, o1, o2), (a, b, t2) = self._last_flex
-        r0, r1, r2 = rate.tolist()
-        # The one-row arithmetic of rotate_back_pair on Python floats (same operations in
-        # the same order; numpy sums a row left to right); the product with C in numpy.
-        v0, v1, v2 = o0 + r0, o1 + r1, o2 + r2
-        pv = p0 * v0 + p1 * v1 + p2 * v2
-        c0, c1, c2 = p1 * v2 - p2 * v1, p2 * v0 - p0 * v2, p0 * v1 - p1 * v0
-        out = np.array([[v0 - a * c0 + b * (p0 * pv - v0 * t2),
-                         v1 - a * c1 + b * (p1 * pv - v1 * t2),
-                         v2 - a * c2 + b * (p2 * pv - v2 * t2)]])
-        self._s_integ.set_previous_rate((out @ self.mounting.C_ms_true)[0])
+            w_s, f_s = st.samples(tb, nz)
+            st.correct(self._s_integ)
+        self.flex_angle = st.flex_angle[0]
+        return w_s, f_s
 
     # ---------------------------------------------------------------- advance
     def advance(self, cmd: Command, n_intervals: int) -> TruthBatch:
@@ -186,7 +141,6 @@ class AlignmentRun:
         tb = TruthBatch.from_rows(rows)
         nz = tb.load_factor
         w_s, f_s = self._slave_samples(tb, nz)
-        self._prev_nz = float(nz[-1])
         (dth_mt, dv_mt), (dth_st, dv_st) = paired_increments(
             self._m_integ, self._s_integ, tb.omega_ib_b, tb.f_b, w_s, f_s)
         dth_m, dv_m = self.master.measure(dth_mt, dv_mt)
