@@ -20,21 +20,19 @@ Array = NDArray[np.float64]
 
 
 def cross(a: Array, b: Array) -> Array:
-    """Row-wise cross product of (..., 3) arrays, broadcasting like ``numpy.cross``.
-
-    Components ``(a1 b2 - a2 b1, a2 b0 - a0 b2, a0 b1 - a1 b0)``: both rolled products
-    in one gather per operand (columns 0-2 of ``p`` hold ``a1 b2, a2 b0, a0 b1``, columns
-    3-5 ``a2 b1, a0 b2, a1 b0``), which for the small arrays of the per-step path costs a
-    fraction of ``numpy.cross``'s axis handling.
-    """
+    """Row-wise cross product of (..., 3) arrays, broadcasting like ``numpy.cross``:
+    ``(a1 b2 - a2 b1, a2 b0 - a0 b2, a0 b1 - a1 b0)`` (without ``numpy.cross``'s axis
+    handling, which dominates for small arrays)."""
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
-    p = a.take(_IA, axis=-1) * b.take(_IB, axis=-1)
-    return p[..., :3] - p[..., 3:]
-
-
-_IA = np.array([1, 2, 0, 2, 0, 1])
-_IB = np.array([2, 0, 1, 1, 2, 0])
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    c0 = a1 * b2 - a2 * b1
+    out = np.empty(c0.shape + (3,))
+    out[..., 0] = c0
+    np.subtract(a2 * b0, a0 * b2, out=out[..., 1])
+    np.subtract(a0 * b1, a1 * b0, out=out[..., 2])
+    return out
 
 
 def lever_arm_specific_force(f: Array | float, omega: Array, omegadot: Array, r: Array) -> Array:
@@ -50,9 +48,14 @@ def lever_arm_specific_force(f: Array | float, omega: Array, omegadot: Array, r:
 
 def lever_arm_acceleration(omega: Array, omegadot: Array, r: Array) -> Array:
     """Acceleration of body point *r* relative to the origin,
-    ``omegadot x r + omega x (omega x r)`` (shapes as :func:`lever_arm_specific_force`)."""
+    ``omegadot x r + omega x (omega x r)`` (shapes as :func:`lever_arm_specific_force`),
+    the centripetal term by the triple product ``omega x (omega x r) = omega (omega . r)
+    - r |omega|^2``."""
     r = np.asarray(r, dtype=np.float64)
-    return cross(omegadot, r) + cross(omega, cross(omega, r))
+    w = np.asarray(omega, dtype=np.float64)
+    w_r = (w * r).sum(axis=-1)[..., None]
+    w_w = (w * w).sum(axis=-1)[..., None]
+    return cross(omegadot, r) + w * w_r - r * w_w
 
 
 def step_delta_v(f_start: Array, f_before: Array, dth_before: Array, dth: Array,
@@ -70,33 +73,44 @@ def step_delta_v(f_start: Array, f_before: Array, dth_before: Array, dth: Array,
     return (F - 0.5 * cross(dth, F)) * dt
 
 
-def _prepend(first: Array, rows: Array) -> Array:
-    """``first`` (..., 3) as row 0 before *rows* (..., K, 3) -> (..., K+1, 3)."""
-    return np.concatenate([first[..., None, :], rows], axis=-2)
+#: Rows of an increment integrator's state (..., 4, 3).
+OMEGA_PREV, F_PREV2, F_PREV, DTH_PREV = range(4)
 
 
-def discrete_increments(state: tuple[Array, Array, Array, Array], omega: Array, f: Array,
-                        dt: float) -> tuple[Array, Array, tuple[Array, Array, Array, Array]]:
+def discrete_increments(w: Array, fa: Array, dth_prev: Array, dt: float) -> tuple[Array, Array]:
     """Per-step increments of JSBSim's discrete flight (:class:`IncrementIntegrator`).
 
-    *state* ``(omega_prev, f_prev2, f_prev, dth_prev)`` (..., 3): the rate and specific
-    force of the last state seen, the specific force of the state before it and the
-    angle increment of the step that ended at the last state.  *omega*, *f* (..., K, 3):
-    the K new states.  Step j runs from state j-1 to state j (state -1 the last one seen):
+    For K steps, step j running from state j-1 to state j: *w* (..., K+1, 3) the rates
+    ``omega_{-1} .. omega_{K-1}`` at the steps' starts (then the last state's), *fa*
+    (..., K+2, 3) the specific forces ``f_{-2} .. f_{K-1}``, *dth_prev* (..., 3) the
+    angle increment of step -1 (the one that ended at state -1):
 
     * ``dtheta_j = omega_{j-1} dt`` (rectangular Euler: the rate at the step's start);
     * ``dv_j = step_delta_v(f_{j-1}, f_{j-2}, dtheta_{j-1}, dtheta_j, dt)`` (Adams-Bashforth 2).
 
-    Returns ``(dtheta, dv)`` (..., K, 3) and the state after the K states.
+    Returns ``(dtheta, dv)`` (..., K, 3).
     """
-    omega_prev, f_prev2, f_prev, dth_prev = state
-    w = _prepend(omega_prev, omega)  # (..., K+1, 3): the rates at the steps' starts, then last
-    fa = _prepend(f_prev2, _prepend(f_prev, f))  # (..., K+2, 3)
     dth = w[..., :-1, :] * dt
-    dth_before = _prepend(dth_prev, dth[..., :-1, :])
-    dv = step_delta_v(fa[..., 1:-1, :], fa[..., :-2, :], dth_before, dth, dt)
-    new_state = (w[..., -1, :], fa[..., -2, :], fa[..., -1, :], dth[..., -1, :])
-    return dth, dv, tuple(np.array(x) for x in new_state)  # type: ignore[return-value]
+    dth_before = np.empty_like(dth)
+    dth_before[..., 0, :] = dth_prev
+    dth_before[..., 1:, :] = dth[..., :-1, :]
+    return dth, step_delta_v(fa[..., 1:-1, :], fa[..., :-2, :], dth_before, dth, dt)
+
+
+def _histories(state: Array, omega: Array, f: Array, w: Array, fa: Array) -> None:
+    """Fill the histories *w* (..., K+1, 3), *fa* (..., K+2, 3) of
+    :func:`discrete_increments` from a *state* (..., 4, 3) and the K new states."""
+    w[..., 0, :] = state[..., OMEGA_PREV, :]
+    w[..., 1:, :] = omega
+    fa[..., :2, :] = state[..., F_PREV2:F_PREV + 1, :]
+    fa[..., 2:, :] = f
+
+
+def _advance(state: Array, w: Array, fa: Array, dth: Array) -> None:
+    """The *state* (..., 4, 3) after the steps of :func:`discrete_increments` (in place)."""
+    state[..., OMEGA_PREV, :] = w[..., -1, :]
+    state[..., F_PREV2:F_PREV + 1, :] = fa[..., -2:, :]
+    state[..., DTH_PREV, :] = dth[..., -1, :]
 
 
 def _interval_sums(x: Array, substeps: int) -> Array:
@@ -126,7 +140,7 @@ class IncrementIntegrator:
     and the increments of an IMU interval of *substeps* steps are their sums
     (what the instruments integrate; coning and sculling are the strapdown's
     job).  The integrator carries the previous step of every slot across calls
-    (state arrays (N, 3)).
+    (:attr:`state` (N, 4, 3)).
 
     Shapes: ``reset(slots, omega0 (S, 3), f0 (S, 3))``, ``__call__(omega (N, K, 3),
     f (N, K, 3)) -> (N, K/substeps, 3)`` twice.  With ``n = 1`` the single forms
@@ -142,20 +156,9 @@ class IncrementIntegrator:
         self.dt = float(dt)
         self.substeps = int(substeps)
         self.n = int(n)
-        self._omega_prev = np.zeros((n, 3))
-        self._f_prev2 = np.zeros((n, 3))
-        self._f_prev = np.zeros((n, 3))
-        self._dth_prev = np.zeros((n, 3))
-
-    # The state as one tuple (what discrete_increments takes and returns).
-    @property
-    def state(self) -> tuple[Array, Array, Array, Array]:
-        """``(omega_prev, f_prev2, f_prev, dth_prev)``, each (N, 3)."""
-        return self._omega_prev, self._f_prev2, self._f_prev, self._dth_prev
-
-    @state.setter
-    def state(self, value: tuple[Array, Array, Array, Array]) -> None:
-        self._omega_prev, self._f_prev2, self._f_prev, self._dth_prev = value
+        #: (N, 4, 3) per slot: the rate, the specific forces of the last two states and the
+        #: angle increment of the last step (rows OMEGA_PREV, F_PREV2, F_PREV, DTH_PREV).
+        self.state = np.zeros((self.n, 4, 3))
 
     def reset(self, *args: Any) -> None:
         """Start after a reset: ``reset(slots, omega0 (S, 3), f0 (S, 3))`` with the truth
@@ -168,19 +171,13 @@ class IncrementIntegrator:
         idx = np.asarray(slots, dtype=np.intp)
         omega0 = np.asarray(omega0, dtype=np.float64)
         f0 = np.asarray(f0, dtype=np.float64)
-        self._omega_prev[idx] = omega0
-        self._f_prev[idx] = f0
-        self._f_prev2[idx] = f0
-        self._dth_prev[idx] = omega0 * self.dt
+        self.state[idx] = np.stack([omega0, f0, f0, omega0 * self.dt], axis=-2)
 
     def set_previous_rate(self, omega: Array, slots: Any = None) -> None:
         """Correct the rate of the last state seen (the start of the next step): *omega*
         (N, 3) for every slot, (S, 3) for the given *slots*, or (3,) when N = 1."""
-        omega = np.asarray(omega, dtype=np.float64)
-        if slots is None:
-            self._omega_prev = np.array(np.broadcast_to(omega, (self.n, 3)))
-        else:
-            self._omega_prev[np.asarray(slots, dtype=np.intp)] = omega
+        idx = slice(None) if slots is None else np.asarray(slots, dtype=np.intp)
+        self.state[idx, OMEGA_PREV] = omega
 
     def _batched(self, omega: Array, f: Array) -> tuple[Array, Array, bool]:
         omega = np.asarray(omega, dtype=np.float64)
@@ -199,7 +196,11 @@ class IncrementIntegrator:
         """Per-step increments (N, K, 3) for the steps that end at the K states *omega*,
         *f* (N, K, 3) of every slot (or (K, 3) when N = 1); advances the state."""
         omega, f, single = self._batched(omega, f)
-        dth, dv, self.state = discrete_increments(self.state, omega, f, self.dt)
+        n, k = omega.shape[:2]
+        w, fa = np.empty((n, k + 1, 3)), np.empty((n, k + 2, 3))
+        _histories(self.state, omega, f, w, fa)
+        dth, dv = discrete_increments(w, fa, self.state[:, DTH_PREV], self.dt)
+        _advance(self.state, w, fa, dth)
         return (dth[0], dv[0]) if single else (dth, dv)
 
     def __call__(self, omega: Array, f: Array) -> tuple[Array, Array]:
@@ -220,7 +221,7 @@ def paired_increments(ia: IncrementIntegrator, ib: IncrementIntegrator, omega_a:
 
     Two integrators of the same step, substeps and N (the master and the slave of
     the alignment pipeline) fed the same number of states (N, K, 3) (or (K, 3) when
-    N = 1): their states and inputs are stacked to (2, N, ...) and go through
+    N = 1): their histories are stacked to (2, N, ...) and go through
     :func:`discrete_increments` once.  Anything else falls back to two calls.
     """
     same = (ia.dt == ib.dt and ia.substeps == ib.substeps and ia.n == ib.n
@@ -233,11 +234,15 @@ def paired_increments(ia: IncrementIntegrator, ib: IncrementIntegrator, omega_a:
         raise ValueError(f"the number of steps ({k}) must be a multiple of substeps={m}")
     wa, fa, single = ia._batched(omega_a, f_a)
     wb, fb, _ = ib._batched(omega_b, f_b)
-    state = tuple(np.stack(pair) for pair in zip(ia.state, ib.state, strict=True))
-    dth, dv, new = discrete_increments(state, np.stack([wa, wb]), np.stack([fa, fb]),  # type: ignore[arg-type]
-                                       ia.dt)
-    ia.state = tuple(x[0] for x in new)  # type: ignore[assignment]
-    ib.state = tuple(x[1] for x in new)  # type: ignore[assignment]
+    n = ia.n
+    w, f = np.empty((2, n, k + 1, 3)), np.empty((2, n, k + 2, 3))
+    _histories(ia.state, wa, fa, w[0], f[0])
+    _histories(ib.state, wb, fb, w[1], f[1])
+    dth_prev = np.empty((2, n, 3))
+    dth_prev[0], dth_prev[1] = ia.state[:, DTH_PREV], ib.state[:, DTH_PREV]
+    dth, dv = discrete_increments(w, f, dth_prev, ia.dt)
+    _advance(ia.state, w[0], f[0], dth[0])
+    _advance(ib.state, w[1], f[1], dth[1])
     dth, dv = _interval_sums(dth, m), _interval_sums(dv, m)
     if single:
         dth, dv = dth[:, 0], dv[:, 0]

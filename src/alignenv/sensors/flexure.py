@@ -216,8 +216,10 @@ class FlexureBatch:
         """Dynamic state (N, K+1, 3, 2) at the current time and the next *k* steps
         (advances)."""
         # Each slot's normals, time-major, from its own stream: (N, k, 3, 2).
-        w = np.stack([rng.standard_normal((k, 3, 2)) if rng is not None
-                      else np.zeros((k, 3, 2)) for rng in self._rngs])
+        w = np.zeros((self.n, k, 3, 2))
+        for i, rng in enumerate(self._rngs):
+            if rng is not None:  # a slot never reset stays at rest
+                rng.standard_normal(out=w[i])
         dyn = np.empty((self.n, k + 1, 3, 2))
         dyn[:, 0] = self.x
         done = 0

@@ -238,7 +238,9 @@ def rotate_back_pair(phi: Array, coef: tuple[Array, Array, Array], v1: Array, v2
                      C: Array) -> tuple[Array, Array]:
     """:func:`rotate_back` of two batches *v1*, *v2* (shaped like *phi*) sharing the
     rotation vectors *phi*, in one stacked pass."""
-    out = rotate_back(phi, coef, np.stack([v1, v2]), C)
+    v = np.empty((2,) + np.shape(v1))
+    v[0], v[1] = v1, v2
+    out = rotate_back(phi, coef, v, C)
     return out[0], out[1]
 
 

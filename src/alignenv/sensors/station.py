@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 from alignenv.nav.kinematics import IncrementIntegrator, lever_arm_specific_force
 
 from .flexure import FlexureBatch
-from .mounting import MountingBatch, rotate_back_coefficients, rotate_back_pair
+from .mounting import MountingBatch, rotate_back, rotate_back_coefficients, rotate_back_pair
 
 Array = NDArray[np.float64]
 
@@ -116,15 +116,19 @@ class SlaveStation:
             w_s, f_s = w @ C, f_r @ C  # rows: C_sm @ v == v @ C_ms
             self.previous_rate = None
         else:
-            # Rows 0..K: the previous batch's last row, then the K new rows.
+            # Rows 0..K: the previous batch's last row, then the K new rows; v[0] the
+            # rates (with the flexure rates), v[1] the specific forces.
+            n, k = w.shape[:2]
             theta = self.flexure.angles(np.concatenate([self._nz[:, None], nz], axis=1))
             fwd = np.diff(theta, axis=1) / self.dt  # (N, K, 3): forward difference of row j
-            rate = np.concatenate([fwd, fwd[:, -1:]], axis=1)  # the last row's: provisional
-            w_all = np.concatenate([self._omega[:, None], w], axis=1) + rate
-            f_all = np.concatenate([self._f_r[:, None], f_r], axis=1)
-            w_s, f_s = rotate_back_pair(theta, rotate_back_coefficients(theta), w_all, f_all, C)
-            self.previous_rate = w_s[:, 0]
-            w_s, f_s = w_s[:, 1:], f_s[:, 1:]
+            v = np.empty((2, n, k + 1, 3))
+            v[0, :, 0], v[0, :, 1:] = self._omega, w
+            v[0, :, :-1] += fwd
+            v[0, :, -1] += fwd[:, -1]  # the last row's rate: provisional
+            v[1, :, 0], v[1, :, 1:] = self._f_r, f_r
+            out = rotate_back(theta, rotate_back_coefficients(theta), v, C)
+            self.previous_rate = out[0, :, 0]
+            w_s, f_s = out[0, :, 1:], out[1, :, 1:]
             self.flex_angle = theta[:, -1].copy()
         self._nz = nz[:, -1].copy()
         self._omega = w[:, -1].copy()
