@@ -193,3 +193,19 @@ def test_corrected_rate_is_the_forward_difference_of_the_angles() -> None:
                                   np.vstack([rate[1:], rate[-1:]]))
     got = np.concatenate(w_rows)
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-15)
+
+
+def test_slave_truth_samples_with_a_mounting_per_slot() -> None:
+    """(N, K, 3) truth with C (N, 3, 3): each slot is the (K, 3) call with its own C."""
+    rng = np.random.default_rng(8)
+    mb = MountingBatch(MountingConfig(), 4)
+    mb.reset(range(4), [np.random.default_rng(s) for s in range(4)])
+    w, wd, f = rng.standard_normal((3, 4, K, 3))
+    th, thd = rng.standard_normal((2, 4, K, 3)) * 1e-3
+    for flex in ((), (th, thd)):
+        got = slave_truth_samples(w, wd, f, mb.C_ms_true, mb.lever_arm_m, *flex)
+        for i in range(4):
+            one = slave_truth_samples(w[i], wd[i], f[i], mb.C_ms_true[i], mb.lever_arm_m,
+                                      *(x[i] for x in flex))
+            for g, o in zip(got, one, strict=True):
+                np.testing.assert_allclose(g[i], o, rtol=RTOL, atol=ATOL)

@@ -138,9 +138,8 @@ class MountingBatch:
         for j, (rng, mu_j) in enumerate(zip(rngs, fixed, strict=True)):
             require(isinstance(rng, np.random.Generator), "rng", rng, "a numpy.random.Generator")
             z = rng.standard_normal(3)
-            if mu_j is None:
-                mu_j = cfg.misalignment
-            mu[j] = sigma * z if mu_j is None else np.asarray(mu_j, dtype=float)
+            given = cfg.misalignment if mu_j is None else mu_j
+            mu[j] = sigma * z if given is None else np.asarray(given, dtype=float)
         self.misalignment[idx] = mu
         self.C_ms_true[idx] = self.C_ms_nominal @ dcm_from_rotvec_batch(mu)
 

@@ -120,7 +120,7 @@ class SlaveStation:
             # rates (with the flexure rates), v[1] the specific forces.
             n, k = w.shape[:2]
             theta = self.flexure.angles(np.concatenate([self._nz[:, None], nz], axis=1))
-            fwd = np.diff(theta, axis=1) / self.dt  # (N, K, 3): forward difference of row j
+            fwd = (theta[:, 1:] - theta[:, :-1]) / self.dt  # (N, K, 3): row j's forward difference
             v = np.empty((2, n, k + 1, 3))
             v[0, :, 0], v[0, :, 1:] = self._omega, w
             v[0, :, :-1] += fwd
