@@ -6,9 +6,12 @@
   Gauss-Markov bias instability, quantization, saturation) and its presets;
 * :mod:`~alignenv.sensors.imu` -- :class:`ImuBatch` (N slots) and its N = 1 case
   :class:`Imu`: draw an episode's errors and corrupt batches of increments;
-* :mod:`~alignenv.sensors.mounting` -- slave mounting, true misalignment,
-  lever arm, slave truth;
-* :mod:`~alignenv.sensors.flexure` -- quasi-static and dynamic wing flexure;
+* :mod:`~alignenv.sensors.mounting` -- slave mounting (:class:`MountingBatch`, its N = 1
+  case :class:`Mounting`), true misalignment, lever arm, slave truth;
+* :mod:`~alignenv.sensors.flexure` -- quasi-static and dynamic wing flexure
+  (:class:`FlexureBatch`, :class:`Flexure`);
+* :mod:`~alignenv.sensors.station` -- :class:`SlaveStation`, the batched slave truth
+  (lever arm, mounting, flexure) at the slave's station;
 * :mod:`~alignenv.sensors.master` -- master INS (:class:`MasterInsBatch`, :class:`MasterIns`)
   and alignment-error metrics;
 * :mod:`~alignenv.sensors.allan` -- overlapping Allan deviation.
@@ -20,7 +23,7 @@ See ``docs/sensors.md``.
 from __future__ import annotations
 
 from .allan import allan_deviation, gauss_markov_avar, white_noise_avar
-from .flexure import Flexure, FlexureConfig, gm2_discrete
+from .flexure import Flexure, FlexureBatch, FlexureConfig, gm2_discrete
 from .imu import TRIADS, Imu, ImuBatch, ImuErrors, TriadDraw, cone_axes, draw_cone_half_angles
 from .increments import integrate_increments, substeps_per_interval
 from .master import (
@@ -35,6 +38,7 @@ from .model import AXIS_DISTRIBUTIONS, TERMS, ImuErrorModel, TriadErrors
 from .mounting import (
     DEFAULT_LEVER_ARM_M,
     Mounting,
+    MountingBatch,
     MountingConfig,
     lever_arm_specific_force,
     slave_true_increments,
@@ -50,6 +54,7 @@ from .presets import (
     psins_tactical,
     tactical,
 )
+from .station import SlaveStation
 
 __all__ = [
     "AXIS_DISTRIBUTIONS",
@@ -58,6 +63,7 @@ __all__ = [
     "TERMS",
     "TRIADS",
     "Flexure",
+    "FlexureBatch",
     "FlexureConfig",
     "Imu",
     "ImuBatch",
@@ -67,7 +73,9 @@ __all__ = [
     "MasterInsBatch",
     "MasterInsConfig",
     "Mounting",
+    "MountingBatch",
     "MountingConfig",
+    "SlaveStation",
     "TriadDraw",
     "TriadErrors",
     "allan_deviation",
