@@ -42,6 +42,7 @@ from .kalman import (
 )
 from .lipton_reference import (
     LiptonReference,
+    LiptonReferenceBatch,
     MatchVector,
     ReferenceValue,
     triad_alpha_coefficients,
@@ -65,6 +66,7 @@ __all__ = [
     "update",
     "van_loan",
     "LiptonReference",
+    "LiptonReferenceBatch",
     "MatchVector",
     "ReferenceValue",
     "triad_alpha_coefficients",

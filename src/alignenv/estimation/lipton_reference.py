@@ -1,11 +1,13 @@
 """The Lipton (1967) reference along a flight: the thesis' analytic transfer-alignment error
 for the match vectors a flight has supplied so far (no gymnasium).
 
-:class:`LiptonReference` is fed, once per filter interval, the master-frame
-mean specific force and angular rate, and answers "what misalignment does
-Lipton's theory predict for a vector match with these vectors and these two
-IMUs?".  It is the yardstick a policy's maneuvers (and the Kalman filter's
-result) are judged against.
+:class:`LiptonReferenceBatch` is fed, once per filter interval and for every
+slot (aircraft) that completed an interval, the master-frame mean specific
+force and angular rate, and answers "what misalignment does Lipton's theory
+predict for a vector match with these vectors and these two IMUs?".  It is
+the yardstick a policy's maneuvers (and the Kalman filter's result) are
+judged against.  :class:`LiptonReference` is the same computation for one
+flight (a batch of one slot).
 
 Per vector (§3.6.5, Tables 2-2 / 2-3)
 -------------------------------------
@@ -81,14 +83,16 @@ composite's closed form, and the winner's value is taken from
   for example, when the two are the best of their bins); otherwise a vector
   of the same bin (within 2 x 14 deg) with a smaller gamma^2 stood in, and
   the value can be slightly higher (conservative), never lower;
-* the cost per update is one pass over pool_size entries (tens of
-  microseconds), independent of the flight's length.
+* the cost per update is one pass over pool_size entries per slot,
+  independent of the flight's length.
 
 Per-axis values
 ---------------
 Per-axis values come from a 3x3 covariance ``P`` in master axes whose trace
 is the reported whole-angle mean square, ``whole_angle = sqrt(tr P)`` (the
-filter's ``sqrt(trace P_mumu)``), ``per_axis = sqrt(diag P)``:
+filter's ``sqrt(trace P_mumu)``; the batch reports the square root of the
+minimum above, which P's trace equals by construction), ``per_axis =
+sqrt(diag P)``:
 
 * prior: ``P = P0 = diag(prior_sigma^2)``;
 * one vector u: ``P = gamma^2/2 (I - u u^T) + (u^T P0 u) u u^T`` (the cone
@@ -105,12 +109,28 @@ filter's ``sqrt(trace P_mumu)``), ``per_axis = sqrt(diag P)``:
 
 :meth:`ReferenceValue.split` resolves P along any axis (for example the
 specific force): ``along = sqrt(a^T P a)``, ``perpendicular = sqrt(tr P - a^T P a)``.
+
+Batch
+-----
+Every per-slot quantity has a leading axis of length N: the pool is an
+(N, pool_size, 9) array of vector records (direction, magnitude, alpha_m^2,
+alpha_s^2, gamma^2, kind, update index; an empty bin has gamma^2 = inf), the
+best configuration an (N, 2, 9) array with its mean square (N,).  One update
+offers the specific forces of all the slots given, then their angular rates
+(in that order: the rate of an interval may pair with that interval's force),
+each offer one pass of array operations over (S, pool_size) with masks for
+the slots whose vector is skipped, whose pair does not beat their reference,
+or whose bin keeps its holder.  A slot's results depend only on the vectors
+it was given, never on N, its index or the other slots.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -122,10 +142,20 @@ from alignenv.theory.composite import COMPOSITE_MODELS
 
 Array = NDArray[np.float64]
 
-__all__ = ["LiptonReference", "MatchVector", "ReferenceValue", "triad_alpha_coefficients",
-           "fibonacci_axes"]
+__all__ = ["LiptonReference", "LiptonReferenceBatch", "MatchVector", "ReferenceValue",
+           "triad_alpha_coefficients", "fibonacci_axes"]
 
 _DEG = math.pi / 180.0
+
+# A vector record (a bin's holder, a member of the best pair): one row of _NREC floats.
+_DIR = slice(0, 3)  # unit direction, master axes
+_MAG, _AM, _AS, _G, _KIND, _IDX = 3, 4, 5, 6, 7, 8  # |V|, E alpha_m^2, E alpha_s^2, gamma^2,
+_NREC = 9                                           # kind (index into _KINDS), update index
+_KINDS = ("f", "omega")
+# Lines closer than this (1 - |cos theta|) make no pair: theta must lie strictly in (0, pi).
+_PARALLEL = 1e-12
+#: the reason recorded in ``failed`` for a slot given a non-finite vector
+NON_FINITE_INPUT = "non_finite_input"
 
 
 def fibonacci_axes(n: int) -> Array:
@@ -188,6 +218,12 @@ class MatchVector:
     alpha_s_ms: float
     gamma_ms: float
 
+    @classmethod
+    def from_record(cls, rec: Array) -> MatchVector:
+        """The vector stored in one record row of the batch."""
+        return cls(_KINDS[int(rec[_KIND])], int(rec[_IDX]), rec[_DIR].copy(),
+                   float(rec[_MAG]), float(rec[_AM]), float(rec[_AS]), float(rec[_G]))
+
 
 @dataclass(frozen=True)
 class ReferenceValue:
@@ -229,14 +265,15 @@ class ReferenceValue:
         return math.sqrt(max(al, 0.0)), math.sqrt(max(float(np.trace(self.covariance)) - al, 0.0))
 
 
-class LiptonReference:
-    """Lipton's analytic vector-match misalignment along a flight (see the module docstring).
+class LiptonReferenceBatch:
+    """Lipton's analytic vector-match misalignment along N flights (see the module docstring).
 
     Parameters
     ----------
     master_model, slave_model : the two IMUs' error models
         (:class:`alignenv.sensors.ImuErrorModel`; the accelerometer triad
         serves specific-force vectors, the gyro triad angular rates).
+    n : number of slots (flights).
     sensitive_axis_model : "cones" (default; the per-instrument cone model the
         simulation uses) or "thesis" (Table 2-2 as published); see docs/errata.md.
     prior_sigma : (3,) 1-sigma of the misalignment per master axis before any
@@ -253,9 +290,16 @@ class LiptonReference:
         relative to the slave triad (default identity).
     include_bias_instability : add the Gauss-Markov bias sigma to the bias in quadrature.
     pool_size : number of direction bins of the candidate pool (>= 3).
+
+    Attributes
+    ----------
+    whole_angle : (N,) the reference whole angle per slot [rad] (the value the env reports).
+    n_updates, n_vectors, n_skipped : (N,) counters per slot.
+    failed : per slot None or :data:`NON_FINITE_INPUT` (a slot given a non-finite vector
+        keeps its state from before that update and is not updated again until reset).
     """
 
-    def __init__(self, master_model: ImuErrorModel, slave_model: ImuErrorModel, *,
+    def __init__(self, master_model: ImuErrorModel, slave_model: ImuErrorModel, n: int, *,
                  sensitive_axis_model: str = "cones",
                  prior_sigma: ArrayLike = (_DEG, _DEG, _DEG), beta_ms: float = 0.0,
                  use_rates: bool = True, use_specific_force: bool = True,
@@ -266,6 +310,7 @@ class LiptonReference:
                 "an ImuErrorModel")
         require(isinstance(slave_model, ImuErrorModel), "slave_model", slave_model,
                 "an ImuErrorModel")
+        require(int(n) == n and n >= 1, "n", n, "integer >= 1")
         require(sensitive_axis_model in ("cones", "thesis"), "sensitive_axis_model",
                 sensitive_axis_model, "'cones' or 'thesis'")
         require(composite_model in COMPOSITE_MODELS, "composite_model", composite_model,
@@ -287,6 +332,7 @@ class LiptonReference:
         require(C.shape == (3, 3) and bool(np.allclose(C.T @ C, np.eye(3), atol=1e-9))
                 and float(np.linalg.det(C)) > 0, "C_ms_nominal", C_ms_nominal,
                 "a (3, 3) rotation matrix")
+        self.n = int(n)
         self.master_model, self.slave_model = master_model, slave_model
         self.sensitive_axis_model = sensitive_axis_model
         self.composite_model = composite_model
@@ -296,238 +342,317 @@ class LiptonReference:
         self.use_rates, self.use_specific_force = bool(use_rates), bool(use_specific_force)
         self.min_rate, self.min_specific_force = float(min_rate), float(min_specific_force)
         self.C_sm = C.T.copy()
-        def coef(t: TriadErrors) -> Array:
-            return np.asarray(triad_alpha_coefficients(
-                t, sensitive_axis_model=sensitive_axis_model,
-                include_bias_instability=include_bias_instability), dtype=float)
 
-        # coefficient rows: (c0, c1, c2) for master / slave, per kind
-        self._coef: dict[str, tuple[Array, Array]] = {
-            "f": (coef(master_model.accel), coef(slave_model.accel)),
-            "omega": (coef(master_model.gyro), coef(slave_model.gyro)),
-        }
-        self._coef_f = {k: (tuple(float(c) for c in m), tuple(float(c) for c in s_))
-                        for k, (m, s_) in self._coef.items()}
-        self._C_identity = bool(np.array_equal(self.C_sm, np.eye(3)))
+        def coef(t: TriadErrors) -> tuple[float, float, float]:
+            return triad_alpha_coefficients(t, sensitive_axis_model=sensitive_axis_model,
+                                            include_bias_instability=include_bias_instability)
+
+        # per kind, (2, 3): rows master / slave triad, columns (c0, c1, c2)
+        self._coef = {"f": np.array([coef(master_model.accel), coef(slave_model.accel)]),
+                      "omega": np.array([coef(master_model.gyro), coef(slave_model.gyro)])}
         self._axes = fibonacci_axes(int(pool_size))
-        self.reset()
+        K = self._axes.shape[0]
+        self._pool = np.empty((self.n, K, _NREC))  # each bin's best vector
+        self._best = np.empty((self.n, 2, _NREC))  # the best configuration's vectors ...
+        self._n_best = np.zeros(self.n, dtype=np.intp)  # ... of which this many are used
+        self._best_ms = np.empty(self.n)  # its whole-angle mean square [rad^2]
+        self._best_theta = np.empty(self.n)  # acute angle of its pair [rad] (nan otherwise)
+        self.n_updates = np.zeros(self.n, dtype=np.int64)
+        self.n_vectors = np.zeros(self.n, dtype=np.int64)
+        self.n_skipped = np.zeros(self.n, dtype=np.int64)
+        self.failed: list[str | None] = [None] * self.n
+        self._values: list[ReferenceValue | None] = [None] * self.n  # value(i), built lazily
+        self.reset(range(self.n))
 
     # ------------------------------------------------------------- state
-    def reset(self) -> None:
-        """Forget every vector (a new flight)."""
-        K = self._axes.shape[0]
-        # bin axes and pool directions stacked: one product gives |axis . u| and |pool . u|
-        self._dirs = np.zeros((2 * K, 3))
-        self._dirs[:K] = self._axes
-        self._pool_dir = self._dirs[K:]  # view: writes go to the stack
-        self._no_first = np.zeros(K, dtype=bool)
-        self._pool_g = np.full(K, np.inf)
-        self._pool: list[MatchVector | None] = [None] * K
-        self._n_binned = 0  # bins holding a vector
-        self.n_updates = 0
-        self.n_vectors = 0
-        self.n_skipped = 0
-        self._best_ms = float(np.trace(self.P0))
-        self._best: tuple[MatchVector, ...] = ()
-        self._best_theta = math.nan
-        self._value: ReferenceValue | None = None
+    def _slots(self, slots: Sequence[int] | NDArray[np.integer]) -> NDArray[np.intp]:
+        s = np.asarray(slots, dtype=np.intp).reshape(-1)
+        if s.size and (s.min() < 0 or s.max() >= self.n or np.unique(s).size != s.size):
+            raise ConfigError(f"slots={s.tolist()} is invalid; allowed: distinct indices "
+                              f"in [0, {self.n})")
+        return s
+
+    def reset(self, slots: Sequence[int] | NDArray[np.integer]) -> None:
+        """Forget every vector of *slots* (new flights); the other slots are untouched."""
+        s = self._slots(slots)
+        self._pool[s] = 0.0
+        self._pool[s, :, _G] = np.inf  # an empty bin
+        self._best[s] = np.nan
+        self._n_best[s] = 0
+        self._best_ms[s] = np.trace(self.P0)  # the prior alone
+        self._best_theta[s] = np.nan
+        self.n_updates[s] = self.n_vectors[s] = self.n_skipped[s] = 0
+        for i in s.tolist():
+            self.failed[i] = None
+            self._values[i] = None
 
     # ------------------------------------------------------------- per vector
+    def alpha_ms(self, kind: str, v_m: ArrayLike) -> tuple[Array, Array]:
+        """(E alpha_m^2, E alpha_s^2) of vectors in master axes [rad^2], Tables 2-2 + 2-3.
+
+        kind: "f" or "omega"; *v_m*: (..., 3) non-zero; the direction relative to the
+        slave triad is ``C_ms_nominal^T v_m``.  Returns two arrays of shape (...).
+        """
+        require(kind in self._coef, "kind", kind, "'f' or 'omega'")
+        v = np.asarray(v_m, dtype=float)
+        require(v.shape[-1:] == (3,), "v_m", v_m, "(..., 3) vectors")
+        V = np.linalg.norm(v, axis=-1)
+        require(bool(np.all(V > 0.0)), "v_m", v_m, "non-zero vectors")
+        a = self._alpha(kind, v.reshape(-1, 3) / V.reshape(-1, 1), V.reshape(-1))
+        return a[0].reshape(V.shape), a[1].reshape(V.shape)
+
+    def _alpha(self, kind: str, u: Array, V: Array) -> Array:
+        """(2, S): E alpha^2 of the master and the slave triad for unit vectors u (S, 3) of
+        magnitudes V (S,), eq. 2.4-49 in its affine form c0 + c1 / |V|^2 + c2 sum cos^4 psi."""
+        c = self._coef[kind]
+        in_triad = np.stack([u, u @ self.C_sm.T])  # u in master axes, in slave axes
+        sum_cos4 = np.sum(in_triad ** 4, axis=-1)  # cos psi_i = u . e_i
+        return c[:, 0:1] + c[:, 1:2] / (V * V) + c[:, 2:3] * sum_cos4
+
+    def update(self, slots: Sequence[int] | NDArray[np.integer], f_m: ArrayLike,
+               omega_m: ArrayLike) -> None:
+        """Offer one filter interval's master-frame mean specific force [m/s^2] and angular
+        rate [rad/s] of each of *slots*: (S,) distinct slot indices, f_m and omega_m (S, 3).
+        Vectors below the magnitude thresholds are skipped; a slot given a non-finite
+        vector is marked failed (see ``failed``)."""
+        s = self._slots(slots)
+        f = np.asarray(f_m, dtype=float)
+        w = np.asarray(omega_m, dtype=float)
+        if f.shape != (s.size, 3) or w.shape != (s.size, 3):
+            raise ConfigError(f"f_m {f.shape} and omega_m {w.shape} must be (S, 3) = "
+                              f"({s.size}, 3) arrays of finite vectors")
+        live = np.isfinite(f).all(axis=1) & np.isfinite(w).all(axis=1)
+        for i in s[~live].tolist():
+            self.failed[i] = NON_FINITE_INPUT
+        live &= np.array([self.failed[i] is None for i in s.tolist()], dtype=bool)
+        if not live.all():
+            s, f, w = s[live], f[live], w[live]
+        index = self.n_updates[s].astype(float)
+        self.n_updates[s] += 1
+        if self.use_specific_force:
+            self._offer(0, s, f, self.min_specific_force, index)
+        if self.use_rates:
+            self._offer(1, s, w, self.min_rate, index)
+
+    def _offer(self, kind: int, slots: NDArray[np.intp], v: Array, vmin: float,
+               index: Array) -> None:
+        """One vector per slot: the one-vector candidate, the pairs with the slot's bin
+        holders, then the binning."""
+        V = np.sqrt(np.einsum("si,si->s", v, v))
+        big = V >= vmin
+        if not big.all():
+            self.n_skipped[slots[~big]] += 1
+            slots, v, V, index = slots[big], v[big], V[big], index[big]
+            if slots.size == 0:
+                return
+        self.n_vectors[slots] += 1
+        u = v / V[:, None]
+        am, as_ = self._alpha(_KINDS[kind], u, V)
+        g = am + as_ + self.beta_ms  # eq. 3.6-7, with beta eq. 2.4-99
+        rec = np.column_stack([u, V, am, as_, g, np.full_like(V, kind), index])
+        # one vector: 3.6-7 normal to u, the rotation about u stays at the prior
+        one = g + np.einsum("si,ij,sj->s", u, self.P0, u)
+        self._set_best(slots, one < self._best_ms[slots], one, rec, None, np.nan)
+        # pairs with the bin holders (before binning the new vector)
+        self._pair_with_pool(slots, rec)
+        # bin the new vector; the bin keeps its best (smallest gamma^2) vector
+        b = np.argmax(np.abs(u @ self._axes.T), axis=1)
+        keep = g < self._pool[slots, b, _G]
+        self._pool[slots[keep], b[keep]] = rec[keep]
+
+    def _pair_with_pool(self, slots: NDArray[np.intp], rec: Array) -> None:
+        """Pair each slot's new vector (records *rec*, (S, 9)) with its bin holders: drop the
+        pairs whose lower bound (g_i + g_j)/2 (valid for every composite model) cannot beat
+        the slot's reference, screen the rest with the composite's closed form, and take the
+        winner's value from alignenv.theory (the reported number comes from the theory layer)."""
+        g = rec[:, _G]
+        best = self._best_ms[slots]
+        g_pool = self._pool[slots, :, _G]  # (S, K), inf in empty bins
+        c = np.abs(np.einsum("ski,si->sk", self._pool[slots, :, _DIR], rec[:, _DIR]))
+        cand = (g_pool + g[:, None] < 2.0 * best[:, None]) & (c < 1.0 - _PARALLEL)
+        if not cand.any():
+            return
+        comp, new_first = _composite_screen(self.composite_model, np.where(cand, g_pool, 0.0),
+                                            g[:, None], np.where(cand, c, 0.0))
+        comp = np.where(cand, comp, np.inf)
+        k = comp.argmin(axis=1)
+        win = np.flatnonzero(comp[np.arange(slots.size), k] < best)
+        if win.size == 0:
+            return
+        k = k[win]
+        theta = np.arccos(c[win, k])
+        nf = new_first[win, k]
+        g_new, g_old = g[win], g_pool[win, k]
+        val = np.reshape(composite_misalignment_ms(np.where(nf, g_new, g_old),
+                                                   np.where(nf, g_old, g_new), theta,
+                                                   model=self.composite_model), -1)
+        new, old = rec[win], self._pool[slots[win], k]
+        first = np.where(nf[:, None], new, old)
+        second = np.where(nf[:, None], old, new)
+        self._set_best(slots[win], val < best[win], val, first, second, theta)
+
+    def _set_best(self, slots: NDArray[np.intp], where: NDArray[np.bool_], ms: Array,
+                  first: Array, second: Array | None, theta: Array | float) -> None:
+        """The new best configuration of ``slots[where]``: mean square, vector records, angle."""
+        if not where.any():
+            return
+        s = slots[where]
+        self._best_ms[s] = ms[where]
+        self._best[s, 0] = first[where]
+        self._best[s, 1] = np.nan if second is None else second[where]
+        self._n_best[s] = 1 if second is None else 2
+        self._best_theta[s] = theta[where] if isinstance(theta, np.ndarray) else theta
+        for i in s.tolist():
+            self._values[i] = None
+
+    # ------------------------------------------------------------- result
+    @property
+    def whole_angle(self) -> Array:
+        """(N,) the reference whole angle per slot, sqrt of its mean square [rad]."""
+        return np.sqrt(self._best_ms)
+
+    def value(self, i: int) -> ReferenceValue:
+        """The reference of slot *i* after the vectors it has seen (the covariance is rebuilt
+        only when the slot's best configuration changes)."""
+        v = self._values[i]
+        if v is not None:
+            if v.n_vectors != self.n_vectors[i] or v.n_skipped != self.n_skipped[i]:
+                v = dataclasses.replace(v, n_vectors=int(self.n_vectors[i]),
+                                        n_skipped=int(self.n_skipped[i]))
+                self._values[i] = v
+            return v
+        recs = self._best[i, :self._n_best[i]]
+        pair = tuple(MatchVector.from_record(r) for r in recs)
+        axis = None
+        if len(pair) == 0:
+            P, mode = self.P0.copy(), "prior"
+        elif len(pair) == 1:
+            u = recs[0, _DIR]
+            uu = np.outer(u, u)
+            P = 0.5 * recs[0, _G] * (np.eye(3) - uu) + (u @ self.P0 @ u) * uu
+            mode, axis = "one_vector", u.copy()
+        else:
+            P = _pair_covariance(recs[0], recs[1], self._best_ms[i])
+            mode = "two_vector"
+        P = 0.5 * (P + P.T)
+        v = ReferenceValue(
+            whole_angle=math.sqrt(self._best_ms[i]),
+            per_axis=np.sqrt(np.clip(np.diag(P), 0.0, None)),
+            covariance=P, mode=mode, pair=pair,
+            angle_between=float(self._best_theta[i]),
+            alpha_m=np.sqrt(recs[:, _AM]), alpha_s=np.sqrt(recs[:, _AS]),
+            gamma=np.sqrt(recs[:, _G]),
+            unbounded_axis=axis, n_vectors=int(self.n_vectors[i]),
+            n_skipped=int(self.n_skipped[i]),
+        )
+        self._values[i] = v
+        return v
+
+
+def _pair_covariance(r1: Array, r2: Array, composite_ms: float) -> Array:
+    """Least-squares shape of two matches (records r1, r2), scaled to trace = composite
+    (module docstring, "Per-axis values")."""
+    e1, d2 = r1[_DIR], r2[_DIR]
+    c = float(e1 @ d2)
+    if c < 0.0:  # the line, not the arrow
+        c, d2 = -c, -d2
+    e2 = d2 - c * e1
+    s = float(np.linalg.norm(e2))
+    e2 = e2 / s
+    E = np.column_stack([e1, e2, np.cross(e1, e2)])  # the pair's frame (e1, e2, n)
+    g1, g2 = float(r1[_G]), float(r2[_G])
+    p_nn = 0.5 * g1 * g2 / (g1 + g2) if g1 + g2 > 0 else 0.0
+    M = np.array([[(g2 + c * c * g1) / (2.0 * s * s), g1 * c / (2.0 * s), 0.0],
+                  [g1 * c / (2.0 * s), 0.5 * g1, 0.0],
+                  [0.0, 0.0, p_nn]])
+    tr = float(np.trace(M))
+    scale = composite_ms / tr if tr > 0 else 0.0
+    return scale * (E @ M @ E.T)
+
+
+def _composite_screen(model: str, g_old: Array, g_new: Array, c: Array
+                      ) -> tuple[Array, NDArray[np.bool_]]:
+    """Composite mean squares of new vectors (gamma^2 = g_new) with pool members (g_old) at
+    |cos theta| = c (broadcast), for choosing the candidate pair; the closed forms of
+    :func:`alignenv.theory.composite_misalignment_ms` (eq. 2.4-95 and the thesis' other
+    constructions) without its validation.  Returns (values, new-vector-first): the order
+    matters only for "triad" (the primary first), where the better order is taken."""
+    csc2 = 1.0 / (1.0 - c * c)
+    total = g_old + g_new
+    if model == "thesis":
+        comp = 0.5 * total * (1.0 + csc2)
+    elif model == "cones":
+        comp = 0.5 * total * (1.0 + 0.5 * csc2)
+    elif model == "triad":
+        old_first = g_old + 0.5 * (g_new + g_old * c * c) * csc2
+        new_first = g_new + 0.5 * (g_old + g_new * c * c) * csc2
+        return np.minimum(old_first, new_first), new_first < old_first
+    else:  # "optimal"
+        harmonic = np.where(total > 0, g_old * g_new / np.where(total > 0, total, 1.0), 0.0)
+        comp = 0.5 * total * csc2 + 0.5 * harmonic
+    return comp, np.zeros(comp.shape, dtype=bool)
+
+
+class LiptonReference:
+    """Lipton's analytic vector-match misalignment along one flight: a
+    :class:`LiptonReferenceBatch` of one slot (same options, see there and the module
+    docstring).  ``batch`` is the underlying batch."""
+
+    #: options read through from the batch
+    _OPTIONS = ("master_model", "slave_model", "sensitive_axis_model", "composite_model",
+                "prior_sigma", "P0", "beta_ms", "use_rates", "use_specific_force", "min_rate",
+                "min_specific_force", "C_sm")
+
+    def __init__(self, master_model: ImuErrorModel, slave_model: ImuErrorModel,
+                 **options: Any) -> None:
+        self.batch = LiptonReferenceBatch(master_model, slave_model, 1, **options)
+
+    def __getattr__(self, name: str) -> Any:
+        if name in LiptonReference._OPTIONS:
+            return getattr(self.batch, name)
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    @property
+    def n_updates(self) -> int:
+        return int(self.batch.n_updates[0])
+
+    @property
+    def n_vectors(self) -> int:
+        return int(self.batch.n_vectors[0])
+
+    @property
+    def n_skipped(self) -> int:
+        return int(self.batch.n_skipped[0])
+
+    def reset(self) -> None:
+        """Forget every vector (a new flight)."""
+        self.batch.reset([0])
+
     def alpha_ms(self, kind: str, v_m: ArrayLike) -> tuple[float, float]:
         """(E alpha_m^2, E alpha_s^2) of one vector in master axes [rad^2], Tables 2-2 + 2-3.
 
         kind: "f" or "omega"; the direction relative to the slave triad is
         ``C_ms_nominal^T v_m``.
         """
-        require(kind in self._coef, "kind", kind, "'f' or 'omega'")
         v = np.asarray(v_m, dtype=float)
-        V = float(np.linalg.norm(v))
-        require(V > 0.0, "v_m", v_m, "a non-zero vector")
-        u = v / V
-        return self._alpha(kind, u, V)
-
-    def _alpha(self, kind: str, u: Array, V: float) -> tuple[float, float]:
-        (m0, m1, m2), (s0, s1, s2) = self._coef_f[kind]
-        x, y, z = u.tolist()
-        inv2 = 1.0 / (V * V)
-        x2, y2, z2 = x * x, y * y, z * z
-        q = x2 * x2 + y2 * y2 + z2 * z2  # sum of u_i^4
-        if self._C_identity:
-            qs = q
-        else:
-            us = self.C_sm @ u
-            qs = float(np.sum(us ** 4))
-        return m0 + m1 * inv2 + m2 * q, s0 + s1 * inv2 + s2 * qs
+        require(v.shape == (3,), "v_m", v_m, "a (3,) vector")
+        am, as_ = self.batch.alpha_ms(kind, v)
+        return float(am), float(as_)
 
     def update(self, f_m: ArrayLike, omega_m: ArrayLike) -> None:
         """Offer one filter interval's master-frame mean specific force [m/s^2] and angular
-        rate [rad/s], (3,) each.  Vectors below the magnitude thresholds are skipped."""
+        rate [rad/s], (3,) each.  Vectors below the magnitude thresholds are skipped;
+        a non-finite or mis-shaped vector raises ConfigError (the state is left as it was)."""
         f = np.asarray(f_m, dtype=float)
         w = np.asarray(omega_m, dtype=float)
-        # finite sums mean finite entries (the element check only when they are not)
-        if f.shape != (3,) or w.shape != (3,) or not (
-                math.isfinite(sum(f.tolist()) + sum(w.tolist()))
-                or (np.isfinite(f).all() and np.isfinite(w).all())):
+        if f.shape != (3,) or w.shape != (3,):
             raise ConfigError(f"f_m {f.shape} and omega_m {w.shape} must be finite (3,) vectors")
-        idx = self.n_updates
-        self.n_updates += 1
-        if self.use_specific_force:
-            self._offer("f", f, self.min_specific_force, idx)
-        if self.use_rates:
-            self._offer("omega", w, self.min_rate, idx)
+        self.batch.update([0], f[None], w[None])
+        if self.batch.failed[0] is not None:
+            self.batch.failed[0] = None  # the batch left the slot as it was: carry on
+            raise ConfigError(f"f_m {f.tolist()} and omega_m {w.tolist()} must be finite "
+                              "(3,) vectors")
 
-    def _offer(self, kind: str, v: Array, vmin: float, idx: int) -> None:
-        V = math.sqrt(float(v @ v))
-        if V < vmin:
-            self.n_skipped += 1
-            return
-        u = v / V
-        am, as_ = self._alpha(kind, u, V)
-        g = am + as_ + self.beta_ms  # eq. 3.6-7, with beta eq. 2.4-99
-        mv: MatchVector | None = None  # built only when it is kept (best or bin holder)
-        self.n_vectors += 1
-        # one vector: the rotation about u stays at the prior
-        one = g + float(u @ self.P0 @ u)
-        if one < self._best_ms:
-            mv = MatchVector(kind, idx, u, V, am, as_, g)
-            self._set_best(one, (mv,), math.nan)
-        # pairs with the pool (before binning the new vector)
-        pool_g = self._pool_g
-        # lower bound (g_i + g_j)/2 of composites; an empty pool (all inf) has no candidate
-        cand = (pool_g + g < 2.0 * self._best_ms) if self._n_binned else None
-        cu = np.abs(self._dirs @ u)  # (= |axes @ u| and |pool_dir @ u|, row for row)
-        K = pool_g.shape[0]
-        if cand is not None and cand.any():
-            ids = np.flatnonzero(cand)
-            c = cu[K:][ids]
-            ok = c < 1.0 - 1e-12
-            all_ok = bool(ok.all())
-            if all_ok or ok.any():
-                if not all_ok:
-                    ids, c = ids[ok], c[ok]
-                gp = pool_g[ids]
-                # screen with the composite's closed form, then take the winner's value
-                # from alignenv.theory (the reported number always comes from the theory layer)
-                comp, first_new = _composite_screen(self.composite_model, gp, g, c,
-                                                    self._no_first)
-                k = int(comp.argmin())
-                if comp[k] < self._best_ms:
-                    theta = math.acos(float(c[k]))
-                    a1, a2 = (g, float(gp[k])) if first_new[k] else (float(gp[k]), g)
-                    val = float(composite_misalignment_ms(a1, a2, theta,
-                                                          model=self.composite_model))
-                    if val < self._best_ms:
-                        other = self._pool[int(ids[k])]
-                        assert other is not None
-                        if mv is None:
-                            mv = MatchVector(kind, idx, u, V, am, as_, g)
-                        pair = (mv, other) if first_new[k] else (other, mv)
-                        self._set_best(val, pair, theta)
-        # bin the new vector; the bin keeps its best (smallest gamma^2) vector
-        b = int(cu[:K].argmax())
-        if g < pool_g[b]:
-            if mv is None:
-                mv = MatchVector(kind, idx, u, V, am, as_, g)
-            if self._pool[b] is None:
-                self._n_binned += 1
-            pool_g[b] = g
-            self._pool_dir[b] = u
-            self._pool[b] = mv
-
-    def _set_best(self, ms: float, pair: tuple[MatchVector, ...], theta: float) -> None:
-        self._best_ms, self._best, self._best_theta = ms, pair, theta
-        self._value = None
-
-    # ------------------------------------------------------------- result
     def value(self) -> ReferenceValue:
-        """The reference after the vectors seen so far.
-
-        The covariance is rebuilt only when the best configuration changes;
-        otherwise only the counters are refreshed.
-        """
-        if self._value is not None:
-            v = self._value
-            if v.n_vectors != self.n_vectors or v.n_skipped != self.n_skipped:
-                # = dataclasses.replace(v, n_vectors=..., n_skipped=...) (the other
-                # fields are shared, as replace shares them), without its field loop
-                new = object.__new__(ReferenceValue)
-                new.__dict__.update(v.__dict__)
-                new.__dict__["n_vectors"] = self.n_vectors
-                new.__dict__["n_skipped"] = self.n_skipped
-                self._value = v = new
-            return v
-        pair = self._best
-        if len(pair) == 0:
-            P, mode, axis = self.P0.copy(), "prior", None
-        elif len(pair) == 1:
-            u = pair[0].direction
-            uu = np.outer(u, u)
-            P = 0.5 * pair[0].gamma_ms * (np.eye(3) - uu) + float(u @ self.P0 @ u) * uu
-            mode, axis = "one_vector", u.copy()
-        else:
-            P = self._pair_covariance(pair[0], pair[1], self._best_ms)
-            mode, axis = "two_vector", None
-        P = 0.5 * (P + P.T)
-        self._value = ReferenceValue(
-            whole_angle=math.sqrt(max(float(np.trace(P)), 0.0)),
-            per_axis=np.sqrt(np.clip(np.diag(P), 0.0, None)),
-            covariance=P, mode=mode, pair=pair,
-            angle_between=self._best_theta if len(pair) == 2 else math.nan,
-            alpha_m=np.sqrt([p.alpha_m_ms for p in pair]),
-            alpha_s=np.sqrt([p.alpha_s_ms for p in pair]),
-            gamma=np.sqrt([p.gamma_ms for p in pair]),
-            unbounded_axis=axis, n_vectors=self.n_vectors, n_skipped=self.n_skipped,
-        )
-        return self._value
-
-    @staticmethod
-    def _pair_covariance(v1: MatchVector, v2: MatchVector, composite_ms: float) -> Array:
-        """Least-squares shape of two matches, scaled to trace = composite (module docstring)."""
-        e1 = v1.direction
-        c = float(e1 @ v2.direction)
-        if c < 0.0:  # the line, not the arrow
-            c = -c
-            d2 = -v2.direction
-        else:
-            d2 = v2.direction
-        e2 = d2 - c * e1
-        s = float(np.linalg.norm(e2))
-        e2 = e2 / s
-        n = np.array([e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2],
-                      e1[0] * e2[1] - e1[1] * e2[0]])
-        g1, g2 = v1.gamma_ms, v2.gamma_ms
-        E = np.column_stack([e1, e2, n])
-        M = np.zeros((3, 3))
-        M[0, 0] = (g2 + c * c * g1) / (2.0 * s * s)
-        M[0, 1] = M[1, 0] = g1 * c / (2.0 * s)
-        M[1, 1] = 0.5 * g1
-        M[2, 2] = 0.5 * g1 * g2 / (g1 + g2) if g1 + g2 > 0 else 0.0
-        tr = float(np.trace(M))
-        scale = composite_ms / tr if tr > 0 else 0.0
-        return scale * (E @ M @ E.T)
-
-
-def _composite_screen(model: str, gp: Array, g: float, c: Array,
-                      no_first: NDArray[np.bool_] | None = None
-                      ) -> tuple[Array, NDArray[np.bool_]]:
-    """Composite mean squares of the new vector (gamma^2 = g) with pool members (gp) at
-    |cos theta| = c, for choosing the candidate pair; the same closed forms as
-    :func:`alignenv.theory.composite_misalignment_ms` (eq. 2.4-95 and the thesis'
-    other constructions), without its validation.  Returns (values, new-vector-first)."""
-    s2 = 1.0 - c * c
-    csc2 = 1.0 / s2
-    # "new vector first" is all False except for "triad" (a shared all-False array of at
-    # least gp's size may be passed; only its first len(gp) entries are meaningful)
-    none_first = no_first if no_first is not None and no_first.shape[0] >= gp.shape[0] \
-        else np.zeros(gp.shape, dtype=bool)
-    if model == "thesis":
-        return 0.5 * (gp + g) * (1.0 + csc2), none_first
-    if model == "cones":
-        return 0.5 * (gp + g) * (1.0 + 0.5 * csc2), none_first
-    if model == "triad":
-        old_first = gp + 0.5 * (g + gp * c * c) * csc2
-        new_first = g + 0.5 * (gp + g * c * c) * csc2
-        return np.minimum(old_first, new_first), new_first < old_first
-    tot = gp + g
-    h = np.where(tot > 0, gp * g / np.where(tot > 0, tot, 1.0), 0.0)
-    return 0.5 * tot * csc2 + 0.5 * h, none_first
+        """The reference after the vectors seen so far."""
+        return self.batch.value(0)
