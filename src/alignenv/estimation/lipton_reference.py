@@ -71,8 +71,9 @@ To keep this cheap the accepted vectors are kept in a fixed pool of
 half sphere whose covering radius is 14 deg for 64 bins -- and each bin holds
 the best (smallest gamma^2) vector seen in it.  A new vector is paired with
 the (at most pool_size) bin holders before it is binned; pairs whose lower
-bound ``(gamma_i^2 + gamma_j^2) / 2`` (valid for every composite model)
-cannot beat the current reference are dropped, the rest are screened with the
+bound ``b (gamma_i^2 + gamma_j^2)`` (csc^2 theta >= 1: b = 1 for "thesis",
+3/4 for "cones", 1/2 for "triad" and "optimal") cannot beat the current
+reference are dropped (they could not win), the rest are screened with the
 composite's closed form, and the winner's value is taken from
 :func:`alignenv.theory.composite_misalignment_ms`.  Consequences:
 
@@ -154,6 +155,7 @@ _NREC = 9                                           # kind (index into _KINDS), 
 _KINDS = ("f", "omega")
 # Lines closer than this (1 - |cos theta|) make no pair: theta must lie strictly in (0, pi).
 _PARALLEL = 1e-12
+_SLOT0 = np.zeros(1, dtype=np.intp)  # the slot of a single reference
 #: the reason recorded in ``failed`` for a slot given a non-finite vector
 NON_FINITE_INPUT = "non_finite_input"
 
@@ -347,9 +349,17 @@ class LiptonReferenceBatch:
             return triad_alpha_coefficients(t, sensitive_axis_model=sensitive_axis_model,
                                             include_bias_instability=include_bias_instability)
 
-        # per kind, (2, 3): rows master / slave triad, columns (c0, c1, c2)
-        self._coef = {"f": np.array([coef(master_model.accel), coef(slave_model.accel)]),
-                      "omega": np.array([coef(master_model.gyro), coef(slave_model.gyro)])}
+        # (2, 2, 3): per kind ("f", "omega"), rows master / slave triad, columns (c0, c1, c2)
+        self._coef = np.array([[coef(master_model.accel), coef(slave_model.accel)],
+                               [coef(master_model.gyro), coef(slave_model.gyro)]])
+        # the kinds in use (indices into _KINDS, offered in this order) and their thresholds
+        self._kinds = np.flatnonzero([self.use_specific_force, self.use_rates])
+        self._vmin = np.array([self.min_specific_force, self.min_rate])[self._kinds]
+        # every composite of two vectors is at least this times g_1 + g_2 (csc^2 theta >= 1)
+        self._pair_bound = {"thesis": 1.0, "cones": 0.75}.get(composite_model, 0.5)
+        self._coef_in_use = self._coef[self._kinds, None]  # (k, 1, 2, 3), broadcast over S
+        # (3, 6): a master-axes vector times this gives it in master, then in slave triad axes
+        self._to_triads = np.hstack([np.eye(3), self.C_sm.T])
         self._axes = fibonacci_axes(int(pool_size))
         K = self._axes.shape[0]
         self._pool = np.empty((self.n, K, _NREC))  # each bin's best vector
@@ -359,7 +369,6 @@ class LiptonReferenceBatch:
         self._best_theta = np.empty(self.n)  # acute angle of its pair [rad] (nan otherwise)
         self.n_updates = np.zeros(self.n, dtype=np.int64)
         self.n_vectors = np.zeros(self.n, dtype=np.int64)
-        self.n_skipped = np.zeros(self.n, dtype=np.int64)
         self.failed: list[str | None] = [None] * self.n
         self._values: list[ReferenceValue | None] = [None] * self.n  # value(i), built lazily
         self.reset(range(self.n))
@@ -367,8 +376,10 @@ class LiptonReferenceBatch:
     # ------------------------------------------------------------- state
     def _slots(self, slots: Sequence[int] | NDArray[np.integer]) -> NDArray[np.intp]:
         s = np.asarray(slots, dtype=np.intp).reshape(-1)
-        if s.size and (s.min() < 0 or s.max() >= self.n or np.unique(s).size != s.size):
-            raise ConfigError(f"slots={s.tolist()} is invalid; allowed: distinct indices "
+        listed = s.tolist()
+        if listed and (min(listed) < 0 or max(listed) >= self.n
+                       or len(set(listed)) != len(listed)):
+            raise ConfigError(f"slots={listed} is invalid; allowed: distinct indices "
                               f"in [0, {self.n})")
         return s
 
@@ -381,7 +392,7 @@ class LiptonReferenceBatch:
         self._n_best[s] = 0
         self._best_ms[s] = np.trace(self.P0)  # the prior alone
         self._best_theta[s] = np.nan
-        self.n_updates[s] = self.n_vectors[s] = self.n_skipped[s] = 0
+        self.n_updates[s] = self.n_vectors[s] = 0
         for i in s.tolist():
             self.failed[i] = None
             self._values[i] = None
@@ -393,21 +404,22 @@ class LiptonReferenceBatch:
         kind: "f" or "omega"; *v_m*: (..., 3) non-zero; the direction relative to the
         slave triad is ``C_ms_nominal^T v_m``.  Returns two arrays of shape (...).
         """
-        require(kind in self._coef, "kind", kind, "'f' or 'omega'")
+        require(kind in _KINDS, "kind", kind, "'f' or 'omega'")
         v = np.asarray(v_m, dtype=float)
         require(v.shape[-1:] == (3,), "v_m", v_m, "(..., 3) vectors")
         V = np.linalg.norm(v, axis=-1)
         require(bool(np.all(V > 0.0)), "v_m", v_m, "non-zero vectors")
-        a = self._alpha(kind, v.reshape(-1, 3) / V.reshape(-1, 1), V.reshape(-1))
-        return a[0].reshape(V.shape), a[1].reshape(V.shape)
+        a = self._alpha(self._coef[_KINDS.index(kind)], v / V[..., None], V)
+        return a[..., 0], a[..., 1]
 
-    def _alpha(self, kind: str, u: Array, V: Array) -> Array:
-        """(2, S): E alpha^2 of the master and the slave triad for unit vectors u (S, 3) of
-        magnitudes V (S,), eq. 2.4-49 in its affine form c0 + c1 / |V|^2 + c2 sum cos^4 psi."""
-        c = self._coef[kind]
-        in_triad = np.stack([u, u @ self.C_sm.T])  # u in master axes, in slave axes
-        sum_cos4 = np.sum(in_triad ** 4, axis=-1)  # cos psi_i = u . e_i
-        return c[:, 0:1] + c[:, 1:2] / (V * V) + c[:, 2:3] * sum_cos4
+    def _alpha(self, coef: Array, u: Array, V: Array) -> Array:
+        """(..., 2): E alpha^2 of the master and the slave triad for unit vectors u (..., 3) in
+        master axes of magnitudes V (...), with the coefficients *coef* (..., 2, 3) of their
+        kinds: eq. 2.4-49 in its affine form ``c0 + c1 / |V|^2 + c2 sum_i cos^4 psi_i``."""
+        cos = (u @ self._to_triads).reshape(u.shape[:-1] + (2, 3))  # u . e_i, both triads
+        cos2 = cos * cos
+        return (coef[..., 0] + coef[..., 1] / (V * V)[..., None]
+                + coef[..., 2] * (cos2 * cos2).sum(axis=-1))
 
     def update(self, slots: Sequence[int] | NDArray[np.integer], f_m: ArrayLike,
                omega_m: ArrayLike) -> None:
@@ -416,60 +428,78 @@ class LiptonReferenceBatch:
         Vectors below the magnitude thresholds are skipped; a slot given a non-finite
         vector is marked failed (see ``failed``)."""
         s = self._slots(slots)
-        f = np.asarray(f_m, dtype=float)
-        w = np.asarray(omega_m, dtype=float)
-        if f.shape != (s.size, 3) or w.shape != (s.size, 3):
-            raise ConfigError(f"f_m {f.shape} and omega_m {w.shape} must be (S, 3) = "
-                              f"({s.size}, 3) arrays of finite vectors")
-        live = np.isfinite(f).all(axis=1) & np.isfinite(w).all(axis=1)
-        for i in s[~live].tolist():
-            self.failed[i] = NON_FINITE_INPUT
-        live &= np.array([self.failed[i] is None for i in s.tolist()], dtype=bool)
-        if not live.all():
-            s, f, w = s[live], f[live], w[live]
-        index = self.n_updates[s].astype(float)
-        self.n_updates[s] += 1
-        if self.use_specific_force:
-            self._offer(0, s, f, self.min_specific_force, index)
-        if self.use_rates:
-            self._offer(1, s, w, self.min_rate, index)
-
-    def _offer(self, kind: int, slots: NDArray[np.intp], v: Array, vmin: float,
-               index: Array) -> None:
-        """One vector per slot: the one-vector candidate, the pairs with the slot's bin
-        holders, then the binning."""
-        V = np.sqrt(np.einsum("si,si->s", v, v))
-        big = V >= vmin
-        if not big.all():
-            self.n_skipped[slots[~big]] += 1
-            slots, v, V, index = slots[big], v[big], V[big], index[big]
-            if slots.size == 0:
-                return
-        self.n_vectors[slots] += 1
-        u = v / V[:, None]
-        am, as_ = self._alpha(_KINDS[kind], u, V)
-        g = am + as_ + self.beta_ms  # eq. 3.6-7, with beta eq. 2.4-99
-        rec = np.column_stack([u, V, am, as_, g, np.full_like(V, kind), index])
+        try:
+            v = np.array([f_m, omega_m], dtype=float)  # (2, S, 3): specific forces, rates
+        except ValueError:  # ragged
+            v = np.empty(0)
+        if v.shape != (2, s.size, 3):
+            raise ConfigError(f"f_m and omega_m must be (S, 3) = ({s.size}, 3) arrays of "
+                              "finite vectors")
+        if not np.isfinite(v).all() or any(self.failed):
+            live = np.isfinite(v).all(axis=(0, 2))
+            for i in s[~live].tolist():
+                self.failed[i] = NON_FINITE_INPUT
+            live &= np.array([self.failed[i] is None for i in s.tolist()], dtype=bool)
+            s, v = s[live], v[:, live]
+        if self._kinds.size < 2:
+            v = v[self._kinds]  # (k, S, 3): the kinds in use
+        index = self.n_updates[s]
+        self.n_updates[s] = index + 1
+        # what does not depend on the state, for both kinds at once
+        V = np.sqrt((v * v).sum(axis=-1))  # (k, S)
+        accepted = V >= self._vmin[:, None]
+        self.n_vectors[s] += accepted.sum(axis=0)
+        rec = np.empty(V.shape + (_NREC,))  # (k, S, 9)
+        u = rec[..., _DIR]
+        np.divide(v, np.maximum(V, self._vmin[:, None])[..., None], out=u)  # skipped: unused
+        alpha = self._alpha(self._coef_in_use, u, V)  # (k, S, 2)
+        rec[..., _MAG] = V
+        rec[..., _AM:_AS + 1] = alpha
+        rec[..., _G] = alpha.sum(axis=-1) + self.beta_ms  # eq. 3.6-7, beta eq. 2.4-99
+        rec[..., _KIND] = self._kinds[:, None]
+        rec[..., _IDX] = index
         # one vector: 3.6-7 normal to u, the rotation about u stays at the prior
-        one = g + np.einsum("si,ij,sj->s", u, self.P0, u)
+        one = rec[..., _G] + ((u @ self.P0) * u).sum(axis=-1)
+        bins = np.abs(u @ self._axes.T).argmax(axis=-1)  # the nearest bin axis, (k, S)
+        # then, in order (the rate may pair with the same interval's force), each kind
+        for j in range(self._kinds.size):
+            a = accepted[j]
+            if a.all():
+                self._offer(s, rec[j], one[j], bins[j])
+            elif a.any():
+                self._offer(s[a], rec[j, a], one[j, a], bins[j, a])
+
+    @property
+    def n_skipped(self) -> NDArray[np.int64]:
+        """(N,) vectors skipped below the magnitude thresholds (every update offers one vector
+        of each kind in use)."""
+        return self._kinds.size * self.n_updates - self.n_vectors
+
+    def _offer(self, slots: NDArray[np.intp], rec: Array, one: Array, bins: NDArray[np.intp]
+               ) -> None:
+        """One accepted vector per slot (records *rec* (S, 9), one-vector mean squares *one*,
+        nearest bins *bins*): the one-vector candidate, the pairs with the slot's bin holders,
+        then the binning."""
         self._set_best(slots, one < self._best_ms[slots], one, rec, None, np.nan)
-        # pairs with the bin holders (before binning the new vector)
         self._pair_with_pool(slots, rec)
         # bin the new vector; the bin keeps its best (smallest gamma^2) vector
-        b = np.argmax(np.abs(u @ self._axes.T), axis=1)
-        keep = g < self._pool[slots, b, _G]
-        self._pool[slots[keep], b[keep]] = rec[keep]
+        keep = rec[:, _G] < self._pool[slots, bins, _G]
+        if keep.any():
+            self._pool[slots[keep], bins[keep]] = rec[keep]
 
     def _pair_with_pool(self, slots: NDArray[np.intp], rec: Array) -> None:
         """Pair each slot's new vector (records *rec*, (S, 9)) with its bin holders: drop the
-        pairs whose lower bound (g_i + g_j)/2 (valid for every composite model) cannot beat
-        the slot's reference, screen the rest with the composite's closed form, and take the
-        winner's value from alignenv.theory (the reported number comes from the theory layer)."""
+        pairs whose lower bound b (g_i + g_j) (module docstring) cannot beat the slot's
+        reference, screen the rest with the composite's closed form, and take the winner's
+        value from alignenv.theory (the reported number comes from the theory layer)."""
         g = rec[:, _G]
         best = self._best_ms[slots]
         g_pool = self._pool[slots, :, _G]  # (S, K), inf in empty bins
-        c = np.abs(np.einsum("ski,si->sk", self._pool[slots, :, _DIR], rec[:, _DIR]))
-        cand = (g_pool + g[:, None] < 2.0 * best[:, None]) & (c < 1.0 - _PARALLEL)
+        cand = self._pair_bound * (g_pool + g[:, None]) < best[:, None]
+        if not cand.any():
+            return
+        c = np.abs(self._pool[slots, :, _DIR] @ rec[:, _DIR, None])[..., 0]  # |cos theta|
+        cand &= c < 1.0 - _PARALLEL  # (anti)parallel lines make no pair
         if not cand.any():
             return
         comp, new_first = _composite_screen(self.composite_model, np.where(cand, g_pool, 0.0),
@@ -643,15 +673,10 @@ class LiptonReference:
         """Offer one filter interval's master-frame mean specific force [m/s^2] and angular
         rate [rad/s], (3,) each.  Vectors below the magnitude thresholds are skipped;
         a non-finite or mis-shaped vector raises ConfigError (the state is left as it was)."""
-        f = np.asarray(f_m, dtype=float)
-        w = np.asarray(omega_m, dtype=float)
-        if f.shape != (3,) or w.shape != (3,):
-            raise ConfigError(f"f_m {f.shape} and omega_m {w.shape} must be finite (3,) vectors")
-        self.batch.update([0], f[None], w[None])
+        self.batch.update(_SLOT0, [f_m], [omega_m])
         if self.batch.failed[0] is not None:
             self.batch.failed[0] = None  # the batch left the slot as it was: carry on
-            raise ConfigError(f"f_m {f.tolist()} and omega_m {w.tolist()} must be finite "
-                              "(3,) vectors")
+            raise ConfigError(f"f_m {f_m!r} and omega_m {omega_m!r} must be finite (3,) vectors")
 
     def value(self) -> ReferenceValue:
         """The reference after the vectors seen so far."""
