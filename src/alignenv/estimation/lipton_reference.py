@@ -545,10 +545,11 @@ class LiptonReferenceBatch:
         """The reference of slot *i* after the vectors it has seen (the covariance is rebuilt
         only when the slot's best configuration changes)."""
         v = self._values[i]
+        n_vectors = int(self.n_vectors[i])
+        n_skipped = self._kinds.size * int(self.n_updates[i]) - n_vectors
         if v is not None:
-            if v.n_vectors != self.n_vectors[i] or v.n_skipped != self.n_skipped[i]:
-                v = dataclasses.replace(v, n_vectors=int(self.n_vectors[i]),
-                                        n_skipped=int(self.n_skipped[i]))
+            if v.n_vectors != n_vectors or v.n_skipped != n_skipped:
+                v = dataclasses.replace(v, n_vectors=n_vectors, n_skipped=n_skipped)
                 self._values[i] = v
             return v
         recs = self._best[i, :self._n_best[i]]
@@ -572,8 +573,7 @@ class LiptonReferenceBatch:
             angle_between=float(self._best_theta[i]),
             alpha_m=np.sqrt(recs[:, _AM]), alpha_s=np.sqrt(recs[:, _AS]),
             gamma=np.sqrt(recs[:, _G]),
-            unbounded_axis=axis, n_vectors=int(self.n_vectors[i]),
-            n_skipped=int(self.n_skipped[i]),
+            unbounded_axis=axis, n_vectors=n_vectors, n_skipped=n_skipped,
         )
         self._values[i] = v
         return v
@@ -653,6 +653,11 @@ class LiptonReference:
     @property
     def n_skipped(self) -> int:
         return int(self.batch.n_skipped[0])
+
+    @property
+    def whole_angle(self) -> float:
+        """The reference whole angle [rad] (= ``value().whole_angle``)."""
+        return float(self.batch.whole_angle[0])
 
     def reset(self) -> None:
         """Forget every vector (a new flight)."""
