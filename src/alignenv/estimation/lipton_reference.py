@@ -678,7 +678,8 @@ class LiptonReference:
         """Offer one filter interval's master-frame mean specific force [m/s^2] and angular
         rate [rad/s], (3,) each.  Vectors below the magnitude thresholds are skipped;
         a non-finite or mis-shaped vector raises ConfigError (the state is left as it was)."""
-        self.batch.update(_SLOT0, [f_m], [omega_m])
+        self.batch.update(_SLOT0, np.asarray(f_m, dtype=float)[None],
+                          np.asarray(omega_m, dtype=float)[None])
         if self.batch.failed[0] is not None:
             self.batch.failed[0] = None  # the batch left the slot as it was: carry on
             raise ConfigError(f"f_m {f_m!r} and omega_m {omega_m!r} must be finite (3,) vectors")
