@@ -24,19 +24,24 @@ Slots are independent:
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from alignenv.errors import FilterDiverged
-from alignenv.estimation.lipton_reference import LiptonReference
-from alignenv.nav.kinematics import paired_increments
-from alignenv.nav.rotations import whole_angle
+from alignenv.estimation.filter import TransferAlignmentFilter
+from alignenv.estimation.lipton_reference import LiptonReferenceBatch
+from alignenv.nav.kinematics import IncrementIntegrator, paired_increments
+from alignenv.nav.rotations import dcm_from_rotvec_batch, rotvec_from_dcm, whole_angle
 from alignenv.scenario.config import ScenarioConfig
-from alignenv.scenario.run import AlignmentRun, _streams
+from alignenv.scenario.run import _streams
+from alignenv.sensors.flexure import FlexureBatch
 from alignenv.sensors.imu import ImuBatch
 from alignenv.sensors.master import MasterInsBatch
+from alignenv.sensors.mounting import MountingBatch
+from alignenv.sensors.station import SlaveStation
 from alignenv.sim.aircraft import InitialConditions
 from alignenv.sim.autopilot import CommandBatch
 from alignenv.sim.flight import FlightBatch
@@ -58,11 +63,15 @@ class AlignmentBatch:
         Track the Lipton reference (:class:`LiptonReferenceBatch` with the scenario's
         master and slave models and the filter's prior) in every slot.
 
-    Layers batched over the N slots: :class:`~alignenv.sim.flight.FlightBatch` (one
-    JSBSim aircraft per slot, one batched autopilot), :class:`MasterInsBatch` and
-    :class:`ImuBatch` (the instruments' errors).  INTERIM: the mounting, flexure,
-    slave truth, increments, filter and Lipton reference run per slot
-    (:class:`_SlotSensors`) until their batched forms land.
+    Layers (each batched over the N slots): :class:`~alignenv.sim.flight.FlightBatch`
+    (one JSBSim aircraft per slot, one batched autopilot), :class:`MountingBatch`,
+    :class:`FlexureBatch` and :class:`SlaveStation` (the slave truth),
+    :class:`IncrementIntegrator` (both IMUs' ideal increments in one stacked pass),
+    :class:`MasterInsBatch` and :class:`ImuBatch` (the instruments' errors) and
+    :class:`LiptonReferenceBatch`.  INTERIM: the filter runs per slot
+    (:class:`_FilterSlots`, N :class:`TransferAlignmentFilter`) until ``FilterBatch``
+    lands; otherwise the only per-slot Python loops are the RNG draws at reset and the
+    per-aircraft JSBSim calls.
 
     Attributes (N leading)
     ----------------------
@@ -82,13 +91,17 @@ class AlignmentBatch:
         self.substeps = self.flight.substeps
         self.dt = dt = self.flight.dt
         imu_sub = int(round(cfg.aircraft.sim_rate_hz / cfg.imu_rate_hz))
+        self.mounting = MountingBatch(cfg.mounting, n)
+        self.flexure = FlexureBatch(cfg.flexure, n, dt)
+        self.station = SlaveStation(self.mounting, self.flexure, dt)
         self.master = MasterInsBatch(cfg.master, n)
         self.slave_imu = ImuBatch(cfg.slave, n, cfg.imu_rate_hz)
-        # INTERIM (until kin, filter, lipton land): mounting, flexure, slave truth,
-        # increments, filter and Lipton reference per slot.
-        self._slot = [_SlotSensors(cfg, dt, imu_sub, reference) for _ in range(n)]
-        self._filter_failed: list[str | None] = [None] * n
-        self.reference = reference
+        self._m_integ = IncrementIntegrator(dt, imu_sub, n)
+        self._s_integ = IncrementIntegrator(dt, imu_sub, n)
+        self.filter = _FilterSlots(cfg.filter, np.asarray(cfg.mounting.C_ms_nominal), n)
+        self.reference = (LiptonReferenceBatch(cfg.master.imu, cfg.slave, n,
+                                               prior_sigma=cfg.filter.prior_misalignment_sigma)
+                          if reference else None)
         self.last_rows = self.flight.last.copy()
         self.truth = TruthBatch.from_rows(self.last_rows[:, None, :])
         self.time = np.zeros(n)
@@ -99,7 +112,7 @@ class AlignmentBatch:
         """Per slot None or why it failed: the flight's ``SimulationDiverged`` reason, or
         ``"filter_" +`` the filter's ``FilterDiverged`` reason."""
         return [f if f is not None else (None if g is None else f"filter_{g}")
-                for f, g in zip(self.flight.failed, self._filter_failed, strict=True)]
+                for f, g in zip(self.flight.failed, self.filter.failed, strict=True)]
 
     # ------------------------------------------------------------------ reset
     def reset(self, slots: Sequence[int], rngs: Sequence[np.random.Generator],
@@ -116,11 +129,17 @@ class AlignmentBatch:
                              "entry per slot")
         streams = [_streams(rng) for rng in rngs]  # per-slot draws
         rows = self.flight.reset(idx, [s[4] for s in streams], ics)
+        self.mounting.reset(idx, [s[0] for s in streams], misalignments)
         self.slave_imu.reset(idx, [s[1] for s in streams])
         self.master.reset(idx, [s[2] for s in streams])
-        for j, i in enumerate(idx):  # INTERIM
-            self._slot[i].start(streams[j], rows[j], misalignments[j])
-            self._filter_failed[i] = None
+        self.flexure.reset(idx, [s[3] for s in streams])
+        tb = TruthBatch.from_rows(rows[:, None, :])
+        w_s, f_s = self.station.reset(idx, tb, tb.load_factor)
+        self._m_integ.reset(idx, tb.omega_ib_b[:, 0], tb.f_b[:, 0])
+        self._s_integ.reset(idx, w_s, f_s)
+        self.filter.reset(idx)
+        if self.reference is not None:
+            self.reference.reset(idx)
         self.time[idx] = 0.0
         self.last_rows[idx] = rows
         return rows.copy()
@@ -146,16 +165,16 @@ class AlignmentBatch:
             raise ValueError(f"rows has shape {rows.shape}; expected ({self.n}, K, N_RAW)")
         live = np.array([f is None for f in self.failed])
         tb = TruthBatch.from_rows(rows)
-        inc = [self._slot[i].increments(tb.slot(i)) for i in range(self.n)]  # INTERIM
-        dth_m, dv_m = self.master.measure(np.stack([x[0] for x in inc]),
-                                          np.stack([x[1] for x in inc]))
-        dth_s, dv_s = self.slave_imu.measure(np.stack([x[2] for x in inc]),
-                                             np.stack([x[3] for x in inc]))
-        for i in np.flatnonzero(live):  # INTERIM: per-slot filter and reference
-            try:
-                self._slot[i].update(dth_m[i], dv_m[i], dth_s[i], dv_s[i])
-            except FilterDiverged as exc:
-                self._filter_failed[i] = exc.reason
+        w_s, f_s = self.station.samples(tb, tb.load_factor)
+        self.station.correct(self._s_integ)
+        (dth_mt, dv_mt), (dth_st, dv_st) = paired_increments(
+            self._m_integ, self._s_integ, tb.omega_ib_b, tb.f_b, w_s, f_s)
+        dth_m, dv_m = self.master.measure(dth_mt, dv_mt)
+        dth_s, dv_s = self.slave_imu.measure(dth_st, dv_st)
+        self.updates = self.filter.add_samples(dth_m, dv_m, dth_s, dv_s)
+        if self.reference is not None:
+            for u in self.updates:
+                self.reference.update(u.slots, u.f_m, u.omega_m)
         self.truth = tb
         self.last_rows = rows[:, -1].copy()
         self.time[live] += rows.shape[1] * self.dt
@@ -166,94 +185,123 @@ class AlignmentBatch:
         """The trim of slot *slot*'s aircraft (after its reset)."""
         return self.flight.trim_controls(slot)
 
-    def _each(self, fn: Any) -> Array:  # INTERIM: per-slot values stacked
-        return np.array([fn(r) for r in self._slot], dtype=float)
+    def _error_dcm(self) -> Array:
+        """``C_ms_est^T C_ms_true`` per slot (N, 3, 3)."""
+        return np.swapaxes(self.filter.C_ms_est, 1, 2) @ self.mounting.C_ms_true
 
     @property
     def misalignment_error(self) -> Array:
         """Whole angle of each estimate's error against its true mounting (N,) [rad]
         (Lipton eq. 2.4-15)."""
-        return self._each(lambda r: r.misalignment_error)
+        return np.asarray(whole_angle(self._error_dcm()), dtype=float)
 
     @property
     def misalignment_error_axes(self) -> Array:
         """Error rotation vectors (slave axes) (N, 3) [rad]."""
-        return self._each(lambda r: r.misalignment_error_axes)
+        return np.array([rotvec_from_dcm(E) for E in self._error_dcm()])  # INTERIM loop
 
     @property
     def misalignment_estimate(self) -> Array:
         """The filters' misalignment estimates (N, 3) [rad]."""
-        return self._each(lambda r: r.filter.misalignment_estimate)
+        return self.filter.misalignment_estimate
 
     @property
     def sigma(self) -> Array:
         """The filters' whole-angle 1-sigma (N,) [rad]."""
-        return self._each(lambda r: r.filter.sigma)
+        return self.filter.sigma
 
     @property
     def sigma_axes(self) -> Array:
         """The filters' per-axis 1-sigma (N, 3) [rad]."""
-        return self._each(lambda r: r.filter.sigma_axes)
+        return self.filter.sigma_axes
+
+    @property
+    def C_ms_true_now(self) -> Array:
+        """True mountings including the current flexure angle (N, 3, 3)."""
+        C = self.mounting.C_ms_true
+        return C if self.station.rigid else dcm_from_rotvec_batch(self.station.flex_angle) @ C
 
     @property
     def total_misalignment(self) -> Array:
         """Slave attitude (master's indicated attitude x mounting estimate) against the true
         slave attitude in the navigation frame, master memory error included (N,) [rad]."""
         C_nm = TruthBatch.from_rows(self.last_rows[:, None]).C_nb[:, 0]  # the last row's C_nb
-        C_est = self._each(lambda r: r.filter.C_ms_est)
-        C_ns_est = self.master.indicated_attitude(C_nm) @ C_est
-        C_ns_true = C_nm @ self._each(lambda r: r.C_ms_true_now)
+        C_ns_est = self.master.indicated_attitude(C_nm) @ self.filter.C_ms_est
+        C_ns_true = C_nm @ self.C_ms_true_now
         return np.asarray(whole_angle(np.swapaxes(C_ns_est, 1, 2) @ C_ns_true), dtype=float)
 
     @property
     def lipton(self) -> Array:
         """The Lipton reference's whole angle (N,) [rad] (NaN without the reference)."""
-        return self._each(lambda r: r.reference.value().whole_angle
-                          if r.reference is not None else np.nan)
+        if self.reference is None:
+            return np.full(self.n, np.nan)
+        return np.asarray(self.reference.whole_angle, dtype=float).copy()
 
 
-class _SlotSensors(AlignmentRun):
-    """INTERIM (until the batched mounting/flexure/station, filter and reference land):
-    one slot's mounting, flexure, slave truth, increment integrators, filter and
-    reference -- :class:`AlignmentRun` without its flight (FlightBatch flies) and with
-    its IMUs batched outside (its own two are built from throwaway streams)."""
+@dataclass
+class _SlotUpdates:
+    """INTERIM: the slots that completed a filter interval and their interval means."""
 
-    def __init__(self, config: ScenarioConfig, dt: float, imu_sub: int,
-                 reference: bool) -> None:
-        from alignenv.estimation.filter import TransferAlignmentFilter
-        from alignenv.nav.kinematics import IncrementIntegrator
+    slots: Array
+    f_m: Array
+    omega_m: Array
 
-        self.config = cfg = config
-        self.dt_sim, self.imu_sub = dt, imu_sub
-        self.filter = TransferAlignmentFilter(cfg.filter, np.asarray(cfg.mounting.C_ms_nominal))
-        self.reference = (LiptonReference(cfg.master.imu, cfg.slave,
-                                          prior_sigma=cfg.filter.prior_misalignment_sigma)
-                          if reference else None)
-        self._m_integ = IncrementIntegrator(dt, imu_sub)
-        self._s_integ = IncrementIntegrator(dt, imu_sub)
-        self._prev_nz = 1.0
-        self.updates: list[Any] = []
-        self._err_cache = None
-        self.recorder = None
 
-    def start(self, streams: list[np.random.Generator], row: Array, mis: Array | None) -> None:
-        spare = [np.random.default_rng(0), np.random.default_rng(1)]  # the batched IMUs'
-        self._start([streams[0], *spare, *streams[3:]], row, mis)
+class _FilterSlots:
+    """INTERIM (until ``FilterBatch`` lands): N :class:`TransferAlignmentFilter` behind
+    the batched filter's API (``reset(slots)``, ``add_samples`` of (N, K, 3) returning
+    the completed intervals, ``failed``, ``C_ms_est``, ``misalignment_estimate``,
+    ``sigma``, ``sigma_axes`` with the leading N axis)."""
 
-    def increments(self, tb: TruthBatch) -> tuple[Array, Array, Array, Array]:
-        nz = tb.load_factor
-        w_s, f_s = self._slave_samples(tb, nz)
-        self._prev_nz = float(nz[-1])
-        (dth_mt, dv_mt), (dth_st, dv_st) = paired_increments(
-            self._m_integ, self._s_integ, tb.omega_ib_b, tb.f_b, w_s, f_s)
-        self.truth = tb
-        return dth_mt, dv_mt, dth_st, dv_st
+    def __init__(self, config: Any, C_ms_nominal: Array, n: int) -> None:
+        self._f = [TransferAlignmentFilter(config, C_ms_nominal) for _ in range(n)]
+        self.failed: list[str | None] = [None] * n
 
-    def update(self, dth_m: Array, dv_m: Array, dth_s: Array, dv_s: Array) -> None:
-        self.updates = self.filter.add_samples(dth_m, dv_m, dth_s, dv_s)
-        if self.reference is not None:
-            for u in self.updates:
-                self.reference.update(u.f_m, u.omega_m)
+    def reset(self, slots: Array) -> None:
+        for i in slots:
+            self._f[i].reset()
+            self.failed[i] = None
+
+    def add_samples(self, dth_m: Array, dv_m: Array, dth_s: Array,
+                    dv_s: Array) -> list[_SlotUpdates]:
+        per: list[tuple[int, Any]] = []
+        for i, f in enumerate(self._f):
+            if self.failed[i] is not None:
+                continue
+            try:
+                per += [(i, u) for u in f.add_samples(dth_m[i], dv_m[i], dth_s[i], dv_s[i])]
+            except FilterDiverged as exc:
+                self.failed[i] = exc.reason
+        out: list[_SlotUpdates] = []
+        j = 0
+        while True:  # the j-th update of every slot that made at least j + 1
+            rows = [(i, u) for k, (i, u) in enumerate(per)
+                    if sum(1 for i2, _ in per[:k] if i2 == i) == j]
+            if not rows:
+                return out
+            out.append(_SlotUpdates(np.array([i for i, _ in rows]),
+                                    np.array([u.f_m for _, u in rows]),
+                                    np.array([u.omega_m for _, u in rows])))
+            j += 1
+
+    def _each(self, name: str) -> Array:
+        return np.array([getattr(f, name) for f in self._f], dtype=float)
+
+    @property
+    def C_ms_est(self) -> Array:
+        return self._each("C_ms_est")
+
+    @property
+    def misalignment_estimate(self) -> Array:
+        return self._each("misalignment_estimate")
+
+    @property
+    def sigma(self) -> Array:
+        return self._each("sigma")
+
+    @property
+    def sigma_axes(self) -> Array:
+        return self._each("sigma_axes")
 
 
 __all__ = ["AlignmentBatch", "CommandBatch"]
