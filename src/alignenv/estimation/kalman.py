@@ -32,15 +32,24 @@ The covariance stays symmetric positive definite *by construction*:
    Raising eigenvalues only adds uncertainty (conservative).
    ``min_rel_eig=0`` switches the floor off.
 
-The innovation covariance S is factorised by Cholesky; ``np.linalg.inv`` is
-never used.  Non-finite results raise :class:`alignenv.errors.FilterDiverged`.
+The innovation covariance S is checked by Cholesky and the gain solved from it
+(``np.linalg.solve``); ``np.linalg.inv`` is never used.
 
-Shapes: x (n,), P (n, n), z (m,), H (m, n), R (m, m) or (m,) for a diagonal R.
+Batches
+-------
+:func:`update_batch` and :func:`floor_covariance_batch` hold the arithmetic for N
+independent filters stacked on a leading axis; a slot that goes bad numerically is
+marked in their ``failed`` status (None or the :class:`~alignenv.errors.FilterDiverged`
+reason) and the others go on.  :func:`update`, :func:`update_diag` and
+:func:`floor_covariance` are their N = 1 cases and raise
+:class:`alignenv.errors.FilterDiverged` on a non-finite result.
+
+Shapes: x (n,), P (n, n), z (m,), H (m, n), R (m, m) or (m,) for a diagonal R
+(batched: a leading N on each).
 """
 
 from __future__ import annotations
 
-import math
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -59,6 +68,9 @@ __all__ = [
     "predict",
     "update",
     "update_diag",
+    "update_batch",
+    "BatchUpdateResult",
+    "floor_covariance_batch",
     "symmetrize",
     "floor_covariance",
     "nees",
@@ -85,27 +97,91 @@ class UpdateResult(NamedTuple):
     nis: float
 
 
-def _chol(A: Array) -> tuple[Array, int]:
-    """Lower Cholesky factor by LAPACK potrf: (L, info), info > 0 if A is not positive definite.
+def _cholesky(A: Array) -> Array:
+    """Which matrices of a stack (N, m, m) are numerically positive definite (N,) bool.
 
-    Called directly (not ``np.linalg.cholesky``) because the wrapper overhead of
-    the numpy call, a few microseconds, dominates for ~10 states.
+    One batched Cholesky factorisation (LAPACK potrf per matrix); only when it fails
+    for some matrix are they factorised one by one to find which.
     """
-    L, info = lapack.dpotrf(A, lower=1, clean=1)
-    return L, int(info)
+    try:
+        np.linalg.cholesky(A)
+        return np.ones(A.shape[0], dtype=bool)
+    except np.linalg.LinAlgError:
+        return np.array([lapack.dpotrf(a, lower=1, clean=1)[1] == 0 for a in A], dtype=bool)
 
 
-def _chol_solve(L: Array, B: Array) -> Array:
-    """``A^-1 B`` from the lower Cholesky factor L of A (LAPACK potrs)."""
-    X, info = lapack.dpotrs(L, B, lower=1)
-    if info != 0:  # pragma: no cover - only for malformed arguments
-        raise FilterDiverged("lapack", f"potrs failed with info={info}")
-    return np.asarray(X)
+def _fail(failed: Array, mask: Array, reason: str) -> None:
+    """Record *reason* for the slots in *mask* that have not failed yet (the first wins)."""
+    failed[mask & np.equal(failed, None)] = reason
+
+
+def _raise(reason: str | None) -> None:
+    """The single-call form of a batched status: raise :class:`FilterDiverged`."""
+    if reason is not None:
+        raise FilterDiverged(reason, _MESSAGES.get(reason, ""))
+
+
+_MESSAGES = {
+    "non_finite": "covariance, innovation covariance or state became non-finite",
+    "not_positive_definite": "innovation covariance not positive definite after the floor",
+}
 
 
 def symmetrize(P: Array) -> Array:
-    """``(P + P^T) / 2`` -- exactly symmetric in floating point."""
-    return 0.5 * (P + P.T)
+    """``(P + P^T) / 2`` -- exactly symmetric in floating point (a stack (..., n, n) too)."""
+    return 0.5 * (P + np.swapaxes(P, -1, -2))
+
+
+def floor_covariance_batch(P: Array, min_rel_eig: float = DEFAULT_MIN_REL_EIG
+                           ) -> tuple[Array, Array]:
+    """:func:`floor_covariance` of a stack P (N, n, n) with a per-matrix status.
+
+    Returns ``(P, failed)``: the symmetrized, floored stack and ``failed`` (N,)
+    object array, None or ``"non_finite"`` (that matrix is left as it is).
+    """
+    P = symmetrize(np.asarray(P, dtype=float))
+    N, n = P.shape[0], P.shape[-1]
+    failed = np.full(N, None, dtype=object)
+    if min_rel_eig <= 0.0:
+        return P, failed
+    finite = np.isfinite(P).all(axis=(1, 2))
+    _fail(failed, ~finite, "non_finite")
+    d2 = np.diagonal(P, axis1=1, axis2=2)
+    met = np.zeros(N, dtype=bool)
+    check = finite & (d2.min(axis=1) > 0.0)
+    if check.any():
+        # P = D Rho D with D = diag(P)^(1/2): the floor is met when Rho - floor I is
+        # positive definite (one Cholesky factorisation).
+        d = np.sqrt(d2[check])
+        rho = P[check] / (d[:, :, None] * d[:, None, :])
+        rho -= min_rel_eig * np.eye(n)
+        met[check] = _cholesky(rho)
+    fix = finite & ~met
+    if fix.any():
+        P[fix] = _raise_correlation_floor(P[fix], min_rel_eig)
+    return P, failed
+
+
+def _raise_correlation_floor(P: Array, min_rel_eig: float) -> Array:
+    """Raise the eigenvalues of the correlation matrices of the stack P (F, n, n) to the
+    floor.  A non-positive diagonal entry is replaced by the smallest positive diagonal
+    of its matrix times *min_rel_eig* (or 1e-300 if none is positive) first."""
+    n = P.shape[-1]
+    d2 = np.diagonal(P, axis1=1, axis2=2).copy()
+    bad = d2 <= 0.0
+    if bad.any():
+        pos_min = np.where(bad, np.inf, d2).min(axis=1)
+        repl = np.where(np.isfinite(pos_min), pos_min * min_rel_eig, 1e-300)
+        d2 = np.where(bad, repl[:, None], d2)
+    d = np.sqrt(d2)
+    DD = d[:, :, None] * d[:, None, :]
+    rho = symmetrize(P / DD)
+    rho[:, np.arange(n), np.arange(n)] = 1.0
+    lam, V = np.linalg.eigh(rho)
+    # 2x the floor so that the rebuilt matrix passes the check despite rounding.
+    lam = np.maximum(lam, 2.0 * min_rel_eig)
+    rho = (V * lam[:, None, :]) @ np.swapaxes(V, 1, 2)
+    return symmetrize(rho * DD)
 
 
 def floor_covariance(P: Array, min_rel_eig: float = DEFAULT_MIN_REL_EIG) -> Array:
@@ -115,35 +191,13 @@ def floor_covariance(P: Array, min_rel_eig: float = DEFAULT_MIN_REL_EIG) -> Arra
     the floor is already met, which is the normal case and costs one Cholesky
     factorisation.  A non-positive diagonal entry is replaced by the smallest
     positive diagonal times *min_rel_eig* (or 1e-300 if none is positive)
-    before the floor, so the result is always positive definite.
+    before the floor, so the result is always positive definite.  Raises
+    :class:`FilterDiverged` on non-finite entries.  The N = 1 case of
+    :func:`floor_covariance_batch`.
     """
-    P = 0.5 * (P + P.T)  # = symmetrize(P)
-    if min_rel_eig <= 0.0:
-        return P
-    # A finite sum means finite entries; the element-wise check only when it is not.
-    if not math.isfinite(float(P.sum())) and not np.isfinite(P).all():
-        raise FilterDiverged("non_finite", "covariance has non-finite entries")
-    n = P.shape[0]
-    d2 = P.diagonal()
-    if d2.min() > 0.0:
-        d = np.sqrt(d2)
-        rho = P / (d[:, None] * d)
-        rho.flat[:: n + 1] -= min_rel_eig
-        if lapack.dpotrf(rho, lower=1, clean=1)[1] == 0:
-            return P
-    d2 = d2.copy()
-    bad = d2 <= 0.0
-    if bad.any():
-        pos = d2[~bad]
-        d2[bad] = (pos.min() * min_rel_eig) if pos.size else 1e-300
-    d = np.sqrt(d2)
-    rho = symmetrize(P / np.outer(d, d))
-    np.fill_diagonal(rho, 1.0)
-    lam, V = np.linalg.eigh(rho)
-    # 2x the floor so that the rebuilt matrix passes the check above despite rounding.
-    lam = np.maximum(lam, 2.0 * min_rel_eig)
-    rho = (V * lam) @ V.T
-    return symmetrize(rho * np.outer(d, d))
+    Pf, failed = floor_covariance_batch(np.asarray(P, dtype=float)[None], min_rel_eig)
+    _raise(failed[0])
+    return Pf[0]
 
 
 def van_loan(F: ArrayLike, G: ArrayLike | None, Q: ArrayLike, dt: float) -> tuple[Array, Array]:
@@ -187,97 +241,114 @@ def predict(x: Array, P: Array, Phi: Array, Qd: Array, *,
 def _as_R(R: ArrayLike, m: int) -> Array:
     R = np.asarray(R, dtype=float)
     if R.ndim == 1 and R.shape[0] == m:
-        return np.diag(R)
+        return R
     if R.ndim <= 1:
-        R = np.diag(np.broadcast_to(R, (m,)))
+        return np.broadcast_to(R, (m,)).astype(float)
     if R.shape != (m, m):
         raise ConfigError(f"R has shape {R.shape}; allowed: ({m}, {m}) or ({m},)")
     return R
+
+
+class BatchUpdateResult(NamedTuple):
+    """Result of :func:`update_batch`: the fields of :class:`UpdateResult` with a leading
+    axis N, ``nis`` (N,), and ``failed`` (N,) object array: None, or the
+    :class:`FilterDiverged` reason of that slot (its other fields are then undefined)."""
+
+    x: Array
+    P: Array
+    innovation: Array
+    S: Array
+    nis: Array
+    failed: Array
+
+
+def update_batch(x: Array, P: Array, z: Array, H: Array, R: Array,
+                 min_rel_eig: float = DEFAULT_MIN_REL_EIG) -> BatchUpdateResult:
+    """:func:`update` of N independent filters: x (N, n), P (N, n, n), z (N, m),
+    H (N, m, n), R (N, m) (diagonal) or (N, m, m).  Float64 arrays, no conversion.
+
+    Per slot: ``y = z - H x``, ``S = H P H^T + R`` (floored like P if it is not
+    numerically positive definite), ``K = P H^T S^-1``, ``x+ = x + K y``, Joseph
+    ``P+ = (I - K H) P (I - K H)^T + K R K^T`` (floored), NIS ``= y^T S^-1 y``.
+    Never raises for a bad slot: it is marked in ``failed`` with the reason
+    (``"non_finite"``: S, P+ or x+ non-finite; ``"not_positive_definite"``: S
+    after the floor) and the other slots go on.
+    """
+    N, m, n = H.shape
+    diag_R = R.ndim == 2
+    failed = np.full(N, None, dtype=object)
+    y = z - (H @ x[:, :, None])[:, :, 0]
+    HP = H @ P
+    S = HP @ np.swapaxes(H, 1, 2)
+    if diag_R:
+        S[:, np.arange(m), np.arange(m)] += R
+    else:
+        S += R
+    S = symmetrize(S)
+    bad = ~np.isfinite(S).all(axis=(1, 2))
+    _fail(failed, bad, "non_finite")
+    S_solve = np.where(bad[:, None, None], np.eye(m), S)
+    pd = _cholesky(S_solve)
+    if not pd.all():
+        # Nearly collinear rows of H with a tiny R: floor S like P, the Joseph form
+        # keeps P+ valid for the resulting gain.
+        S_solve[~pd] = floor_covariance_batch(S_solve[~pd],
+                                              max(min_rel_eig, DEFAULT_MIN_REL_EIG))[0]
+        pd2 = _cholesky(S_solve)
+        _fail(failed, ~pd2, "not_positive_definite")
+        S_solve[~pd2] = np.eye(m)
+    # [K^T, S^-1 y] = S^-1 [H P, y] (no inverse).
+    X = np.linalg.solve(S_solve, np.concatenate([HP, y[:, :, None]], axis=2))
+    KT = X[:, :, :n]
+    K = np.swapaxes(KT, 1, 2)
+    x_new = x + (K @ y[:, :, None])[:, :, 0]
+    A = np.eye(n) - K @ H
+    KRKT = (K * R[:, None, :]) @ KT if diag_R else K @ R @ KT
+    P_new, f_floor = floor_covariance_batch(A @ P @ np.swapaxes(A, 1, 2) + KRKT, min_rel_eig)
+    _fail(failed, np.not_equal(f_floor, None), "non_finite")
+    _fail(failed, ~np.isfinite(x_new).all(axis=1), "non_finite")
+    nis = np.einsum("nm,nm->n", y, X[:, :, n])
+    return BatchUpdateResult(x_new, P_new, y, S, nis, failed)
 
 
 def update(x: Array, P: Array, z: ArrayLike, H: ArrayLike, R: ArrayLike, *,
            min_rel_eig: float = DEFAULT_MIN_REL_EIG) -> UpdateResult:
     """Measurement update ``z = H x + v``, ``v ~ N(0, R)``, in Joseph form.
 
-    ``y = z - H x``, ``S = H P H^T + R`` (Cholesky ``S = L L^T``),
-    ``K = P H^T S^-1`` (solved with the factor), ``x+ = x + K y``,
-    ``P+ = (I - K H) P (I - K H)^T + K R K^T``, NIS ``= y^T S^-1 y``.
+    ``y = z - H x``, ``S = H P H^T + R``, ``K = P H^T S^-1`` (a linear solve, no
+    inverse), ``x+ = x + K y``, ``P+ = (I - K H) P (I - K H)^T + K R K^T``, NIS
+    ``= y^T S^-1 y``.
 
     If S is not numerically positive definite (nearly collinear rows of H
     with a tiny R) it is floored like P (see :func:`floor_covariance`) before
     the gain is formed; the Joseph form keeps P+ valid for that gain.
-    R may be (m, m) or (m,) (diagonal).  Returns :class:`UpdateResult`.
+    R may be (m, m) or (m,) (diagonal).  Returns :class:`UpdateResult`; raises
+    :class:`FilterDiverged` as :func:`update_batch` marks a failed slot.  The
+    N = 1 case of :func:`update_batch`.
     """
     z = np.atleast_1d(np.asarray(z, dtype=float))
     H = np.atleast_2d(np.asarray(H, dtype=float))
-    m = z.shape[0]
-    R = np.asarray(R, dtype=float)
-    if R.ndim == 1 and R.shape[0] == m:  # diagonal R: no (m, m) matrix is built
-        x = np.asarray(x, dtype=float)
-        P = np.asarray(P, dtype=float)
-        return UpdateResult(*update_diag(x, P, z, H, R, min_rel_eig))
-    R = _as_R(R, m)
-    y = z - H @ x
-    HP = H @ P
-    S = symmetrize(HP @ H.T + R)
-    L = _chol_checked(S, min_rel_eig)
-    # [K^T, S^-1 y] = S^-1 [H P, y] with the Cholesky factor (LAPACK potrs: two
-    # triangular solves, no inverse).
-    X = _chol_solve(L, np.concatenate([HP, y[:, None]], axis=1))
-    KT = X[:, :-1]
-    K = KT.T
-    x_new = x + K @ y
-    A = -(K @ H)
-    A.flat[:: P.shape[0] + 1] += 1.0  # A = I - K H
-    P_new = floor_covariance(A @ P @ A.T + K @ R @ KT, min_rel_eig)
-    if not np.isfinite(x_new).all():
-        raise FilterDiverged("non_finite", "state became non-finite in the update")
-    return UpdateResult(x_new, P_new, y, S, float(y @ X[:, -1]))
+    R = _as_R(R, z.shape[0])
+    x = np.asarray(x, dtype=float)
+    P = np.asarray(P, dtype=float)
+    return _update_one(x, P, z, H, R, min_rel_eig)
 
 
-def _chol_checked(S: Array, min_rel_eig: float) -> Array:
-    """Cholesky factor of the innovation covariance, floored if it is not positive definite."""
-    L, info = lapack.dpotrf(S, lower=1, clean=1)
-    if info != 0:
-        if not np.isfinite(S).all():
-            raise FilterDiverged("non_finite", "innovation covariance is non-finite")
-        L, info = _chol(floor_covariance(S, max(min_rel_eig, DEFAULT_MIN_REL_EIG)))
-        if info != 0:  # pragma: no cover - the floored S is positive definite
-            raise FilterDiverged("not_positive_definite", "innovation covariance")
-    return L
+def _update_one(x: Array, P: Array, z: Array, H: Array, R: Array,
+                min_rel_eig: float) -> UpdateResult:
+    res = update_batch(x[None], P[None], z[None], H[None], R[None], min_rel_eig)
+    _raise(res.failed[0])
+    return UpdateResult(res.x[0], res.P[0], res.innovation[0], res.S[0], float(res.nis[0]))
 
 
 def update_diag(x: Array, P: Array, z: Array, H: Array, Rd: Array,
                 min_rel_eig: float = DEFAULT_MIN_REL_EIG
                 ) -> tuple[Array, Array, Array, Array, float]:
     """:func:`update` for a diagonal R given as its diagonal *Rd* (m,), without the
-    argument conversion: x (n,), P (n, n), z (m,), H (m, n), Rd float64 arrays (the
-    hot path of the transfer-alignment filter).  Returns ``(x, P, innovation, S, nis)``;
-    the arithmetic is that of :func:`update` (it calls this for a diagonal R).
+    argument conversion: x (n,), P (n, n), z (m,), H (m, n), Rd float64 arrays.
+    Returns ``(x, P, innovation, S, nis)``; raises :class:`FilterDiverged`.
     """
-    m, n = H.shape
-    y = z - H @ x
-    HP = H @ P
-    S = HP @ H.T
-    S.flat[:: m + 1] += Rd
-    S = 0.5 * (S + S.T)  # = symmetrize(S)
-    L = _chol_checked(S, min_rel_eig)
-    B = np.empty((m, n + 1))
-    B[:, :n] = HP
-    B[:, n] = y
-    X, info = lapack.dpotrs(L, B, lower=1)
-    if info != 0:  # pragma: no cover - only for malformed arguments
-        raise FilterDiverged("lapack", f"potrs failed with info={info}")
-    KT = X[:, :-1]
-    K = KT.T
-    x_new = x + K @ y
-    A = -(K @ H)
-    A.flat[:: n + 1] += 1.0  # A = I - K H
-    P_new = floor_covariance(A @ P @ A.T + (K * Rd) @ KT, min_rel_eig)
-    # A finite sum means finite entries; the element check only when it is not.
-    if not math.isfinite(float(x_new.sum())) and not np.isfinite(x_new).all():
-        raise FilterDiverged("non_finite", "state became non-finite in the update")
-    return x_new, P_new, y, S, float(y @ X[:, -1])
+    return tuple(_update_one(x, P, z, H, Rd, min_rel_eig))  # type: ignore[return-value]
 
 
 def nees(err: ArrayLike, P: ArrayLike) -> Any:
