@@ -54,15 +54,16 @@ f fell from 17.5 to 10 mrad in 20 s of level flight).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
 from alignenv.errors import FilterDiverged, require
-from alignenv.estimation.kalman import update_diag as _kalman_update_diag
+from alignenv.estimation.kalman import update_batch
 from alignenv.nav.kinematics import lever_arm_acceleration, step_delta_v
-from alignenv.nav.rotations import rodrigues_coefficients, rotvec_from_dcm, skew
+from alignenv.nav.rotations import dcm_from_rotvec_batch, rotvec_from_dcm_batch
 from alignenv.sensors import FlexureConfig, ImuErrorModel, navigation, tactical
 from alignenv.sensors.flexure import gm2_discrete
 from alignenv.sensors.mounting import DEFAULT_LEVER_ARM_M
@@ -164,6 +165,23 @@ class FilterConfig:
 
 
 @dataclass
+class BatchUpdate:
+    """One filter interval of a :class:`FilterBatch`: the slots that completed it
+    (and did not fail in it) and, aligned with *slots*, what their updates exposed."""
+
+    slots: NDArray[np.intp]  # (S,) slot indices
+    time_index: NDArray[np.int64]  # (S,) the slot's update count after this update
+    innovation: Array  # (S, n_z)
+    S: Array  # (S, n_z, n_z)
+    nis: Array  # (S,)
+    sigma: Array  # (S,)
+    f_m: Array  # (S, 3) master mean specific force over the interval [m/s^2], master axes
+    omega_m: Array  # (S, 3) master mean angular rate over the interval [rad/s], master axes
+    C_ms_est: Array  # (S, 3, 3) mounting estimate after the update
+    P_mu: Array  # (S, 3, 3) misalignment covariance after the update (slave axes)
+
+
+@dataclass
 class FilterUpdate:
     """What one update exposed (copies)."""
 
@@ -178,33 +196,78 @@ class FilterUpdate:
     P_mu: Array  # misalignment covariance after the update (slave axes)
 
 
-class TransferAlignmentFilter:
-    """Vector-matching transfer-alignment filter.  See the module docstring.
+def _skew(v: Array) -> Array:
+    """Cross-product matrices ``[v x]`` (..., 3, 3) of the vectors *v* (..., 3)."""
+    K = np.zeros(v.shape[:-1] + (3, 3))
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
+    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = v[..., 2], -v[..., 1], v[..., 0]
+    return K
 
-    Feed IMU increments of both units with :meth:`add_samples`; the filter
-    runs an update for every completed interval.
+
+def _diag(v: Array) -> Array:
+    """Diagonal matrices (..., 3, 3) of the vectors *v* (..., 3)."""
+    return v[..., None] * np.eye(3)
+
+
+def _matvec(A: Array, v: Array) -> Array:
+    """``A v`` for stacks A (..., p, q), v (..., q)."""
+    return (A @ v[..., None])[..., 0]
+
+
+class FilterBatch:
+    """N independent transfer-alignment filters (slots) with one configuration; see the
+    module docstring.  The one implementation: :class:`TransferAlignmentFilter` is N = 1.
+
+    Feed IMU increments of both units of every slot with :meth:`add_samples`; each
+    slot runs an update for every interval it completed (slots reset at different
+    times have different buffer fills).  Per-slot state has a leading axis N:
+    ``C_ms_est`` (N, 3, 3), ``x`` (N, n), ``P`` (N, n, n), ``n_updates`` (N,).
+    A slot whose update goes bad numerically is marked in :attr:`failed` (the
+    :class:`~alignenv.errors.FilterDiverged` reason) and stops updating until it is
+    reset; the other slots go on.
     """
 
     def __init__(self, config: FilterConfig | None = None,
-                 C_ms_nominal: Array | None = None) -> None:
+                 C_ms_nominal: Array | None = None, n: int = 1) -> None:
         self.config = cfg = config or FilterConfig()
+        require(int(n) == n and n >= 1, "n", n, "an integer >= 1 (slots)")
+        self.n_slots = N = int(n)
         self.C_ms_nominal = np.eye(3) if C_ms_nominal is None else np.asarray(C_ms_nominal, float)
         self.blocks: dict[str, slice] = {}
-        n = 0
-        for name in ("misalignment",) + tuple(k for k in STATE_BLOCKS if k in cfg.states):
-            self.blocks[name] = slice(n, n + STATE_BLOCKS[name])
-            n += STATE_BLOCKS[name]
-        self.n = n
+        k = 0
+        for name in ("misalignment",) + tuple(b for b in STATE_BLOCKS if b in cfg.states):
+            self.blocks[name] = slice(k, k + STATE_BLOCKS[name])
+            k += STATE_BLOCKS[name]
+        self.n_states = k
         self.M = cfg.samples_per_update
         self.dt = 1.0 / cfg.imu_rate_hz
         self.T = self.M * self.dt
         self.r = np.asarray(cfg.lever_arm_m, dtype=float)
         self._build_model()
-        self.reset()
+        ns, nz = self.n_states, self.n_z
+        self.C_ms_nominals = np.tile(self.C_ms_nominal, (N, 1, 1))
+        self.C_ms_est = self.C_ms_nominals.copy()
+        self.x = np.zeros((N, ns))
+        self.P = np.tile(self.P0, (N, 1, 1))
+        self.n_updates = np.zeros(N, dtype=np.int64)
+        self.n_samples = np.zeros(N, dtype=np.int64)
+        self.H = np.tile(self.H0, (N, 1, 1))  # H of each slot's last update
+        self.Rd = np.tile(self.R0.diagonal(), (N, 1))  # diagonal R of each slot's last update
+        # Sample buffers: columns dth_m, dv_m, dth_s, dv_s; rows [0, _fill[i]) live.
+        self._buf = np.zeros((N, 4 * self.M + 8, 12))
+        self._fill = np.zeros(N, dtype=np.int64)
+        # The previous lever-arm step of each slot: acceleration, angle increment.
+        self._a_prev = np.zeros((N, 3))
+        self._has_a_prev = np.zeros(N, dtype=bool)
+        self._dth_prev = np.zeros((N, 3))
+        self._failed: NDArray[np.object_] = np.full(N, None, dtype=object)
+        assert nz == self.Rd.shape[1]
 
     # ------------------------------------------------------------------ model
     def _build_model(self) -> None:
-        cfg, T, n, b = self.config, self.T, self.n, self.blocks
+        """The slot-independent model: Phi, Qd, P0, R0, the unmodelled-error factors and
+        the constant blocks of H (the bias rows ``T I``)."""
+        cfg, T, n, b = self.config, self.T, self.n_states, self.blocks
         Phi = np.eye(n)
         Qd = np.zeros((n, n))
         P0 = np.zeros((n, n))
@@ -251,7 +314,7 @@ class TransferAlignmentFilter:
             s = b["lever_arm"]
             P0[s, s] = np.eye(3) * max(cfg.lever_arm_sigma**2, 1e-30)
         self.Phi, self.Qd, self.P0 = Phi, Qd, P0
-        self.PhiT = Phi.T.copy()
+        self._phi_identity = bool(np.array_equal(Phi, np.eye(n)))
         # Measurement noise per interval.
         s_acc, m_acc = cfg.slave_model.accel, cfg.master_model.accel
         s_gyr, m_gyr = cfg.slave_model.gyro, cfg.master_model.gyro
@@ -261,6 +324,7 @@ class TransferAlignmentFilter:
 
         var_v = (white(s_acc) ** 2 + white(m_acc) ** 2) * T + cfg.sf_noise_floor**2
         var_w = (white(s_gyr) ** 2 + white(m_gyr) ** 2) * T + cfg.rate_noise_floor**2
+
         def bias_var(tr_s, tr_m, bias_state: bool) -> float:
             if not cfg.inflate_unmodelled:
                 return 0.0
@@ -273,14 +337,11 @@ class TransferAlignmentFilter:
                         v += tr.bias_instability_sigma**2
             return v * T**2
 
-        var_v += bias_var(s_acc, m_acc, "accel_bias" in self.blocks)
-        var_w += bias_var(s_gyr, m_gyr, "gyro_bias" in self.blocks)
-        rows = []
-        for meas in cfg.measurements:
-            rows.append(np.full(3, var_v if meas == "specific_force" else var_w))
-        self.R0 = np.diag(np.concatenate(rows))
-        self._R0_diag = np.diag(self.R0).copy()
-        self._Rd = self._R0_diag.copy()  # diagonal R of the last update
+        var_v += bias_var(s_acc, m_acc, "accel_bias" in b)
+        var_w += bias_var(s_gyr, m_gyr, "gyro_bias" in b)
+        self.R0 = np.diag(np.concatenate([
+            np.full(3, var_v if meas == "specific_force" else var_w)
+            for meas in cfg.measurements]))
 
         def unmodelled(tr_s, tr_m, sf_state: bool) -> float:
             if not cfg.inflate_unmodelled:
@@ -295,255 +356,345 @@ class TransferAlignmentFilter:
                 k += tr_s.scale_factor_sigma**2
             return k
 
-        self._k_sf = unmodelled(s_acc, m_acc, "accel_scale" in self.blocks)
-        self._k_rate = unmodelled(s_gyr, m_gyr, "gyro_scale" in self.blocks)
+        self._k_sf = unmodelled(s_acc, m_acc, "accel_scale" in b)
+        self._k_rate = unmodelled(s_gyr, m_gyr, "gyro_scale" in b)
         self.n_z = self.R0.shape[0]
-        self.H = np.zeros((self.n_z, n))
-        self._z = np.empty(self.n_z)
-        # Constant blocks of H (the bias rows); the others are written per update.
-        row = 0
-        for meas in cfg.measurements:
+        self.H0 = np.zeros((self.n_z, n))
+        for i, meas in enumerate(cfg.measurements):
             bias = "accel_bias" if meas == "specific_force" else "gyro_bias"
             if bias in b:
-                self.H[row:row + 3, b[bias]] = np.eye(3) * T
-            row += 3
-        self._phi_identity = bool(np.array_equal(Phi, np.eye(n)))
-        self._has_droop = "droop" in b
-        self._has_lever = "lever_arm" in b
-        self._a_before = np.empty((self.M, 3))
-        self._d_before = np.empty((self.M, 3))
-
-    @property
-    def R(self) -> Array:
-        """Measurement noise covariance of the last update (diagonal), (n_z, n_z)."""
-        return np.diag(self._Rd)
+                self.H0[3 * i:3 * i + 3, b[bias]] = np.eye(3) * T
 
     # ------------------------------------------------------------------ reset
-    def reset(self, C_ms_nominal: Array | None = None) -> None:
-        """Start a new alignment from the nominal mounting and the prior."""
+    def reset(self, slots: Sequence[int] | NDArray[np.intp],
+              C_ms_nominal: Array | Sequence[Array] | None = None) -> None:
+        """Start new alignments of *slots* from the nominal mounting and the prior.
+
+        *C_ms_nominal*: None (the batch's), one (3, 3) for all the slots, or one per
+        slot (len(slots), 3, 3).  The other slots are not touched.
+        """
+        idx = np.asarray(slots, dtype=np.intp).reshape(-1)
         if C_ms_nominal is not None:
-            self.C_ms_nominal = np.asarray(C_ms_nominal, dtype=float)
-        self.C_ms_est = self.C_ms_nominal.copy()
-        self.x = np.zeros(self.n)
-        self.P = self.P0.copy()
-        self._buf_m = np.zeros((4 * self.M + 8, 6))  # preallocated; rows [0, _n_buf) live
-        self._buf_s = np.zeros((4 * self.M + 8, 6))
-        self._n_buf = 0
-        self._a_prev: Array | None = None
-        self._dth_prev = np.zeros(3)
-        self.n_updates = 0
-        self.n_samples = 0
+            self.C_ms_nominals[idx] = np.asarray(C_ms_nominal, dtype=float)
+        else:
+            self.C_ms_nominals[idx] = self.C_ms_nominal
+        self.C_ms_est[idx] = self.C_ms_nominals[idx]
+        self.x[idx] = 0.0
+        self.P[idx] = self.P0
+        self.n_updates[idx] = 0
+        self.n_samples[idx] = 0
+        self.H[idx] = self.H0
+        self.Rd[idx] = self.R0.diagonal()
+        self._fill[idx] = 0
+        self._has_a_prev[idx] = False
+        self._dth_prev[idx] = 0.0
+        self._failed[idx] = None
+
+    # -------------------------------------------------------------- accessors
+    @property
+    def failed(self) -> list[str | None]:
+        """Per slot None, or the :class:`~alignenv.errors.FilterDiverged` reason."""
+        return self._failed.tolist()
+
+    @property
+    def misalignment_estimate(self) -> Array:
+        """Estimated misalignment rotation vectors (N, 3) (slave axes) from the nominal mounting."""
+        return rotvec_from_dcm_batch(np.swapaxes(self.C_ms_nominals, 1, 2) @ self.C_ms_est)
+
+    @property
+    def P_mu(self) -> Array:
+        """Misalignment covariances (N, 3, 3) (slave axes)."""
+        m = self.blocks["misalignment"]
+        return self.P[:, m, m].copy()
+
+    @property
+    def sigma(self) -> Array:
+        """Whole-angle 1-sigma of the misalignment, ``sqrt(trace P_mumu)`` (N,) [rad]."""
+        return _sigma(self.P)
+
+    @property
+    def sigma_axes(self) -> Array:
+        """Per-axis 1-sigma of the misalignment (N, 3) [rad]."""
+        return np.sqrt(np.maximum(np.diagonal(self.P[:, :3, :3], axis1=1, axis2=2), 0.0))
+
+    def state(self, block: str) -> Array:
+        """Estimates (N, size) of a state block (e.g. ``"accel_bias"``)."""
+        return self.x[:, self.blocks[block]].copy()
+
+    # ------------------------------------------------------------------- feed
+    def add_samples(self, dth_m: Array, dv_m: Array, dth_s: Array,
+                    dv_s: Array) -> list[BatchUpdate]:
+        """Add K IMU samples (N, K, 3) of master and slave to every slot; returns one
+        :class:`BatchUpdate` per interval processed.
+
+        A slot processes an interval as soon as it holds M + 1 samples (one sample of
+        look-ahead for the lever-arm compensation); a failed slot's samples are dropped.
+        """
+        N, M = self.n_slots, self.M
+        K = dth_m.shape[1]
+        fill = self._fill
+        need = int(fill.max()) + K
+        if need > self._buf.shape[1]:
+            grow = np.zeros((N, max(2 * self._buf.shape[1], need), 12))
+            grow[:, :self._buf.shape[1]] = self._buf
+            self._buf = grow
+        rows = fill[:, None] + np.arange(K)
+        self._buf[np.arange(N)[:, None], rows] = np.concatenate([dth_m, dv_m, dth_s, dv_s],
+                                                                axis=2)
+        fill += K
+        self.n_samples += K
+        fill[np.not_equal(self._failed, None)] = 0
+        done: list[BatchUpdate] = []
+        j = 0
+        while True:  # interval j of every slot that holds its M + 1 samples
+            act = np.nonzero((fill >= (j + 1) * M + 1) & np.equal(self._failed, None))[0]
+            if act.size == 0:
+                break
+            up = self._interval(act, self._buf[act, j * M:(j + 1) * M + 1])
+            if up.slots.size:
+                done.append(up)
+            j += 1
+        if j:
+            # Keep each slot's unprocessed rest (at most M samples) at the buffer's start.
+            off = np.maximum(fill - 1, 0) // M * M
+            keep = np.minimum(off[:, None] + np.arange(M + 1), self._buf.shape[1] - 1)
+            self._buf[:, :M + 1] = self._buf[np.arange(N)[:, None], keep]
+            fill -= off
+        fill[np.not_equal(self._failed, None)] = 0
+        return done
+
+    def _lever_dv(self, act: NDArray[np.intp], dth: Array) -> tuple[Array, Array | None]:
+        """Per-step delta-v (S, M, 3) of the lever-arm acceleration over the interval
+        and, with ``lever_arm`` states, ``d(dv)/dr`` (S, 3, 3) summed over it.
+
+        *dth* (S, M + 1, 3) holds the master angle increments of the interval and the
+        first of the next one (the rate at the interval's end).  The discrete kinematics
+        of the truth, :func:`alignenv.nav.kinematics.step_delta_v`, with the
+        acceleration ``a_k = wdot_k x r + w_k x (w_k x r)`` of the station.
+        """
+        dt, r, M = self.dt, self.r, self.M
+        S = act.size
+        w = dth / dt  # rate at the start of each step
+        wdot = np.diff(w, axis=1) / dt  # (S, M, 3)
+        w0 = w[:, :M]
+        a = lever_arm_acceleration(w0.reshape(-1, 3), wdot.reshape(-1, 3), r).reshape(S, M, 3)
+        # The steps' "before" values: (a, dth) of the previous step, the first from the
+        # slot's previous interval (a fresh slot repeats its first acceleration).
+        a_first = np.where(self._has_a_prev[act, None], self._a_prev[act], a[:, 0])
+        a_before = np.concatenate([a_first[:, None], a[:, :-1]], axis=1)
+        d_before = np.concatenate([self._dth_prev[act][:, None], dth[:, :M - 1]], axis=1)
+        dv = step_delta_v(a, a_before, d_before, dth[:, :M], dt)
+        self._a_prev[act] = a[:, -1]
+        self._has_a_prev[act] = True
+        self._dth_prev[act] = dth[:, M - 1]
+        if "lever_arm" not in self.blocks:
+            return dv, None
+        # d(dv)/dr to first order: sum_k ([wdot_k x] + [w_k x]^2) dt with
+        # [w x]^2 = w w^T - |w|^2 I.
+        ww = np.einsum("ski,ski->s", w0, w0)
+        A = (_skew(wdot.sum(axis=1)) + np.swapaxes(w0, 1, 2) @ w0
+             - ww[:, None, None] * np.eye(3)) * dt
+        return dv, A
+
+    def _predict(self, x: Array, P: Array) -> tuple[Array, Array]:
+        """``x <- Phi x``, ``P <- Phi P Phi^T + Qd`` of the slots (Phi is the identity
+        unless there are flexure states, and then only Qd is added)."""
+        if self._phi_identity:
+            return x, P + self.Qd
+        return x @ self.Phi.T, self.Phi @ P @ self.Phi.T + self.Qd
+
+    def _interval(self, act: NDArray[np.intp], w: Array) -> BatchUpdate:
+        """Predict, measure and update the slots *act* with their interval *w*
+        (S, M + 1, 12): the module docstring's model."""
+        cfg, b, M, T = self.config, self.blocks, self.M, self.T
+        dth_m, dv_m = w[:, :, 0:3], w[:, :, 3:6]
+        dth_s, dv_s = w[:, :M, 6:9], w[:, :M, 9:12]
+        dv_lever, A = self._lever_dv(act, dth_m)
+        sum_dth_m, sum_dv_m = dth_m[:, :M].sum(axis=1), dv_m[:, :M].sum(axis=1)
+        sum_dth_s, sum_dv_s = dth_s.sum(axis=1), dv_s.sum(axis=1)
+        if "droop" in b:
+            n_k = -dv_m[:, :, 2] / (G0 * self.dt)  # (S, M + 1) load factors
+            c_k = n_k[:, :M] - 1.0
+
+        x, P = self._predict(self.x[act], self.P[act])
+
+        C_sm = np.swapaxes(self.C_ms_est[act], 1, 2)
+        S = act.size
+        H = np.repeat(self.H0[None], S, axis=0)
+        z = np.empty((S, self.n_z))
+        Rd = np.repeat(self.R0.diagonal()[None], S, axis=0)
+        # Second-order term of the misalignment, 1/2 dmu x (dmu x v), in R: its mean
+        # square per component is about 0.1 (tr P_mumu)^2 |v|^2 (isotropic P: 1/4,
+        # 1/4 and 2 sigma^4 |v|^2 across and along v): large only in the first updates
+        # from a 1-deg prior, where the first-order model is overconfident.
+        tr_mu = np.trace(P[:, :3, :3], axis1=1, axis2=2)
+        second = 0.1 * tr_mu * tr_mu
+        for i, meas in enumerate(cfg.measurements):
+            rows = slice(3 * i, 3 * i + 3)
+            if meas == "specific_force":
+                # z = dv_s - C_sm_est (dv_m + dv_lever)
+                v = sum_dv_s
+                z[:, rows] = v - _matvec(C_sm, sum_dv_m + dv_lever.sum(axis=1))
+                H[:, rows, :3] = _skew(v)
+                if "accel_scale" in b:
+                    H[:, rows, b["accel_scale"]] = _diag(v)
+                if "flexure" in b:
+                    f0 = b["flexure"].start
+                    H[:, rows, f0:f0 + 3] = _skew(v) @ C_sm
+                if "droop" in b:
+                    # sum_k c_k [u_k x] C_sm with u_k = C_sm (dv_m,k + dv_lever,k)
+                    u_c = np.einsum("skj,sk->sj", dv_m[:, :M] + dv_lever, c_k)
+                    H[:, rows, b["droop"]] = _skew(_matvec(C_sm, u_c)) @ C_sm
+                if A is not None:
+                    H[:, rows, b["lever_arm"]] = C_sm @ A
+                k = self._k_sf
+            else:
+                # z = dth_s - C_sm_est dth_m
+                v = sum_dth_s
+                z[:, rows] = v - _matvec(C_sm, sum_dth_m)
+                H[:, rows, :3] = _skew(v)
+                if "gyro_scale" in b:
+                    H[:, rows, b["gyro_scale"]] = _diag(v)
+                if "flexure" in b:
+                    f0 = b["flexure"].start
+                    H[:, rows, f0:f0 + 3] = _skew(v) @ C_sm
+                    H[:, rows, f0 + 3:f0 + 6] = C_sm * T
+                if "droop" in b:
+                    # sum_k c_k [w_k x] + (n_M - n_0) I: the droop angle's rate term
+                    w_c = np.einsum("skj,sk->sj", dth_m[:, :M], c_k)
+                    Hd = _skew(_matvec(C_sm, w_c)) + (n_k[:, M] - n_k[:, 0])[:, None, None] \
+                        * np.eye(3)
+                    H[:, rows, b["droop"]] = Hd @ C_sm
+                k = self._k_rate
+            # R of this update: white noise and unmodelled biases (R0), plus the
+            # unmodelled constant errors in proportion to the measured vector, plus
+            # the second-order term.
+            Rd[:, rows] += ((k + second) * np.einsum("si,si->s", v, v))[:, None]
+        self.H[act], self.Rd[act] = H, Rd
+        res = update_batch(x, P, z, H, Rd)
+        failed = res.failed
+        d_min = np.diagonal(res.P, axis1=1, axis2=2).min(axis=1)
+        failed[np.equal(failed, None) & ~(d_min > 0.0)] = "not_positive_definite"
+        ok = np.equal(failed, None)
+        self._failed[act[~ok]] = failed[~ok]
+        # Error-state reset of the misalignment: C_ms_est <- C_ms_est exp([dmu x]).
+        done = act[ok]
+        x_new = res.x[ok]
+        self.C_ms_est[done] = self.C_ms_est[done] @ dcm_from_rotvec_batch(x_new[:, :3])
+        x_new[:, :3] = 0.0
+        self.x[done] = x_new
+        self.P[done] = res.P[ok]
+        self.n_updates[done] += 1
+        P_new = res.P[ok]
+        return BatchUpdate(done, self.n_updates[done], res.innovation[ok], res.S[ok],
+                           res.nis[ok], _sigma(P_new), sum_dv_m[ok] / T, sum_dth_m[ok] / T,
+                           self.C_ms_est[done], P_new[:, :3, :3].copy())
+
+
+def _sigma(P: Array) -> Array:
+    """``sqrt(trace P_mumu)`` of a stack of covariances (..., n, n)."""
+    return np.sqrt(np.maximum(np.trace(P[..., :3, :3], axis1=-2, axis2=-1), 0.0))
+
+
+class TransferAlignmentFilter:
+    """Vector-matching transfer-alignment filter: the N = 1 :class:`FilterBatch`.
+
+    Feed IMU increments of both units with :meth:`add_samples`; the filter runs an
+    update for every completed interval and raises
+    :class:`~alignenv.errors.FilterDiverged` when one goes bad numerically.
+    """
+
+    def __init__(self, config: FilterConfig | None = None,
+                 C_ms_nominal: Array | None = None) -> None:
+        self.batch = FilterBatch(config, C_ms_nominal, 1)
+        self.config = self.batch.config
+        self.blocks = self.batch.blocks
+        self.n = self.batch.n_states
+        self.M, self.dt, self.T, self.r = self.batch.M, self.batch.dt, self.batch.T, self.batch.r
+        self.Phi, self.Qd, self.P0, self.R0 = (self.batch.Phi, self.batch.Qd, self.batch.P0,
+                                               self.batch.R0)
+        self.n_z = self.batch.n_z
+        self.reset()
+
+    def reset(self, C_ms_nominal: Array | None = None) -> None:
+        """Start a new alignment from the nominal mounting and the prior (*C_ms_nominal*,
+        when given, becomes the nominal mounting of this and later alignments)."""
+        if C_ms_nominal is not None:
+            self.batch.C_ms_nominal = np.asarray(C_ms_nominal, dtype=float)
+        self.batch.reset([0])
         self.last: FilterUpdate | None = None
         self.sigma0 = self.sigma
 
     # -------------------------------------------------------------- accessors
     @property
+    def C_ms_nominal(self) -> Array:
+        return self.batch.C_ms_nominals[0].copy()
+
+    @property
+    def C_ms_est(self) -> Array:
+        return self.batch.C_ms_est[0].copy()
+
+    @property
+    def x(self) -> Array:
+        return self.batch.x[0].copy()
+
+    @property
+    def P(self) -> Array:
+        return self.batch.P[0].copy()
+
+    @property
+    def H(self) -> Array:
+        """Measurement matrix of the last update, (n_z, n)."""
+        return self.batch.H[0].copy()
+
+    @property
+    def R(self) -> Array:
+        """Measurement noise covariance of the last update (diagonal), (n_z, n_z)."""
+        return np.diag(self.batch.Rd[0])
+
+    @property
+    def n_updates(self) -> int:
+        return int(self.batch.n_updates[0])
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.batch.n_samples[0])
+
+    @property
     def misalignment_estimate(self) -> Array:
         """Estimated misalignment rotation vector (slave axes) from the nominal mounting."""
-        return rotvec_from_dcm(self.C_ms_nominal.T @ self.C_ms_est)
+        return self.batch.misalignment_estimate[0]
 
     @property
     def P_mu(self) -> Array:
-        m = self.blocks["misalignment"]
-        return self.P[m, m]
+        return self.batch.P_mu[0]
 
     @property
     def sigma(self) -> float:
         """Whole-angle 1-sigma of the misalignment, ``sqrt(trace P_mumu)`` [rad]."""
-        P = self.P  # the misalignment block is P[:3, :3]
-        return math.sqrt(max(float(P[0, 0] + P[1, 1] + P[2, 2]), 0.0))  # = np.trace (same order)
+        return float(self.batch.sigma[0])
 
     @property
     def sigma_axes(self) -> Array:
         """Per-axis 1-sigma of the misalignment [rad]."""
-        return np.sqrt(np.maximum(self.P[:3, :3].diagonal(), 0.0))
+        return self.batch.sigma_axes[0]
 
     def state(self, block: str) -> Array:
         """Estimate of a state block (e.g. ``"accel_bias"``)."""
-        return self.x[self.blocks[block]].copy()
+        return self.batch.state(block)[0]
 
     # ------------------------------------------------------------------- feed
     def add_samples(self, dth_m: Array, dv_m: Array, dth_s: Array,
                     dv_s: Array) -> list[FilterUpdate]:
-        """Add IMU samples (N, 3) of master and slave; returns the updates run."""
-        k = dth_m.shape[0]
-        nb = self._n_buf
-        if nb + k > self._buf_m.shape[0]:
-            grow = max(2 * self._buf_m.shape[0], nb + k)
-            for name in ("_buf_m", "_buf_s"):
-                old = getattr(self, name)
-                new = np.zeros((grow, 6))
-                new[:nb] = old[:nb]
-                setattr(self, name, new)
-        bm, bs = self._buf_m, self._buf_s
-        bm[nb:nb + k, :3] = dth_m
-        bm[nb:nb + k, 3:] = dv_m
-        bs[nb:nb + k, :3] = dth_s
-        bs[nb:nb + k, 3:] = dv_s
-        nb += k
-        self.n_samples += k
-        done: list[FilterUpdate] = []
-        M = self.M
-        start = 0
-        while nb - start >= M + 1:  # one sample of look-ahead
-            self._interval(bm[start:start + M + 1], bs[start:start + M])
-            start += M
-            assert self.last is not None
-            done.append(self.last)
-        if start:
-            rest = nb - start
-            bm[:rest] = bm[start:nb].copy()
-            bs[:rest] = bs[start:nb].copy()
-            nb = rest
-        self._n_buf = nb
+        """Add IMU samples (K, 3) of master and slave; returns the updates run."""
+        ups = self.batch.add_samples(*(np.asarray(a, dtype=float)[None]
+                                       for a in (dth_m, dv_m, dth_s, dv_s)))
+        reason = self.batch.failed[0]
+        if reason is not None:
+            raise FilterDiverged(reason, "the filter update went bad numerically")
+        done = [FilterUpdate(int(u.time_index[0]), u.innovation[0], u.S[0], float(u.nis[0]),
+                             float(u.sigma[0]), u.f_m[0], u.omega_m[0], u.C_ms_est[0],
+                             u.P_mu[0]) for u in ups]
+        if done:
+            self.last = done[-1]
         return done
-
-    def _lever_dv(self, dth: Array, want_A: bool = True) -> tuple[Array, Array | None]:
-        """Delta-v of the lever-arm acceleration over the interval and d(dv)/dr.
-
-        *dth* holds M+1 master angle increments (the last starts the next
-        interval).  Same discrete kinematics as
-        :class:`alignenv.nav.kinematics.IncrementIntegrator`.  ``d(dv)/dr`` is
-        only formed when *want_A* (the ``lever_arm`` states use it).
-        """
-        dt, r, M = self.dt, self.r, self.M
-        w = dth / dt  # rate at the start of each step
-        wdot = (w[1:] - w[:-1]) / dt  # (M, 3)
-        w0 = w[:M]
-        a = lever_arm_acceleration(w0, wdot, r)  # (M, 3)
-        # The steps' "before" values: (a, dth) of the previous step, the first from the
-        # previous interval; written into preallocated (M, 3) buffers.
-        a_before, d_before = self._a_before, self._d_before
-        a_before[0] = a[0] if self._a_prev is None else self._a_prev
-        a_before[1:] = a[:-1]
-        d_before[0] = self._dth_prev
-        d_before[1:] = dth[: M - 1]
-        dv = step_delta_v(a, a_before, d_before, dth[:M], dt)
-        self._a_prev = a[-1]  # a is new every call (a view keeps it)
-        self._dth_prev = dth[M - 1].copy()
-        if not want_A:
-            return dv, None
-        # d(dv)/dr to first order: sum of ([wdot x] + [w x]^2) dt.
-        # [w x]^2 = w w^T - |w|^2 I, summed over the steps.
-        ww = (w0 * w0).sum(axis=1)
-        S = skew(wdot.sum(axis=0) * dt) + w0.T @ w0 * dt
-        S.flat[::4] -= float(ww.sum()) * dt
-        return dv, S
-
-    def _predict(self) -> Array:
-        """Propagate the state (in place) and return the predicted covariance; Phi is
-        the identity unless there are flexure states, and then only Qd is added."""
-        if self._phi_identity:
-            return self.P + self.Qd
-        self.x = self.Phi @ self.x
-        return self.Phi @ self.P @ self.PhiT + self.Qd
-
-    def _interval(self, m: Array, s: Array) -> None:
-        cfg, b, M, T = self.config, self.blocks, self.M, self.T
-        dth_m, dv_m = m[:, :3], m[:, 3:]
-        dv_lever_k, A = self._lever_dv(dth_m, self._has_lever)
-        sums_m = m[:M].sum(axis=0)  # (sum dth_m, sum dv_m): one reduction, same order
-        sum_dth_m, sum_dv_m = sums_m[:3], sums_m[3:]
-        sums_s = s.sum(axis=0)
-        sum_dth_s, sum_dv_s = sums_s[:3], sums_s[3:]
-        droop = self._has_droop
-        if droop:
-            n_k = -dv_m[:, 2] / (G0 * self.dt)  # M+1 load factors
-            c_k = n_k[:M] - 1.0
-
-        P = self._predict()
-
-        C_sm = self.C_ms_est.T
-        # H keeps its fixed structure between updates: the constant blocks (bias
-        # rows T I) are written once in _build_model; only the blocks that depend on
-        # the measured vectors and the estimate are overwritten here.
-        H = self.H
-        z = self._z
-        Rd = self._R0_diag.copy()
-        p00, p11, p22 = P[0, 0], P[1, 1], P[2, 2]
-        tr_mu = float(p00 + p11 + p22)  # = np.trace(P[:3, :3]) (same order)
-        second = 0.1 * tr_mu * tr_mu
-        row = 0
-        for meas in cfg.measurements:
-            r1 = row + 3
-            if meas == "specific_force":
-                u = C_sm @ (sum_dv_m + dv_lever_k.sum(axis=0))
-                meas_s = sum_dv_s
-                z[row:r1] = meas_s - u
-                vx, vy, vz = meas_s.tolist()
-                H[row:r1, :3] = ((0.0, -vz, vy), (vz, 0.0, -vx), (-vy, vx, 0.0))
-                if "accel_scale" in b:
-                    H[row:r1, b["accel_scale"]] = np.diag(meas_s)
-                if "flexure" in b:
-                    f0 = b["flexure"].start
-                    H[row:r1, f0:f0 + 3] = skew(meas_s) @ C_sm
-                if droop:
-                    # sum_k c_k [u_k x] with u_k = C_sm (dv_m,k + dv_lever,k)
-                    Hd = skew(C_sm @ ((dv_m[:M] + dv_lever_k).T @ c_k))
-                    H[row:r1, b["droop"]] = Hd @ C_sm
-                if A is not None:
-                    H[row:r1, b["lever_arm"]] = C_sm @ A
-                k = self._k_sf
-            else:
-                w = C_sm @ sum_dth_m
-                meas_s = sum_dth_s
-                z[row:r1] = meas_s - w
-                vx, vy, vz = meas_s.tolist()
-                H[row:r1, :3] = ((0.0, -vz, vy), (vz, 0.0, -vx), (-vy, vx, 0.0))
-                if "gyro_scale" in b:
-                    H[row:r1, b["gyro_scale"]] = np.diag(meas_s)
-                if "flexure" in b:
-                    f0 = b["flexure"].start
-                    H[row:r1, f0:f0 + 3] = skew(meas_s) @ C_sm
-                    H[row:r1, f0 + 3:f0 + 6] = C_sm * T
-                if droop:
-                    Hd = skew(C_sm @ (dth_m[:M].T @ c_k))
-                    Hd.flat[::4] += n_k[M] - n_k[0]
-                    H[row:r1, b["droop"]] = Hd @ C_sm
-                k = self._k_rate
-            # R of this update: white noise and unmodelled biases (R0), plus the
-            # unmodelled constant errors in proportion to the measured vector, plus
-            # the second-order term of the misalignment, 1/2 dmu x (dmu x v), whose
-            # mean square per component is about 0.1 (tr P_mumu)^2 |v|^2 (isotropic
-            # P: 1/4, 1/4 and 2 sigma^4 |v|^2 across and along v): large only in the
-            # first updates from a 1-deg prior, where the first-order model is
-            # overconfident.
-            Rd[row:r1] += (k + second) * float(meas_s @ meas_s)
-            row = r1
-        self._Rd = Rd
-        # kalman.update's checked arithmetic without its argument conversion (x, P, z,
-        # H, Rd are float64 arrays of the right shapes here).  Its covariance floor
-        # raises FilterDiverged on a non-finite P and its update on a non-finite x.
-        x, P, y, S, nis = _kalman_update_diag(self.x, P, z, H, Rd)
-        if P.diagonal().min() <= 0.0:
-            raise FilterDiverged("not_positive_definite", "covariance lost positive diagonal")
-        # Error-state reset of the misalignment.
-        self.C_ms_est = self.C_ms_est @ _dcm_from_rotvec(x[:3])
-        x[:3] = 0.0
-        self.x, self.P = x, P
-        self.n_updates += 1
-        p00, p11, p22 = P[0, 0], P[1, 1], P[2, 2]
-        sigma = math.sqrt(max(float(p00 + p11 + p22), 0.0))  # = self.sigma
-        means_m = sums_m / T  # (mean rate, mean specific force) of the interval
-        self.last = FilterUpdate(self.n_updates, y, S, nis, sigma, means_m[3:],
-                                 means_m[:3], self.C_ms_est.copy(),
-                                 P[:3, :3].copy())
-
-
-def _dcm_from_rotvec(phi: Array) -> Array:
-    """:func:`alignenv.nav.rotations.dcm_from_rotvec` (Rodrigues, same series below
-    1e-6 rad) written out on Python floats: ``I + a [phi x] + b [phi x]^2``."""
-    x, y, z = phi.tolist()
-    th2 = x * x + y * y + z * z
-    a, b = rodrigues_coefficients(th2)
-    # [phi x]^2 = phi phi^T - th2 I
-    return np.array([
-        [1.0 + b * (x * x - th2), -a * z + b * x * y, a * y + b * x * z],
-        [a * z + b * x * y, 1.0 + b * (y * y - th2), -a * x + b * y * z],
-        [-a * y + b * x * z, a * x + b * y * z, 1.0 + b * (z * z - th2)],
-    ])
-
-
-def _skew_sum(V: Array, c: Array) -> Array:
-    """``sum_k c_k [v_k x]`` for the columns v_k of *V* (3, M)."""
-    return skew(V @ c)

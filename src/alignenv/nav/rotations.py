@@ -92,14 +92,30 @@ def dcm_from_rotvec(phi: Array) -> Array:
 
 
 def dcm_from_rotvec_batch(phi: Array) -> Array:
-    """:func:`dcm_from_rotvec` for a batch ``(K, 3)`` of rotation vectors -> ``(K, 3, 3)``."""
+    """:func:`dcm_from_rotvec` for a batch ``(..., 3)`` of rotation vectors -> ``(..., 3, 3)``."""
     phi = np.asarray(phi, dtype=float)
-    th2 = np.einsum("ki,ki->k", phi, phi)
+    th2 = np.einsum("...i,...i->...", phi, phi)
     a, b = rodrigues_coefficients(th2)
     K = np.zeros(phi.shape[:-1] + (3, 3))
     K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -phi[..., 2], phi[..., 1], -phi[..., 0]
     K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = phi[..., 2], -phi[..., 1], phi[..., 0]
     return np.eye(3) + a[..., None, None] * K + b[..., None, None] * (K @ K)
+
+
+def rotvec_from_dcm_batch(C: Array) -> Array:
+    """:func:`rotvec_from_dcm` for a batch ``(..., 3, 3)`` of DCMs -> ``(..., 3)``."""
+    C = np.asarray(C, dtype=float)
+    c = np.clip(0.5 * (np.trace(C, axis1=-2, axis2=-1) - 1.0), -1.0, 1.0)
+    th = np.arccos(c)
+    w = np.stack([C[..., 2, 1] - C[..., 1, 2], C[..., 0, 2] - C[..., 2, 0],
+                  C[..., 1, 0] - C[..., 0, 1]], axis=-1)
+    small = th < 1e-6
+    k = np.where(small, 0.5 * (1.0 + th * th / 6.0),
+                 th / (2.0 * np.sin(np.where(small, 1.0, th))))
+    out = k[..., None] * w
+    for i in map(tuple, np.argwhere(th > math.pi - 1e-6)):  # near pi: see rotvec_from_dcm
+        out[i] = rotvec_from_dcm(C[i])
+    return out
 
 
 def rotvec_from_dcm(C: Array) -> Array:
