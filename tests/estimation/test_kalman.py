@@ -14,9 +14,11 @@ from alignenv.errors import ConfigError, FilterDiverged
 from alignenv.estimation.kalman import (
     chi2_interval,
     floor_covariance,
+    floor_covariance_batch,
     nees,
     predict,
     update,
+    update_batch,
     van_loan,
 )
 
@@ -266,3 +268,41 @@ def test_ill_conditioned_updates_keep_P_symmetric_positive_definite() -> None:
     d = np.sqrt(np.einsum("kii->ki", Ps))
     lam = np.linalg.eigvalsh(Ps / (d[:, :, None] * d[:, None, :]))
     assert (lam[:, -1] / lam[:, 0]).max() > 1e8
+
+
+# ----------------------------------------------------------------- batches
+def test_update_batch_is_update_per_slot_and_isolates_a_failure() -> None:
+    """Slot i of update_batch equals update() of slot i (diagonal and full R); a slot with a
+    NaN measurement is marked non_finite and the others are unchanged; floor_covariance_batch
+    floors only the slots that need it."""
+    rng = np.random.default_rng(11)
+    N, n, m = 5, 6, 3
+    P = np.stack([_spd(rng, n, 1e3) for _ in range(N)])
+    x, z = rng.standard_normal((N, n)), rng.standard_normal((N, m))
+    H = rng.standard_normal((N, m, n))
+    H[2, 1] = H[2, 0] * (1 + 1e-9)  # nearly collinear rows, tiny R: S is floored
+    Rd = rng.uniform(0.1, 1.0, (N, m))
+    Rd[2] = 1e-30
+    for R in (Rd, np.stack([np.diag(r) for r in Rd])):
+        res = update_batch(x, P, z, H, R)
+        assert res.failed.tolist() == [None] * N
+        for i in range(N):
+            one = update(x[i], P[i], z[i], H[i], R[i])
+            np.testing.assert_allclose(res.x[i], one.x, rtol=1e-13, atol=1e-15)
+            np.testing.assert_allclose(res.P[i], one.P, rtol=1e-13, atol=1e-15)
+            np.testing.assert_allclose(res.nis[i], one.nis, rtol=1e-13)
+    zb = z.copy()
+    zb[3, 1] = np.nan
+    bad = update_batch(x, P, zb, H, Rd)
+    assert bad.failed.tolist() == [None, None, None, "non_finite", None]
+    ok = [0, 1, 2, 4]
+    np.testing.assert_array_equal(bad.P[ok], update_batch(x, P, z, H, Rd).P[ok])
+    Pb = P.copy()
+    Pb[1, 0, 0] = np.inf
+    Qm, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    Pb[4] = (Qm * np.geomspace(1e-16, 1.0, n)) @ Qm.T  # below the floor
+    Pf, failed = floor_covariance_batch(Pb)
+    assert failed.tolist() == [None, "non_finite", None, None, None]
+    for i in (0, 2, 3, 4):
+        np.testing.assert_array_equal(Pf[i], floor_covariance(Pb[i]))
+    assert np.linalg.eigvalsh(Pf[4]).min() > 0.0
