@@ -41,6 +41,17 @@ interval, i.e. the first IMU sample of the next interval; the filter therefore
 processes an interval as soon as one more IMU sample has arrived (a lag of one
 IMU sample).
 
+Batches: :class:`FilterBatch` runs N such filters (slots) with one configuration,
+every per-slot quantity with a leading axis N, and is the one implementation;
+:class:`TransferAlignmentFilter` is its N = 1 case.  Each slot buffers its own
+samples (slots reset at different times hold different fills) and processes an
+interval when it holds M + 1; a slot whose update goes bad numerically is marked
+failed (the :class:`~alignenv.errors.FilterDiverged` reason) and the others go on.
+Per interval and slot: predict (``P + Qd``; ``Phi`` only with flexure states),
+H, z and the diagonal R as above, the Joseph update of
+:func:`alignenv.estimation.kalman.update_batch`, and the error-state reset
+``C_ms_est <- C_ms_est exp([dmu x])``.
+
 Linearization: ``z = dv_s - u`` equals ``[u x] dmu`` and ``[dv_s x] dmu`` to
 first order; the filter uses the *measured* slave vector ``dv_s`` (and
 ``dth_s``).  Its direction is fixed in the slave frame whatever the current
@@ -198,10 +209,12 @@ class FilterUpdate:
 
 def _skew(v: Array) -> Array:
     """Cross-product matrices ``[v x]`` (..., 3, 3) of the vectors *v* (..., 3)."""
-    K = np.zeros(v.shape[:-1] + (3, 3))
-    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
-    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = v[..., 2], -v[..., 1], v[..., 0]
-    return K
+    return (v[..., _SKEW_INDEX] * _SKEW_SIGN).reshape(v.shape[:-1] + (3, 3))
+
+
+# [v x] = [[0, -v2, v1], [v2, 0, -v0], [-v1, v0, 0]] as the row-major gather of v and signs.
+_SKEW_INDEX = np.array([0, 2, 1, 2, 0, 0, 1, 0, 0])
+_SKEW_SIGN = np.array([0.0, -1.0, 1.0, 1.0, 0.0, -1.0, -1.0, 1.0, 0.0])
 
 
 def _diag(v: Array) -> Array:
@@ -535,12 +548,12 @@ class FilterBatch:
                 # z = dv_s - C_sm_est (dv_m + dv_lever)
                 v = sum_dv_s
                 z[:, rows] = v - _matvec(C_sm, sum_dv_m + dv_lever.sum(axis=1))
-                H[:, rows, :3] = _skew(v)
+                H[:, rows, :3] = vx = _skew(v)
                 if "accel_scale" in b:
                     H[:, rows, b["accel_scale"]] = _diag(v)
                 if "flexure" in b:
                     f0 = b["flexure"].start
-                    H[:, rows, f0:f0 + 3] = _skew(v) @ C_sm
+                    H[:, rows, f0:f0 + 3] = vx @ C_sm
                 if "droop" in b:
                     # sum_k c_k [u_k x] C_sm with u_k = C_sm (dv_m,k + dv_lever,k)
                     u_c = np.einsum("skj,sk->sj", dv_m[:, :M] + dv_lever, c_k)
@@ -552,12 +565,12 @@ class FilterBatch:
                 # z = dth_s - C_sm_est dth_m
                 v = sum_dth_s
                 z[:, rows] = v - _matvec(C_sm, sum_dth_m)
-                H[:, rows, :3] = _skew(v)
+                H[:, rows, :3] = vx = _skew(v)
                 if "gyro_scale" in b:
                     H[:, rows, b["gyro_scale"]] = _diag(v)
                 if "flexure" in b:
                     f0 = b["flexure"].start
-                    H[:, rows, f0:f0 + 3] = _skew(v) @ C_sm
+                    H[:, rows, f0:f0 + 3] = vx @ C_sm
                     H[:, rows, f0 + 3:f0 + 6] = C_sm * T
                 if "droop" in b:
                     # sum_k c_k [w_k x] + (n_M - n_0) I: the droop angle's rate term

@@ -97,22 +97,34 @@ class UpdateResult(NamedTuple):
     nis: float
 
 
-def _cholesky(A: Array) -> Array:
-    """Which matrices of a stack (N, m, m) are numerically positive definite (N,) bool.
+try:  # numpy's batched LAPACK gufuncs without the np.linalg wrappers (~10 us each per call)
+    from numpy.linalg import _umath_linalg as _gufuncs
+except ImportError:  # pragma: no cover - a numpy without the private module
+    _gufuncs = None
 
-    One batched Cholesky factorisation (LAPACK potrf per matrix); only when it fails
-    for some matrix are they factorised one by one to find which.
-    """
-    try:
-        np.linalg.cholesky(A)
-        return np.ones(A.shape[0], dtype=bool)
-    except np.linalg.LinAlgError:
+
+def _cholesky(A: Array) -> Array:
+    """Which matrices of a stack (N, m, m) are numerically positive definite (N,) bool:
+    one batched Cholesky factorisation (LAPACK potrf per matrix, a failed one comes
+    back as NaN)."""
+    if _gufuncs is None:  # pragma: no cover
         return np.array([lapack.dpotrf(a, lower=1, clean=1)[1] == 0 for a in A], dtype=bool)
+    with np.errstate(invalid="ignore"):
+        L = _gufuncs.cholesky_lo(A, signature="d->d")
+    return ~np.isnan(L[:, -1, -1])
+
+
+def _solve(A: Array, B: Array) -> Array:
+    """``A^-1 B`` for stacks A (N, m, m), B (N, m, k) (LAPACK gesv per matrix)."""
+    if _gufuncs is None:  # pragma: no cover
+        return np.linalg.solve(A, B)
+    return _gufuncs.solve(A, B, signature="dd->d")
 
 
 def _fail(failed: Array, mask: Array, reason: str) -> None:
     """Record *reason* for the slots in *mask* that have not failed yet (the first wins)."""
-    failed[mask & np.equal(failed, None)] = reason
+    if mask.any():
+        failed[mask & np.equal(failed, None)] = reason
 
 
 def _raise(reason: str | None) -> None:
@@ -287,18 +299,19 @@ def update_batch(x: Array, P: Array, z: Array, H: Array, R: Array,
     S = symmetrize(S)
     bad = ~np.isfinite(S).all(axis=(1, 2))
     _fail(failed, bad, "non_finite")
-    S_solve = np.where(bad[:, None, None], np.eye(m), S)
+    S_solve = np.where(bad[:, None, None], np.eye(m), S) if bad.any() else S
     pd = _cholesky(S_solve)
     if not pd.all():
         # Nearly collinear rows of H with a tiny R: floor S like P, the Joseph form
         # keeps P+ valid for the resulting gain.
+        S_solve = S_solve.copy()
         S_solve[~pd] = floor_covariance_batch(S_solve[~pd],
                                               max(min_rel_eig, DEFAULT_MIN_REL_EIG))[0]
         pd2 = _cholesky(S_solve)
         _fail(failed, ~pd2, "not_positive_definite")
         S_solve[~pd2] = np.eye(m)
     # [K^T, S^-1 y] = S^-1 [H P, y] (no inverse).
-    X = np.linalg.solve(S_solve, np.concatenate([HP, y[:, :, None]], axis=2))
+    X = _solve(S_solve, np.concatenate([HP, y[:, :, None]], axis=2))
     KT = X[:, :, :n]
     K = np.swapaxes(KT, 1, 2)
     x_new = x + (K @ y[:, :, None])[:, :, 0]
