@@ -463,7 +463,8 @@ class FilterBatch:
             act = np.nonzero((fill >= (j + 1) * M + 1) & np.equal(self._failed, None))[0]
             if act.size == 0:
                 break
-            up = self._interval(act, self._buf[act, j * M:(j + 1) * M + 1])
+            rows = self._rows(act)
+            up = self._interval(act, rows, self._buf[rows, j * M:(j + 1) * M + 1])
             if up.slots.size:
                 done.append(up)
             j += 1
@@ -476,7 +477,13 @@ class FilterBatch:
         fill[np.not_equal(self._failed, None)] = 0
         return done
 
-    def _lever_dv(self, act: NDArray[np.intp], dth: Array) -> tuple[Array, Array | None]:
+    def _rows(self, act: NDArray[np.intp]) -> NDArray[np.intp] | slice:
+        """Index of the slots *act* (sorted) into the per-slot arrays: a slice when they
+        are all the slots (views instead of gathers)."""
+        return slice(None) if act.size == self.n_slots else act
+
+    def _lever_dv(self, rows: NDArray[np.intp] | slice,
+                  dth: Array) -> tuple[Array, Array | None]:
         """Per-step delta-v (S, M, 3) of the lever-arm acceleration over the interval
         and, with ``lever_arm`` states, ``d(dv)/dr`` (S, 3, 3) summed over it.
 
@@ -486,25 +493,25 @@ class FilterBatch:
         acceleration ``a_k = wdot_k x r + w_k x (w_k x r)`` of the station.
         """
         dt, r, M = self.dt, self.r, self.M
-        S = act.size
+        S = dth.shape[0]
         w = dth / dt  # rate at the start of each step
         wdot = np.diff(w, axis=1) / dt  # (S, M, 3)
         w0 = w[:, :M]
         a = lever_arm_acceleration(w0.reshape(-1, 3), wdot.reshape(-1, 3), r).reshape(S, M, 3)
         # The steps' "before" values: (a, dth) of the previous step, the first from the
         # slot's previous interval (a fresh slot repeats its first acceleration).
-        a_first = np.where(self._has_a_prev[act, None], self._a_prev[act], a[:, 0])
+        a_first = np.where(self._has_a_prev[rows, None], self._a_prev[rows], a[:, 0])
         a_before = np.concatenate([a_first[:, None], a[:, :-1]], axis=1)
-        d_before = np.concatenate([self._dth_prev[act][:, None], dth[:, :M - 1]], axis=1)
+        d_before = np.concatenate([self._dth_prev[rows][:, None], dth[:, :M - 1]], axis=1)
         dv = step_delta_v(a, a_before, d_before, dth[:, :M], dt)
-        self._a_prev[act] = a[:, -1]
-        self._has_a_prev[act] = True
-        self._dth_prev[act] = dth[:, M - 1]
+        self._a_prev[rows] = a[:, -1]
+        self._has_a_prev[rows] = True
+        self._dth_prev[rows] = dth[:, M - 1]
         if "lever_arm" not in self.blocks:
             return dv, None
         # d(dv)/dr to first order: sum_k ([wdot_k x] + [w_k x]^2) dt with
         # [w x]^2 = w w^T - |w|^2 I.
-        ww = np.einsum("ski,ski->s", w0, w0)
+        ww = (w0 * w0).sum(axis=(1, 2))
         A = (_skew(wdot.sum(axis=1)) + np.swapaxes(w0, 1, 2) @ w0
              - ww[:, None, None] * np.eye(3)) * dt
         return dv, A
@@ -516,22 +523,23 @@ class FilterBatch:
             return x, P + self.Qd
         return x @ self.Phi.T, self.Phi @ P @ self.Phi.T + self.Qd
 
-    def _interval(self, act: NDArray[np.intp], w: Array) -> BatchUpdate:
-        """Predict, measure and update the slots *act* with their interval *w*
-        (S, M + 1, 12): the module docstring's model."""
+    def _interval(self, act: NDArray[np.intp], rows: NDArray[np.intp] | slice,
+                  w: Array) -> BatchUpdate:
+        """Predict, measure and update the slots *act* (indexed by *rows*) with their
+        interval *w* (S, M + 1, 12): the module docstring's model."""
         cfg, b, M, T = self.config, self.blocks, self.M, self.T
         dth_m, dv_m = w[:, :, 0:3], w[:, :, 3:6]
         dth_s, dv_s = w[:, :M, 6:9], w[:, :M, 9:12]
-        dv_lever, A = self._lever_dv(act, dth_m)
+        dv_lever, A = self._lever_dv(rows, dth_m)
         sum_dth_m, sum_dv_m = dth_m[:, :M].sum(axis=1), dv_m[:, :M].sum(axis=1)
         sum_dth_s, sum_dv_s = dth_s.sum(axis=1), dv_s.sum(axis=1)
         if "droop" in b:
             n_k = -dv_m[:, :, 2] / (G0 * self.dt)  # (S, M + 1) load factors
             c_k = n_k[:, :M] - 1.0
 
-        x, P = self._predict(self.x[act], self.P[act])
+        x, P = self._predict(self.x[rows], self.P[rows])
 
-        C_sm = np.swapaxes(self.C_ms_est[act], 1, 2)
+        C_sm = np.swapaxes(self.C_ms_est[rows], 1, 2)
         S = act.size
         H = np.repeat(self.H0[None], S, axis=0)
         z = np.empty((S, self.n_z))
@@ -543,65 +551,67 @@ class FilterBatch:
         tr_mu = np.trace(P[:, :3, :3], axis1=1, axis2=2)
         second = 0.1 * tr_mu * tr_mu
         for i, meas in enumerate(cfg.measurements):
-            rows = slice(3 * i, 3 * i + 3)
+            r3 = slice(3 * i, 3 * i + 3)
             if meas == "specific_force":
                 # z = dv_s - C_sm_est (dv_m + dv_lever)
                 v = sum_dv_s
-                z[:, rows] = v - _matvec(C_sm, sum_dv_m + dv_lever.sum(axis=1))
-                H[:, rows, :3] = vx = _skew(v)
+                z[:, r3] = v - _matvec(C_sm, sum_dv_m + dv_lever.sum(axis=1))
+                H[:, r3, :3] = vx = _skew(v)
                 if "accel_scale" in b:
-                    H[:, rows, b["accel_scale"]] = _diag(v)
+                    H[:, r3, b["accel_scale"]] = _diag(v)
                 if "flexure" in b:
                     f0 = b["flexure"].start
-                    H[:, rows, f0:f0 + 3] = vx @ C_sm
+                    H[:, r3, f0:f0 + 3] = vx @ C_sm
                 if "droop" in b:
                     # sum_k c_k [u_k x] C_sm with u_k = C_sm (dv_m,k + dv_lever,k)
-                    u_c = np.einsum("skj,sk->sj", dv_m[:, :M] + dv_lever, c_k)
-                    H[:, rows, b["droop"]] = _skew(_matvec(C_sm, u_c)) @ C_sm
+                    u_c = (c_k[:, None] @ (dv_m[:, :M] + dv_lever))[:, 0]
+                    H[:, r3, b["droop"]] = _skew(_matvec(C_sm, u_c)) @ C_sm
                 if A is not None:
-                    H[:, rows, b["lever_arm"]] = C_sm @ A
+                    H[:, r3, b["lever_arm"]] = C_sm @ A
                 k = self._k_sf
             else:
                 # z = dth_s - C_sm_est dth_m
                 v = sum_dth_s
-                z[:, rows] = v - _matvec(C_sm, sum_dth_m)
-                H[:, rows, :3] = vx = _skew(v)
+                z[:, r3] = v - _matvec(C_sm, sum_dth_m)
+                H[:, r3, :3] = vx = _skew(v)
                 if "gyro_scale" in b:
-                    H[:, rows, b["gyro_scale"]] = _diag(v)
+                    H[:, r3, b["gyro_scale"]] = _diag(v)
                 if "flexure" in b:
                     f0 = b["flexure"].start
-                    H[:, rows, f0:f0 + 3] = vx @ C_sm
-                    H[:, rows, f0 + 3:f0 + 6] = C_sm * T
+                    H[:, r3, f0:f0 + 3] = vx @ C_sm
+                    H[:, r3, f0 + 3:f0 + 6] = C_sm * T
                 if "droop" in b:
                     # sum_k c_k [w_k x] + (n_M - n_0) I: the droop angle's rate term
-                    w_c = np.einsum("skj,sk->sj", dth_m[:, :M], c_k)
+                    w_c = (c_k[:, None] @ dth_m[:, :M])[:, 0]
                     Hd = _skew(_matvec(C_sm, w_c)) + (n_k[:, M] - n_k[:, 0])[:, None, None] \
                         * np.eye(3)
-                    H[:, rows, b["droop"]] = Hd @ C_sm
+                    H[:, r3, b["droop"]] = Hd @ C_sm
                 k = self._k_rate
             # R of this update: white noise and unmodelled biases (R0), plus the
             # unmodelled constant errors in proportion to the measured vector, plus
             # the second-order term.
-            Rd[:, rows] += ((k + second) * np.einsum("si,si->s", v, v))[:, None]
-        self.H[act], self.Rd[act] = H, Rd
+            Rd[:, r3] += ((k + second) * (v * v).sum(axis=1))[:, None]
+        self.H[rows], self.Rd[rows] = H, Rd
         res = update_batch(x, P, z, H, Rd)
         failed = res.failed
         d_min = np.diagonal(res.P, axis1=1, axis2=2).min(axis=1)
         failed[np.equal(failed, None) & ~(d_min > 0.0)] = "not_positive_definite"
         ok = np.equal(failed, None)
-        self._failed[act[~ok]] = failed[~ok]
+        if ok.all():
+            done, ok = rows, slice(None)
+            slots = act
+        else:
+            self._failed[act[~ok]] = failed[~ok]
+            done = slots = act[ok]
         # Error-state reset of the misalignment: C_ms_est <- C_ms_est exp([dmu x]).
-        done = act[ok]
-        x_new = res.x[ok]
-        self.C_ms_est[done] = self.C_ms_est[done] @ dcm_from_rotvec_batch(x_new[:, :3])
+        x_new, P_new = res.x[ok], res.P[ok]
+        C_new = self.C_ms_est[done] @ dcm_from_rotvec_batch(x_new[:, :3])
         x_new[:, :3] = 0.0
-        self.x[done] = x_new
-        self.P[done] = res.P[ok]
+        self.C_ms_est[done], self.x[done], self.P[done] = C_new, x_new, P_new
         self.n_updates[done] += 1
-        P_new = res.P[ok]
-        return BatchUpdate(done, self.n_updates[done], res.innovation[ok], res.S[ok],
+        return BatchUpdate(slots, self.n_updates[done].copy(), res.innovation[ok], res.S[ok],
                            res.nis[ok], _sigma(P_new), sum_dv_m[ok] / T, sum_dth_m[ok] / T,
-                           self.C_ms_est[done], P_new[:, :3, :3].copy())
+                           C_new, P_new[:, :3, :3].copy())
 
 
 def _sigma(P: Array) -> Array:

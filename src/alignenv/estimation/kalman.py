@@ -158,16 +158,15 @@ def floor_covariance_batch(P: Array, min_rel_eig: float = DEFAULT_MIN_REL_EIG
         return P, failed
     finite = np.isfinite(P).all(axis=(1, 2))
     _fail(failed, ~finite, "non_finite")
-    d2 = np.diagonal(P, axis1=1, axis2=2)
-    met = np.zeros(N, dtype=bool)
-    check = finite & (d2.min(axis=1) > 0.0)
-    if check.any():
-        # P = D Rho D with D = diag(P)^(1/2): the floor is met when Rho - floor I is
-        # positive definite (one Cholesky factorisation).
-        d = np.sqrt(d2[check])
-        rho = P[check] / (d[:, :, None] * d[:, None, :])
-        rho -= min_rel_eig * np.eye(n)
-        met[check] = _cholesky(rho)
+    # P = D Rho D with D = diag(P)^(1/2): the floor is met when the diagonal is positive
+    # and Rho - floor I is positive definite (one Cholesky factorisation).
+    Pc = P if finite.all() else np.where(finite[:, None, None], P, np.eye(n))
+    d2 = np.diagonal(Pc, axis1=1, axis2=2)
+    positive = d2.min(axis=1) > 0.0
+    d = np.sqrt(np.where(d2 > 0.0, d2, 1.0))
+    rho = Pc / (d[:, :, None] * d[:, None, :])
+    rho.reshape(N, n * n)[:, ::n + 1] -= min_rel_eig
+    met = finite & positive & _cholesky(rho)
     fix = finite & ~met
     if fix.any():
         P[fix] = _raise_correlation_floor(P[fix], min_rel_eig)
@@ -293,7 +292,7 @@ def update_batch(x: Array, P: Array, z: Array, H: Array, R: Array,
     HP = H @ P
     S = HP @ np.swapaxes(H, 1, 2)
     if diag_R:
-        S[:, np.arange(m), np.arange(m)] += R
+        S.reshape(N, m * m)[:, ::m + 1] += R  # the diagonals (a view of the new S)
     else:
         S += R
     S = symmetrize(S)

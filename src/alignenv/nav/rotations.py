@@ -94,8 +94,11 @@ def dcm_from_rotvec(phi: Array) -> Array:
 def dcm_from_rotvec_batch(phi: Array) -> Array:
     """:func:`dcm_from_rotvec` for a batch ``(..., 3)`` of rotation vectors -> ``(..., 3, 3)``."""
     phi = np.asarray(phi, dtype=float)
-    th2 = np.einsum("...i,...i->...", phi, phi)
-    a, b = rodrigues_coefficients(th2)
+    th = np.sqrt((phi * phi).sum(axis=-1))
+    # Rodrigues' a = sin t / t and b = (1 - cos t) / t^2 = 2 sin^2(t/2) / t^2 as sinc
+    # functions: no cancellation for small t, exact at t = 0.
+    a = np.sinc(th / math.pi)
+    b = 0.5 * np.sinc(th / (2.0 * math.pi)) ** 2
     K = np.zeros(phi.shape[:-1] + (3, 3))
     K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -phi[..., 2], phi[..., 1], -phi[..., 0]
     K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = phi[..., 2], -phi[..., 1], phi[..., 0]
