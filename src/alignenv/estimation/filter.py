@@ -75,6 +75,7 @@ from alignenv.errors import FilterDiverged, require
 from alignenv.estimation.kalman import update_batch
 from alignenv.nav.kinematics import lever_arm_acceleration, step_delta_v
 from alignenv.nav.rotations import dcm_from_rotvec_batch, rotvec_from_dcm_batch
+from alignenv.nav.rotations import skew_batch as _skew
 from alignenv.sensors import FlexureConfig, ImuErrorModel, navigation, tactical
 from alignenv.sensors.flexure import gm2_discrete
 from alignenv.sensors.mounting import DEFAULT_LEVER_ARM_M
@@ -207,19 +208,13 @@ class FilterUpdate:
     P_mu: Array  # misalignment covariance after the update (slave axes)
 
 
-def _skew(v: Array) -> Array:
-    """Cross-product matrices ``[v x]`` (..., 3, 3) of the vectors *v* (..., 3)."""
-    return (v[..., _SKEW_INDEX] * _SKEW_SIGN).reshape(v.shape[:-1] + (3, 3))
-
-
-# [v x] = [[0, -v2, v1], [v2, 0, -v0], [-v1, v0, 0]] as the row-major gather of v and signs.
-_SKEW_INDEX = np.array([0, 2, 1, 2, 0, 0, 1, 0, 0])
-_SKEW_SIGN = np.array([0.0, -1.0, 1.0, 1.0, 0.0, -1.0, -1.0, 1.0, 0.0])
+_EYE3 = np.eye(3)
+_EYE3.flags.writeable = False
 
 
 def _diag(v: Array) -> Array:
     """Diagonal matrices (..., 3, 3) of the vectors *v* (..., 3)."""
-    return v[..., None] * np.eye(3)
+    return v[..., None] * _EYE3
 
 
 def _matvec(A: Array, v: Array) -> Array:
@@ -513,7 +508,7 @@ class FilterBatch:
         # [w x]^2 = w w^T - |w|^2 I.
         ww = (w0 * w0).sum(axis=(1, 2))
         A = (_skew(wdot.sum(axis=1)) + np.swapaxes(w0, 1, 2) @ w0
-             - ww[:, None, None] * np.eye(3)) * dt
+             - ww[:, None, None] * _EYE3) * dt
         return dv, A
 
     def _predict(self, x: Array, P: Array) -> tuple[Array, Array]:
@@ -584,7 +579,7 @@ class FilterBatch:
                     # sum_k c_k [w_k x] + (n_M - n_0) I: the droop angle's rate term
                     w_c = (c_k[:, None] @ dth_m[:, :M])[:, 0]
                     Hd = _skew(_matvec(C_sm, w_c)) + (n_k[:, M] - n_k[:, 0])[:, None, None] \
-                        * np.eye(3)
+                        * _EYE3
                     H[:, r3, b["droop"]] = Hd @ C_sm
                 k = self._k_rate
             # R of this update: white noise and unmodelled biases (R0), plus the

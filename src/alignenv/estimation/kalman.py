@@ -314,7 +314,8 @@ def update_batch(x: Array, P: Array, z: Array, H: Array, R: Array,
     KT = X[:, :, :n]
     K = np.swapaxes(KT, 1, 2)
     x_new = x + (K @ y[:, :, None])[:, :, 0]
-    A = np.eye(n) - K @ H
+    A = -(K @ H)
+    A.reshape(N, n * n)[:, ::n + 1] += 1.0  # A = I - K H
     KRKT = (K * R[:, None, :]) @ KT if diag_R else K @ R @ KT
     P_new, f_floor = floor_covariance_batch(A @ P @ np.swapaxes(A, 1, 2) + KRKT, min_rel_eig)
     _fail(failed, np.not_equal(f_floor, None), "non_finite")

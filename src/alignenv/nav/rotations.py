@@ -99,10 +99,18 @@ def dcm_from_rotvec_batch(phi: Array) -> Array:
     # functions: no cancellation for small t, exact at t = 0.
     a = np.sinc(th / math.pi)
     b = 0.5 * np.sinc(th / (2.0 * math.pi)) ** 2
-    K = np.zeros(phi.shape[:-1] + (3, 3))
-    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -phi[..., 2], phi[..., 1], -phi[..., 0]
-    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = phi[..., 2], -phi[..., 1], phi[..., 0]
-    return np.eye(3) + a[..., None, None] * K + b[..., None, None] * (K @ K)
+    K = skew_batch(phi)
+    return _EYE3 + a[..., None, None] * K + b[..., None, None] * (K @ K)
+
+
+def skew_batch(v: Array) -> Array:
+    """:func:`skew` for a batch ``(..., 3)`` of vectors -> ``(..., 3, 3)``."""
+    return (v[..., _SKEW_INDEX] * _SKEW_SIGN).reshape(v.shape[:-1] + (3, 3))
+
+
+# [v x] = [[0, -v2, v1], [v2, 0, -v0], [-v1, v0, 0]] as the row-major gather of v and signs.
+_SKEW_INDEX = np.array([0, 2, 1, 2, 0, 0, 1, 0, 0])
+_SKEW_SIGN = np.array([0.0, -1.0, 1.0, 1.0, 0.0, -1.0, -1.0, 1.0, 0.0])
 
 
 def rotvec_from_dcm_batch(C: Array) -> Array:
