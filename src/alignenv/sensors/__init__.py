@@ -4,12 +4,16 @@
 * :mod:`~alignenv.sensors.model` / :mod:`~alignenv.sensors.presets` -- the IMU
   error model (Lipton eq. 2.4-55, sensitive-axis cone §2.4.2.1, plus noise,
   Gauss-Markov bias instability, quantization, saturation) and its presets;
-* :mod:`~alignenv.sensors.imu` -- :class:`Imu`, draws an episode's errors and
-  corrupts batches of increments;
-* :mod:`~alignenv.sensors.mounting` -- slave mounting, true misalignment,
-  lever arm, slave truth;
-* :mod:`~alignenv.sensors.flexure` -- quasi-static and dynamic wing flexure;
-* :mod:`~alignenv.sensors.master` -- master INS and alignment-error metrics;
+* :mod:`~alignenv.sensors.imu` -- :class:`ImuBatch` (N slots) and its N = 1 case
+  :class:`Imu`: draw an episode's errors and corrupt batches of increments;
+* :mod:`~alignenv.sensors.mounting` -- slave mounting (:class:`MountingBatch`, its N = 1
+  case :class:`Mounting`), true misalignment, lever arm, slave truth;
+* :mod:`~alignenv.sensors.flexure` -- quasi-static and dynamic wing flexure
+  (:class:`FlexureBatch`, :class:`Flexure`);
+* :mod:`~alignenv.sensors.station` -- :class:`SlaveStation`, the batched slave truth
+  (lever arm, mounting, flexure) at the slave's station;
+* :mod:`~alignenv.sensors.master` -- master INS (:class:`MasterInsBatch`, :class:`MasterIns`)
+  and alignment-error metrics;
 * :mod:`~alignenv.sensors.allan` -- overlapping Allan deviation.
 
 All quantities SI; randomness only from the ``numpy.random.Generator`` passed in.
@@ -19,11 +23,12 @@ See ``docs/sensors.md``.
 from __future__ import annotations
 
 from .allan import allan_deviation, gauss_markov_avar, white_noise_avar
-from .flexure import Flexure, FlexureConfig, gm2_discrete
-from .imu import Imu, ImuErrors, TriadDraw, cone_axes, draw_cone_half_angles
+from .flexure import Flexure, FlexureBatch, FlexureConfig, gm2_discrete
+from .imu import TRIADS, Imu, ImuBatch, ImuErrors, TriadDraw, cone_axes, draw_cone_half_angles
 from .increments import integrate_increments, substeps_per_interval
 from .master import (
     MasterIns,
+    MasterInsBatch,
     MasterInsConfig,
     mounting_error,
     total_alignment_error,
@@ -33,6 +38,7 @@ from .model import AXIS_DISTRIBUTIONS, TERMS, ImuErrorModel, TriadErrors
 from .mounting import (
     DEFAULT_LEVER_ARM_M,
     Mounting,
+    MountingBatch,
     MountingConfig,
     lever_arm_specific_force,
     slave_true_increments,
@@ -48,21 +54,28 @@ from .presets import (
     psins_tactical,
     tactical,
 )
+from .station import SlaveStation
 
 __all__ = [
     "AXIS_DISTRIBUTIONS",
     "DEFAULT_LEVER_ARM_M",
     "PRESETS",
     "TERMS",
+    "TRIADS",
     "Flexure",
+    "FlexureBatch",
     "FlexureConfig",
     "Imu",
+    "ImuBatch",
     "ImuErrorModel",
     "ImuErrors",
     "MasterIns",
+    "MasterInsBatch",
     "MasterInsConfig",
     "Mounting",
+    "MountingBatch",
     "MountingConfig",
+    "SlaveStation",
     "TriadDraw",
     "TriadErrors",
     "allan_deviation",
