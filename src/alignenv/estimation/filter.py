@@ -488,11 +488,10 @@ class FilterBatch:
         acceleration ``a_k = wdot_k x r + w_k x (w_k x r)`` of the station.
         """
         dt, r, M = self.dt, self.r, self.M
-        S = dth.shape[0]
         w = dth / dt  # rate at the start of each step
         wdot = np.diff(w, axis=1) / dt  # (S, M, 3)
         w0 = w[:, :M]
-        a = lever_arm_acceleration(w0.reshape(-1, 3), wdot.reshape(-1, 3), r).reshape(S, M, 3)
+        a = lever_arm_acceleration(w0, wdot, r)  # (S, M, 3)
         # The steps' "before" values: (a, dth) of the previous step, the first from the
         # slot's previous interval (a fresh slot repeats its first acceleration).
         a_first = np.where(self._has_a_prev[rows, None], self._a_prev[rows], a[:, 0])
