@@ -92,14 +92,41 @@ def dcm_from_rotvec(phi: Array) -> Array:
 
 
 def dcm_from_rotvec_batch(phi: Array) -> Array:
-    """:func:`dcm_from_rotvec` for a batch ``(K, 3)`` of rotation vectors -> ``(K, 3, 3)``."""
+    """:func:`dcm_from_rotvec` for a batch ``(..., 3)`` of rotation vectors -> ``(..., 3, 3)``."""
     phi = np.asarray(phi, dtype=float)
-    th2 = np.einsum("ki,ki->k", phi, phi)
-    a, b = rodrigues_coefficients(th2)
-    K = np.zeros(phi.shape[:-1] + (3, 3))
-    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -phi[..., 2], phi[..., 1], -phi[..., 0]
-    K[..., 1, 0], K[..., 2, 0], K[..., 2, 1] = phi[..., 2], -phi[..., 1], phi[..., 0]
-    return np.eye(3) + a[..., None, None] * K + b[..., None, None] * (K @ K)
+    th = np.sqrt((phi * phi).sum(axis=-1))
+    # Rodrigues' a = sin t / t and b = (1 - cos t) / t^2 = 2 sin^2(t/2) / t^2 as sinc
+    # functions: no cancellation for small t, exact at t = 0.
+    a = np.sinc(th / math.pi)
+    b = 0.5 * np.sinc(th / (2.0 * math.pi)) ** 2
+    K = skew_batch(phi)
+    return _EYE3 + a[..., None, None] * K + b[..., None, None] * (K @ K)
+
+
+def skew_batch(v: Array) -> Array:
+    """:func:`skew` for a batch ``(..., 3)`` of vectors -> ``(..., 3, 3)``."""
+    return (v[..., _SKEW_INDEX] * _SKEW_SIGN).reshape(v.shape[:-1] + (3, 3))
+
+
+# [v x] = [[0, -v2, v1], [v2, 0, -v0], [-v1, v0, 0]] as the row-major gather of v and signs.
+_SKEW_INDEX = np.array([0, 2, 1, 2, 0, 0, 1, 0, 0])
+_SKEW_SIGN = np.array([0.0, -1.0, 1.0, 1.0, 0.0, -1.0, -1.0, 1.0, 0.0])
+
+
+def rotvec_from_dcm_batch(C: Array) -> Array:
+    """:func:`rotvec_from_dcm` for a batch ``(..., 3, 3)`` of DCMs -> ``(..., 3)``."""
+    C = np.asarray(C, dtype=float)
+    c = np.clip(0.5 * (np.trace(C, axis1=-2, axis2=-1) - 1.0), -1.0, 1.0)
+    th = np.arccos(c)
+    w = np.stack([C[..., 2, 1] - C[..., 1, 2], C[..., 0, 2] - C[..., 2, 0],
+                  C[..., 1, 0] - C[..., 0, 1]], axis=-1)
+    small = th < 1e-6
+    k = np.where(small, 0.5 * (1.0 + th * th / 6.0),
+                 th / (2.0 * np.sin(np.where(small, 1.0, th))))
+    out = k[..., None] * w
+    for i in map(tuple, np.argwhere(th > math.pi - 1e-6)):  # near pi: see rotvec_from_dcm
+        out[i] = rotvec_from_dcm(C[i])
+    return out
 
 
 def rotvec_from_dcm(C: Array) -> Array:
