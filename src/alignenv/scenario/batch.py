@@ -24,17 +24,15 @@ Slots are independent:
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from alignenv.errors import FilterDiverged
-from alignenv.estimation.filter import TransferAlignmentFilter
+from alignenv.estimation.filter import FilterBatch
 from alignenv.estimation.lipton_reference import LiptonReferenceBatch
 from alignenv.nav.kinematics import IncrementIntegrator, paired_increments
-from alignenv.nav.rotations import dcm_from_rotvec_batch, rotvec_from_dcm, whole_angle
+from alignenv.nav.rotations import dcm_from_rotvec_batch, rotvec_from_dcm_batch, whole_angle
 from alignenv.scenario.config import ScenarioConfig
 from alignenv.scenario.run import _streams
 from alignenv.sensors.flexure import FlexureBatch
@@ -67,11 +65,9 @@ class AlignmentBatch:
     (one JSBSim aircraft per slot, one batched autopilot), :class:`MountingBatch`,
     :class:`FlexureBatch` and :class:`SlaveStation` (the slave truth),
     :class:`IncrementIntegrator` (both IMUs' ideal increments in one stacked pass),
-    :class:`MasterInsBatch` and :class:`ImuBatch` (the instruments' errors) and
-    :class:`LiptonReferenceBatch`.  INTERIM: the filter runs per slot
-    (:class:`_FilterSlots`, N :class:`TransferAlignmentFilter`) until ``FilterBatch``
-    lands; otherwise the only per-slot Python loops are the RNG draws at reset and the
-    per-aircraft JSBSim calls.
+    :class:`MasterInsBatch` and :class:`ImuBatch` (the instruments' errors),
+    :class:`FilterBatch` and :class:`LiptonReferenceBatch`.  The only per-slot Python
+    loops are the RNG draws at reset and the per-aircraft JSBSim calls.
 
     Attributes (N leading)
     ----------------------
@@ -98,7 +94,7 @@ class AlignmentBatch:
         self.slave_imu = ImuBatch(cfg.slave, n, cfg.imu_rate_hz)
         self._m_integ = IncrementIntegrator(dt, imu_sub, n)
         self._s_integ = IncrementIntegrator(dt, imu_sub, n)
-        self.filter = _FilterSlots(cfg.filter, np.asarray(cfg.mounting.C_ms_nominal), n)
+        self.filter = FilterBatch(cfg.filter, np.asarray(cfg.mounting.C_ms_nominal), n)
         self.reference = (LiptonReferenceBatch(cfg.master.imu, cfg.slave, n,
                                                prior_sigma=cfg.filter.prior_misalignment_sigma)
                           if reference else None)
@@ -198,7 +194,7 @@ class AlignmentBatch:
     @property
     def misalignment_error_axes(self) -> Array:
         """Error rotation vectors (slave axes) (N, 3) [rad]."""
-        return np.array([rotvec_from_dcm(E) for E in self._error_dcm()])  # INTERIM loop
+        return rotvec_from_dcm_batch(self._error_dcm())
 
     @property
     def misalignment_estimate(self) -> Array:
@@ -236,72 +232,6 @@ class AlignmentBatch:
         if self.reference is None:
             return np.full(self.n, np.nan)
         return np.asarray(self.reference.whole_angle, dtype=float).copy()
-
-
-@dataclass
-class _SlotUpdates:
-    """INTERIM: the slots that completed a filter interval and their interval means."""
-
-    slots: Array
-    f_m: Array
-    omega_m: Array
-
-
-class _FilterSlots:
-    """INTERIM (until ``FilterBatch`` lands): N :class:`TransferAlignmentFilter` behind
-    the batched filter's API (``reset(slots)``, ``add_samples`` of (N, K, 3) returning
-    the completed intervals, ``failed``, ``C_ms_est``, ``misalignment_estimate``,
-    ``sigma``, ``sigma_axes`` with the leading N axis)."""
-
-    def __init__(self, config: Any, C_ms_nominal: Array, n: int) -> None:
-        self._f = [TransferAlignmentFilter(config, C_ms_nominal) for _ in range(n)]
-        self.failed: list[str | None] = [None] * n
-
-    def reset(self, slots: Array) -> None:
-        for i in slots:
-            self._f[i].reset()
-            self.failed[i] = None
-
-    def add_samples(self, dth_m: Array, dv_m: Array, dth_s: Array,
-                    dv_s: Array) -> list[_SlotUpdates]:
-        per: list[tuple[int, Any]] = []
-        for i, f in enumerate(self._f):
-            if self.failed[i] is not None:
-                continue
-            try:
-                per += [(i, u) for u in f.add_samples(dth_m[i], dv_m[i], dth_s[i], dv_s[i])]
-            except FilterDiverged as exc:
-                self.failed[i] = exc.reason
-        out: list[_SlotUpdates] = []
-        j = 0
-        while True:  # the j-th update of every slot that made at least j + 1
-            rows = [(i, u) for k, (i, u) in enumerate(per)
-                    if sum(1 for i2, _ in per[:k] if i2 == i) == j]
-            if not rows:
-                return out
-            out.append(_SlotUpdates(np.array([i for i, _ in rows]),
-                                    np.array([u.f_m for _, u in rows]),
-                                    np.array([u.omega_m for _, u in rows])))
-            j += 1
-
-    def _each(self, name: str) -> Array:
-        return np.array([getattr(f, name) for f in self._f], dtype=float)
-
-    @property
-    def C_ms_est(self) -> Array:
-        return self._each("C_ms_est")
-
-    @property
-    def misalignment_estimate(self) -> Array:
-        return self._each("misalignment_estimate")
-
-    @property
-    def sigma(self) -> Array:
-        return self._each("sigma")
-
-    @property
-    def sigma_axes(self) -> Array:
-        return self._each("sigma_axes")
 
 
 __all__ = ["AlignmentBatch", "CommandBatch"]
