@@ -299,14 +299,24 @@ OPTIONS_REWARD = 0.4503194390228494
 
 
 def test_seeded_episode_is_the_same_numbers_as_before_the_checks():
+    # The numbers recorded before the validation work (issue 19).  Since the batched pipeline
+    # (issue 14) they agree to rounding, not bit for bit: the observation to float32
+    # rounding (atol 1e-6 on values of order 1) and the floats to rel 1e-9 (measured: about
+    # 3e-13; benchmarks/semantics_check.py --rtol reports the whole set).
     # A fresh env: earlier headings leave JSBSim round-off in a reused one (see the docstring).
+    def close(a, b):
+        return np.allclose(np.asarray(a, float), np.asarray(b, float), rtol=0.0, atol=1e-6)
+
+    def same(a, b):
+        return a == pytest.approx(b, rel=1e-9, abs=1e-15)
+
     env = gym.make(ID, duration=1.0).unwrapped
     obs, info = env.reset(seed=0)
-    assert obs.tolist() == RESET_OBS and info["misalignment"] == 0.03306598047094448
+    assert close(obs, RESET_OBS) and same(info["misalignment"], 0.03306598047094448)
     for _ in range(3):
         obs, r, _, _, info = env.step(np.array([0.3, -0.2, 1.7], dtype=np.float32))
-    assert obs.tolist() == STEP3_OBS
-    assert r == STEP3_REWARD and info["misalignment"] == STEP3_MISALIGNMENT
+    assert close(obs, STEP3_OBS)
+    assert same(r, STEP3_REWARD) and same(info["misalignment"], STEP3_MISALIGNMENT)
     env.reset(seed=1, options={"heading_rad": 1.0, "misalignment": [0.01, -0.02, 0.015]})
     obs, r, *_ = env.step(np.zeros(3))
-    assert obs.tolist() == OPTIONS_OBS and r == OPTIONS_REWARD
+    assert close(obs, OPTIONS_OBS) and same(r, OPTIONS_REWARD)
