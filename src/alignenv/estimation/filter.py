@@ -613,6 +613,13 @@ def _sigma(P: Array) -> Array:
     return np.sqrt(np.maximum(np.trace(P[..., :3, :3], axis1=-2, axis2=-1), 0.0))
 
 
+def single_updates(ups: list[BatchUpdate]) -> list[FilterUpdate]:
+    """The :class:`FilterUpdate` list of a one-slot batch's updates."""
+    return [FilterUpdate(int(u.time_index[0]), u.innovation[0], u.S[0], float(u.nis[0]),
+                         float(u.sigma[0]), u.f_m[0], u.omega_m[0], u.C_ms_est[0], u.P_mu[0])
+            for u in ups]
+
+
 class TransferAlignmentFilter:
     """Vector-matching transfer-alignment filter: the N = 1 :class:`FilterBatch`.
 
@@ -623,15 +630,27 @@ class TransferAlignmentFilter:
 
     def __init__(self, config: FilterConfig | None = None,
                  C_ms_nominal: Array | None = None) -> None:
-        self.batch = FilterBatch(config, C_ms_nominal, 1)
-        self.config = self.batch.config
-        self.blocks = self.batch.blocks
-        self.n = self.batch.n_states
-        self.M, self.dt, self.T, self.r = self.batch.M, self.batch.dt, self.batch.T, self.batch.r
-        self.Phi, self.Qd, self.P0, self.R0 = (self.batch.Phi, self.batch.Qd, self.batch.P0,
-                                               self.batch.R0)
-        self.n_z = self.batch.n_z
+        self._attach(FilterBatch(config, C_ms_nominal, 1))
         self.reset()
+
+    @classmethod
+    def of_batch(cls, batch: FilterBatch) -> TransferAlignmentFilter:
+        """The single-filter view of a one-slot *batch* (shares its state; no reset)."""
+        require(isinstance(batch, FilterBatch) and batch.n_slots == 1, "batch", batch,
+                "a FilterBatch with n = 1")
+        filt = cls.__new__(cls)
+        filt._attach(batch)
+        filt.last, filt.sigma0 = None, filt.sigma
+        return filt
+
+    def _attach(self, batch: FilterBatch) -> None:
+        self.batch = batch
+        self.config = batch.config
+        self.blocks = batch.blocks
+        self.n = batch.n_states
+        self.M, self.dt, self.T, self.r = batch.M, batch.dt, batch.T, batch.r
+        self.Phi, self.Qd, self.P0, self.R0 = batch.Phi, batch.Qd, batch.P0, batch.R0
+        self.n_z = batch.n_z
 
     def reset(self, C_ms_nominal: Array | None = None) -> None:
         """Start a new alignment from the nominal mounting and the prior (*C_ms_nominal*,
@@ -709,9 +728,7 @@ class TransferAlignmentFilter:
         reason = self.batch.failed[0]
         if reason is not None:
             raise FilterDiverged(reason, "the filter update went bad numerically")
-        done = [FilterUpdate(int(u.time_index[0]), u.innovation[0], u.S[0], float(u.nis[0]),
-                             float(u.sigma[0]), u.f_m[0], u.omega_m[0], u.C_ms_est[0],
-                             u.P_mu[0]) for u in ups]
+        done = single_updates(ups)
         if done:
             self.last = done[-1]
         return done

@@ -637,6 +637,15 @@ class LiptonReference:
                  **options: Any) -> None:
         self.batch = LiptonReferenceBatch(master_model, slave_model, 1, **options)
 
+    @classmethod
+    def of_batch(cls, batch: LiptonReferenceBatch) -> LiptonReference:
+        """The single-flight view of a one-slot *batch* (shares its state)."""
+        require(isinstance(batch, LiptonReferenceBatch) and batch.n == 1, "batch", batch,
+                "a LiptonReferenceBatch with n = 1")
+        ref = cls.__new__(cls)
+        ref.batch = batch
+        return ref
+
     def __getattr__(self, name: str) -> Any:
         if name in LiptonReference._OPTIONS:
             return getattr(self.batch, name)

@@ -34,7 +34,6 @@ from alignenv.estimation.lipton_reference import LiptonReferenceBatch
 from alignenv.nav.kinematics import IncrementIntegrator, paired_increments
 from alignenv.nav.rotations import dcm_from_rotvec_batch, rotvec_from_dcm_batch, whole_angle
 from alignenv.scenario.config import ScenarioConfig
-from alignenv.scenario.run import _streams
 from alignenv.sensors.flexure import FlexureBatch
 from alignenv.sensors.imu import ImuBatch
 from alignenv.sensors.master import MasterInsBatch
@@ -47,6 +46,25 @@ from alignenv.sim.truth import TruthBatch
 
 Array = NDArray[np.float64]
 
+def _generator(seed: np.random.SeedSequence) -> np.random.Generator:
+    """``numpy.random.default_rng(seed)`` (which is ``Generator(PCG64(seed))``) without
+    its argument dispatch."""
+    return np.random.Generator(np.random.PCG64(seed))
+
+
+def _streams(rng: np.random.Generator) -> list[np.random.Generator]:
+    """The six independent child streams of an episode, from four words drawn from *rng*:
+    mounting, slave IMU, master INS, flexure, aircraft (and one spare).
+
+    The words go into the SeedSequence as a uint32 array: the same entropy words as the
+    list of Python ints ``rng.integers(0, 2**32, size=4).tolist()`` (each is below 2**32,
+    one word), so the same pool and the same streams, without numpy's per-int coercion
+    in the SeedSequence and again in each spawned child (about 15 us per reset).
+    """
+    ss = np.random.SeedSequence(rng.integers(0, 2**32, size=4).astype(np.uint32))
+    return [_generator(s) for s in ss.spawn(6)]
+
+
 
 class AlignmentBatch:
     """N alignments of one scenario: flights, sensors, filters and Lipton references.
@@ -58,8 +76,9 @@ class AlignmentBatch:
     n:
         Number of slots.
     reference:
-        Track the Lipton reference (:class:`LiptonReferenceBatch` with the scenario's
-        master and slave models and the filter's prior) in every slot.
+        Track the Lipton reference in every slot: True (a :class:`LiptonReferenceBatch`
+        with the scenario's master and slave models and the filter's prior), False (none)
+        or a :class:`LiptonReferenceBatch` of *n* slots built with other options.
 
     Layers (each batched over the N slots): :class:`~alignenv.sim.flight.FlightBatch`
     (one JSBSim aircraft per slot, one batched autopilot), :class:`MountingBatch`,
@@ -71,14 +90,22 @@ class AlignmentBatch:
 
     Attributes (N leading)
     ----------------------
-    ``truth`` the truth of the last advance (a :class:`TruthBatch`, fields (N, K, ...));
-    ``last_rows`` (N, N_RAW) each slot's last raw JSBSim row; ``failed`` per slot None
-    or the reason; ``time`` (N,) [s]; and the properties ``misalignment_error`` (N,),
+    ``truth`` the truth of the last advance (a :class:`TruthBatch`, fields (N, K, ...);
+    a slot reset since holds its first row, repeated); ``last_rows`` (N, N_RAW) each
+    slot's last raw JSBSim row; ``failed`` per slot None or the reason; ``time`` (N,)
+    [s]; ``updates`` the filter's :class:`~alignenv.estimation.filter.BatchUpdate` list of
+    the last call; ``recorders`` per slot None or a hook (``start()`` at the slot's
+    reset, ``add(truth, master, slave)`` per call with the slot's truth (K rows) and its
+    master's and slave's increments ``(dtheta, dv, dtheta_true, dv_true)`` (K/m, 3): what
+    :class:`~alignenv.evaluation.export.IncrementRecorder` records through
+    :attr:`AlignmentRun.recorder`); and the properties ``misalignment_error`` (N,),
     ``misalignment_error_axes`` (N, 3), ``misalignment_estimate`` (N, 3), ``sigma`` (N,),
-    ``sigma_axes`` (N, 3), ``total_misalignment`` (N,), ``lipton`` (N,).
+    ``sigma_axes`` (N, 3), ``total_misalignment`` (N,), ``initial_error`` (N,),
+    ``C_ms_true_now`` (N, 3, 3), ``flex_angle`` (N, 3), ``lipton`` (N,).
     """
 
-    def __init__(self, config: ScenarioConfig, n: int, reference: bool = True) -> None:
+    def __init__(self, config: ScenarioConfig, n: int,
+                 reference: bool | LiptonReferenceBatch = True) -> None:
         if not (isinstance(n, (int, np.integer)) and n >= 1):
             raise ValueError(f"n={n!r} is invalid; allowed: an integer >= 1")
         self.config = cfg = config
@@ -86,7 +113,7 @@ class AlignmentBatch:
         self.flight = FlightBatch(cfg.aircraft, cfg.autopilot, n)
         self.substeps = self.flight.substeps
         self.dt = dt = self.flight.dt
-        imu_sub = int(round(cfg.aircraft.sim_rate_hz / cfg.imu_rate_hz))
+        self.imu_sub = imu_sub = int(round(cfg.aircraft.sim_rate_hz / cfg.imu_rate_hz))
         self.mounting = MountingBatch(cfg.mounting, n)
         self.flexure = FlexureBatch(cfg.flexure, n, dt)
         self.station = SlaveStation(self.mounting, self.flexure, dt)
@@ -95,13 +122,20 @@ class AlignmentBatch:
         self._m_integ = IncrementIntegrator(dt, imu_sub, n)
         self._s_integ = IncrementIntegrator(dt, imu_sub, n)
         self.filter = FilterBatch(cfg.filter, np.asarray(cfg.mounting.C_ms_nominal), n)
-        self.reference = (LiptonReferenceBatch(cfg.master.imu, cfg.slave, n,
-                                               prior_sigma=cfg.filter.prior_misalignment_sigma)
-                          if reference else None)
+        if isinstance(reference, LiptonReferenceBatch):
+            if reference.n != n:
+                raise ValueError(f"reference has {reference.n} slots; expected {n}")
+            self.reference: LiptonReferenceBatch | None = reference
+        elif reference:
+            self.reference = LiptonReferenceBatch(
+                cfg.master.imu, cfg.slave, n, prior_sigma=cfg.filter.prior_misalignment_sigma)
+        else:
+            self.reference = None
         self.last_rows = self.flight.last.copy()
-        self.truth = TruthBatch.from_rows(self.last_rows[:, None, :])
+        self._set_truth(self.last_rows[:, None, :])
         self.time = np.zeros(n)
         self.updates: list[Any] = []
+        self.recorders: list[Any] = [None] * n
 
     @property
     def failed(self) -> list[str | None]:
@@ -125,6 +159,28 @@ class AlignmentBatch:
                              "entry per slot")
         streams = [_streams(rng) for rng in rngs]  # per-slot draws
         rows = self.flight.reset(idx, [s[4] for s in streams], ics)
+        self._start(idx, streams, rows, misalignments)
+        return rows.copy()
+
+    def reset_sensors(self, slots: Sequence[int], rngs: Sequence[np.random.Generator],
+                      first_rows: Array, misalignments: Sequence[Array | None]) -> None:
+        """New sensor errors, mountings and filters in *slots* for *recorded* flights
+        starting at ``first_rows[j]`` (raw JSBSim rows (len(slots), N_RAW)); feed their
+        rows with :meth:`process_rows`.  ``rngs[j]`` is consumed as by :meth:`reset`
+        (the aircraft's stream is drawn and left unused), so a slot's sensors are those
+        of a flown episode of the same Generator.  Monte Carlo studies fly once and
+        replay the truth for every seed: the flight does not depend on the sensors."""
+        idx = np.asarray([int(i) for i in slots], dtype=np.intp)
+        rows = np.asarray(first_rows, dtype=float).reshape(idx.size, -1)
+        if not (len(rngs) == len(misalignments) == idx.size):
+            raise ValueError("reset_sensors: slots, rngs, first_rows and misalignments must "
+                             "have one entry per slot")
+        self._start(idx, [_streams(rng) for rng in rngs], rows, misalignments)
+
+    def _start(self, idx: NDArray[np.intp], streams: list[list[np.random.Generator]],
+               rows: Array, misalignments: Sequence[Array | None]) -> None:
+        """Draw the sensors of slots *idx* from their streams and start them (and the
+        filters and references) at their first raw rows (len(idx), N_RAW)."""
         self.mounting.reset(idx, [s[0] for s in streams], misalignments)
         self.slave_imu.reset(idx, [s[1] for s in streams])
         self.master.reset(idx, [s[2] for s in streams])
@@ -138,7 +194,19 @@ class AlignmentBatch:
             self.reference.reset(idx)
         self.time[idx] = 0.0
         self.last_rows[idx] = rows
-        return rows.copy()
+        if idx.size == self.n and np.array_equal(np.sort(idx), np.arange(self.n)):
+            self._set_truth(rows[:, None, :])
+        else:
+            held = self._truth_rows.copy()
+            held[idx] = rows[:, None, :]
+            self._set_truth(held)
+        for i in idx.tolist():
+            if self.recorders[i] is not None:
+                self.recorders[i].start()
+
+    def _set_truth(self, rows: Array) -> None:
+        self.truth = TruthBatch.from_rows(rows)
+        self._truth_rows = self.truth.__dict__["_rows"]  # the batch's own copy
 
     # ---------------------------------------------------------------- advance
     def advance(self, cmd: CommandBatch, n_intervals: int) -> TruthBatch:
@@ -167,11 +235,15 @@ class AlignmentBatch:
             self._m_integ, self._s_integ, tb.omega_ib_b, tb.f_b, w_s, f_s)
         dth_m, dv_m = self.master.measure(dth_mt, dv_mt)
         dth_s, dv_s = self.slave_imu.measure(dth_st, dv_st)
+        for i, rec in enumerate(self.recorders):
+            if rec is not None:
+                rec.add(tb.slot(i), (dth_m[i], dv_m[i], dth_mt[i], dv_mt[i]),
+                        (dth_s[i], dv_s[i], dth_st[i], dv_st[i]))
         self.updates = self.filter.add_samples(dth_m, dv_m, dth_s, dv_s)
         if self.reference is not None:
             for u in self.updates:
                 self.reference.update(u.slots, u.f_m, u.omega_m)
-        self.truth = tb
+        self.truth, self._truth_rows = tb, tb.__dict__["_rows"]
         self.last_rows = rows[:, -1].copy()
         self.time[live] += rows.shape[1] * self.dt
         return tb
@@ -216,6 +288,18 @@ class AlignmentBatch:
         """True mountings including the current flexure angle (N, 3, 3)."""
         C = self.mounting.C_ms_true
         return C if self.station.rigid else dcm_from_rotvec_batch(self.station.flex_angle) @ C
+
+    @property
+    def flex_angle(self) -> Array:
+        """The flexure angles at the slaves after the last call (N, 3) [rad, master axes]."""
+        return self.station.flex_angle.copy()
+
+    @property
+    def initial_error(self) -> Array:
+        """Whole angle of each true misalignment (the error of the nominal mounting) (N,)
+        [rad]."""
+        C = self.mounting.C_ms_nominal.T @ self.mounting.C_ms_true
+        return np.asarray(whole_angle(C), dtype=float)
 
     @property
     def total_misalignment(self) -> Array:

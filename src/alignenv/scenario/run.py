@@ -1,34 +1,39 @@
 """One transfer alignment on a JSBSim flight: truth -> sensors -> filter (no gymnasium).
 
-The composition root: :class:`AlignmentRun` assembles the flight
-(:mod:`alignenv.sim`), the sensors (:mod:`alignenv.sensors`) and the filter
-(:mod:`alignenv.estimation`) of a :class:`~alignenv.scenario.config.ScenarioConfig`;
-none of those layers imports this one.  It is what the environment, the baselines,
-the evaluation and the estimation studies all drive.  Per call of
-:meth:`AlignmentRun.advance` it flies autopilot intervals, turns the truth of every
-simulation step into the master's and the slave's IMU increments, and feeds them to
-the :class:`~alignenv.estimation.filter.TransferAlignmentFilter` and, when given,
-the Lipton reference tracker.
+:class:`AlignmentRun` is the N = 1 case of the batched composition root
+:class:`~alignenv.scenario.batch.AlignmentBatch`: it holds an ``AlignmentBatch(config,
+1)`` (:attr:`AlignmentRun.batch`) and delegates to it, so the single env, the baselines,
+the evaluation and the estimation studies run the same code as the vector env.  What it
+adds is the single-flight API: scalar results, exceptions instead of per-slot failure
+reasons (:class:`~alignenv.errors.SimulationDiverged` from the flight,
+:class:`~alignenv.errors.FilterDiverged` from the filter), and single-instance views of
+the batch's layers (``flight``, ``mounting``, ``flexure``, ``master``, ``slave_imu``,
+``filter``, ``reference``: each the layer's single class around the batch's one-slot
+object, sharing its state).
 
-Randomness: :meth:`AlignmentRun.reset` takes one Generator and hands
-independent child streams to the aircraft, the mounting, both IMUs, the
-master INS memory error and the flexure, in a fixed order.
+Per call of :meth:`AlignmentRun.advance` it flies autopilot intervals, turns the truth of
+every simulation step into the master's and the slave's IMU increments, and feeds them to
+the filter and, when given, the Lipton reference tracker.
+
+Randomness: :meth:`AlignmentRun.reset` takes one Generator and hands independent child
+streams (:func:`alignenv.scenario.batch._streams`) to the mounting, both IMUs, the master
+INS memory error, the flexure and the aircraft, in a fixed order.
 """
 
 from __future__ import annotations
 
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from alignenv.estimation.filter import TransferAlignmentFilter
-from alignenv.nav.kinematics import IncrementIntegrator, paired_increments
-from alignenv.nav.rotations import dcm_from_rotvec, rotvec_from_dcm, whole_angle
+from alignenv.errors import FilterDiverged
+from alignenv.estimation.filter import FilterUpdate, TransferAlignmentFilter, single_updates
+from alignenv.estimation.lipton_reference import LiptonReference
+from alignenv.scenario.batch import AlignmentBatch
+from alignenv.scenario.batch import _streams as _streams  # noqa: F401 (its old home)
 from alignenv.scenario.config import ScenarioConfig
 from alignenv.sensors import Flexure, Imu, MasterIns, Mounting
-from alignenv.sensors.station import SlaveStation
 from alignenv.sim.aircraft import InitialConditions
 from alignenv.sim.autopilot import Command
 from alignenv.sim.flight import Flight
@@ -37,49 +42,77 @@ from alignenv.sim.truth import TruthBatch
 Array = NDArray[np.float64]
 
 
-def _generator(seed: np.random.SeedSequence) -> np.random.Generator:
-    """``numpy.random.default_rng(seed)`` (which is ``Generator(PCG64(seed))``) without
-    its argument dispatch."""
-    return np.random.Generator(np.random.PCG64(seed))
+class _RecorderHook:
+    """Adapts an :class:`~alignenv.evaluation.export.IncrementRecorder` (``start(run)``,
+    ``add(truth, master, slave)``) to the per-slot hook of :class:`AlignmentBatch`."""
 
+    def __init__(self, recorder: Any, run: AlignmentRun) -> None:
+        self.recorder, self.run = recorder, run
 
-def _streams(rng: np.random.Generator) -> list[np.random.Generator]:
-    """The six independent child streams of an episode, from four words drawn from *rng*.
+    def start(self) -> None:
+        self.recorder.start(self.run)
 
-    The words go into the SeedSequence as a uint32 array: the same entropy words as the
-    list of Python ints ``rng.integers(0, 2**32, size=4).tolist()`` (each is below 2**32,
-    one word), so the same pool and the same streams, without numpy's per-int coercion
-    in the SeedSequence and again in each spawned child (about 15 us per reset).
-    """
-    ss = np.random.SeedSequence(rng.integers(0, 2**32, size=4).astype(np.uint32))
-    return [_generator(s) for s in ss.spawn(6)]
+    def add(self, tb: TruthBatch, master: tuple[Array, ...], slave: tuple[Array, ...]) -> None:
+        self.recorder.add(tb, master, slave)
 
 
 class AlignmentRun:
-    """A flight with a master INS, a misaligned slave IMU and the alignment filter."""
+    """A flight with a master INS, a misaligned slave IMU and the alignment filter: the
+    N = 1 :class:`~alignenv.scenario.batch.AlignmentBatch` (:attr:`batch`).
 
-    def __init__(self, config: ScenarioConfig | None = None, reference: Any | None = None) -> None:
-        self.config = cfg = config or ScenarioConfig()
-        self.flight = Flight(cfg.aircraft, cfg.autopilot)
-        self.dt_sim = self.flight.aircraft.dt
-        self.imu_sub = int(round(cfg.aircraft.sim_rate_hz / cfg.imu_rate_hz))
-        self.filter = TransferAlignmentFilter(cfg.filter, np.asarray(cfg.mounting.C_ms_nominal))
-        self.reference = reference
-        self._m_integ = IncrementIntegrator(self.dt_sim, self.imu_sub)
-        self._s_integ = IncrementIntegrator(self.dt_sim, self.imu_sub)
-        self.updates: list = []
-        self._err_cache: tuple[Array, Array, Array] | None = None
-        #: Optional recorder of the truth and both IMUs' increments (off: None); see
-        #: :class:`alignenv.evaluation.export.IncrementRecorder`.  Nothing else reads it.
-        self.recorder: Any = None
+    *reference*: None (no Lipton reference) or a :class:`LiptonReference`, whose batch
+    becomes the run's (``run.reference`` is then a view of it).
+    """
+
+    def __init__(self, config: ScenarioConfig | None = None,
+                 reference: LiptonReference | None = None) -> None:
+        ref = False if reference is None else reference.batch
+        self._attach(AlignmentBatch(config or ScenarioConfig(), 1, reference=ref))
+
+    @classmethod
+    def of_batch(cls, batch: AlignmentBatch) -> AlignmentRun:
+        """The single-run view of a one-slot :class:`AlignmentBatch` (shares its state)."""
+        if not (isinstance(batch, AlignmentBatch) and batch.n == 1):
+            raise ValueError(f"batch={batch!r} is invalid; allowed: an AlignmentBatch with n = 1")
+        run = cls.__new__(cls)
+        run._attach(batch)
+        return run
+
+    def _attach(self, batch: AlignmentBatch) -> None:
+        self.batch = b = batch
+        self.config = b.config
+        self.dt_sim, self.imu_sub = b.dt, b.imu_sub
+        self.flight = Flight.of_batch(b.flight)
+        self.filter = TransferAlignmentFilter.of_batch(b.filter)
+        self.reference = None if b.reference is None else LiptonReference.of_batch(b.reference)
+        self.mounting = Mounting.of_batch(b.mounting)
+        self.flexure = Flexure.of_batch(b.flexure)
+        self.master = MasterIns.of_batch(b.master)
+        self.slave_imu = Imu.of_batch(b.slave_imu)
+        self.station = b.station
+        self._recorder: Any = None
+        self._truth: tuple[Any, TruthBatch] | None = None
+
+    # ------------------------------------------------------------ recorder
+    @property
+    def recorder(self) -> Any:
+        """Optional recorder of the truth and both IMUs' increments (off: None); see
+        :class:`alignenv.evaluation.export.IncrementRecorder`.  Nothing else reads it."""
+        return self._recorder
+
+    @recorder.setter
+    def recorder(self, recorder: Any) -> None:
+        self._recorder = recorder
+        self.batch.recorders[0] = None if recorder is None else _RecorderHook(recorder, self)
 
     # ------------------------------------------------------------------ reset
     def reset(self, rng: np.random.Generator, ic: InitialConditions | None = None,
               misalignment: Array | None = None) -> None:
         """New episode: draw all truth errors from *rng*, trim, start the filter."""
-        streams = _streams(rng)
-        row = self.flight.reset(streams[4], ic)
-        self._start(streams, row, misalignment)
+        self.batch.reset([0], [rng], [ic], [misalignment])
+        exc = self.batch.flight.errors[0]
+        if exc is not None:
+            raise exc
 
     def reset_sensors(self, rng: np.random.Generator, first_row: Array,
                       misalignment: Array | None = None) -> None:
@@ -89,123 +122,71 @@ class AlignmentRun:
         Monte Carlo studies fly once and replay the truth for every seed: the
         flight does not depend on the sensors.
         """
-        streams = _streams(rng)
-        self._start(streams, np.asarray(first_row, dtype=float), misalignment)
-
-    def _start(self, streams: list[np.random.Generator], row: Array,
-               misalignment: Array | None) -> None:
-        cfg = self.config
-        mcfg = cfg.mounting
-        if misalignment is not None:
-            mcfg = replace(mcfg, misalignment=tuple(float(v) for v in misalignment))
-        self.mounting = Mounting(mcfg, streams[0])
-        self.slave_imu = Imu(cfg.slave, streams[1], cfg.imu_rate_hz)
-        self.master = MasterIns(cfg.master, streams[2])
-        self.flexure = Flexure(cfg.flexure, streams[3], self.dt_sim)
-        self._rigid = cfg.flexure.is_rigid
-        tb = TruthBatch.from_rows(row[None, :])
-        self.truth = tb
-        self.station = SlaveStation(self.mounting.batch, self.flexure.batch, self.dt_sim)
-        w_s, f_s = self._slave_samples(tb, tb.load_factor, first=True)
-        self._m_integ.reset(tb.omega_ib_b[0], tb.f_b[0])
-        self._s_integ.reset(w_s[0], f_s[0])
-        self.filter.reset(np.asarray(mcfg.C_ms_nominal))
-        if self.reference is not None:
-            self.reference.reset()
-        self.time = 0.0
-        self.updates = []
-        if self.recorder is not None:
-            self.recorder.start(self)
-
-    def _slave_samples(self, tb: TruthBatch, nz: Array, first: bool = False) -> tuple[Array, Array]:
-        """Slave truth per row from the slave station (:class:`~alignenv.sensors.station.
-        SlaveStation`, N = 1): *first* starts it at the reset row; otherwise the station
-        also corrects the previous batch's provisional last flexure rate in the slave's
-        increment integrator."""
-        st = self.station
-        if first:
-            w_s, f_s = st.reset([0], tb, nz)
-        else:
-            w_s, f_s = st.samples(tb, nz)
-            st.correct(self._s_integ)
-        self.flex_angle = st.flex_angle[0]
-        return w_s, f_s
+        self.batch.reset_sensors([0], [rng], np.asarray(first_row, dtype=float)[None],
+                                 [misalignment])
 
     # ---------------------------------------------------------------- advance
     def advance(self, cmd: Command, n_intervals: int) -> TruthBatch:
-        """Fly *n_intervals* autopilot intervals holding *cmd*; returns their truth."""
+        """Fly *n_intervals* autopilot intervals holding *cmd*; returns their truth.
+        Raises :class:`SimulationDiverged` (nothing processed) when the flight fails."""
         return self.process_rows(self.flight.step(cmd, n_intervals))
 
     def process_rows(self, rows: Array) -> TruthBatch:
-        """Run sensors and filter over raw JSBSim rows (flown or recorded)."""
-        tb = TruthBatch.from_rows(rows)
-        nz = tb.load_factor
-        w_s, f_s = self._slave_samples(tb, nz)
-        (dth_mt, dv_mt), (dth_st, dv_st) = paired_increments(
-            self._m_integ, self._s_integ, tb.omega_ib_b, tb.f_b, w_s, f_s)
-        dth_m, dv_m = self.master.measure(dth_mt, dv_mt)
-        dth_s, dv_s = self.slave_imu.measure(dth_st, dv_st)
-        if self.recorder is not None:
-            self.recorder.add(tb, (dth_m, dv_m, dth_mt, dv_mt), (dth_s, dv_s, dth_st, dv_st))
-        self.updates = self.filter.add_samples(dth_m, dv_m, dth_s, dv_s)
-        if self.reference is not None:
-            for u in self.updates:
-                self.reference.update(u.f_m, u.omega_m)
-        self.truth = tb
-        self.time += rows.shape[0] * self.dt_sim
-        return tb
+        """Run sensors and filter over raw JSBSim rows (K, N_RAW) (flown or recorded);
+        raises :class:`FilterDiverged` when the filter goes bad numerically."""
+        self.batch.process_rows(np.asarray(rows, dtype=float)[None])
+        reason = self.batch.filter.failed[0]
+        if reason is not None:
+            raise FilterDiverged(reason, "the filter update went bad numerically")
+        return self.truth
+
+    # -------------------------------------------------------------- state
+    @property
+    def truth(self) -> TruthBatch:
+        """The truth (K rows) of the last call (the reset row after a reset)."""
+        tb = self.batch.truth
+        if self._truth is None or self._truth[0] is not tb:
+            self._truth = (tb, tb.slot(0))
+        return self._truth[1]
+
+    @property
+    def time(self) -> float:
+        """Time since the reset [s]."""
+        return float(self.batch.time[0])
+
+    @property
+    def updates(self) -> list[FilterUpdate]:
+        """The filter updates of the last call."""
+        return single_updates(self.batch.updates)
+
+    @property
+    def flex_angle(self) -> Array:
+        """Flexure angle at the slave after the last call (3,) [rad, master axes]."""
+        return self.batch.station.flex_angle[0].copy()
 
     # -------------------------------------------------------------- metrics
     @property
     def C_ms_true_now(self) -> Array:
         """True mounting including the current flexure angle."""
-        C = self.mounting.C_ms_true
-        if self._rigid:
-            return C
-        return dcm_from_rotvec(self.flex_angle) @ C
-
-    def _error_dcm(self) -> Array:
-        """``C_ms_est^T C_ms_true``, kept until the estimate or the mounting changes (the
-        env asks for its angle and its axes every step)."""
-        C_est, C_true = self.filter.C_ms_est, self.mounting.C_ms_true
-        cache = self._err_cache
-        if cache is None or cache[0] is not C_est or cache[1] is not C_true:
-            cache = self._err_cache = (C_est, C_true, C_est.T @ C_true)
-        return cache[2]
+        return self.batch.C_ms_true_now[0]
 
     @property
     def misalignment_error(self) -> float:
         """Whole angle of the estimate's error against the true mounting [rad]."""
-        return whole_angle(self._error_dcm())
+        return float(self.batch.misalignment_error[0])
 
     @property
     def misalignment_error_axes(self) -> Array:
         """Error rotation vector (slave axes) of the estimate [rad]."""
-        return rotvec_from_dcm(self._error_dcm())
+        return self.batch.misalignment_error_axes[0]
 
     @property
     def total_misalignment(self) -> float:
         """Slave attitude (master's indicated attitude x mounting estimate) against the true
         slave attitude in the navigation frame: master memory error included [rad]."""
-        C_nm = _dcm_from_euler_row(self.truth.euler[-1])  # the last row's C_nb
-        C_ns_est = self.master.indicated_attitude(C_nm) @ self.filter.C_ms_est
-        C_ns_true = C_nm @ self.C_ms_true_now
-        return whole_angle(C_ns_est.T @ C_ns_true)
+        return float(self.batch.total_misalignment[0])
 
     @property
     def initial_error(self) -> float:
         """Whole angle of the true misalignment (the error of the nominal mounting) [rad]."""
-        return whole_angle(self.mounting.C_ms_nominal.T @ self.mounting.C_ms_true)
-
-
-def _dcm_from_euler_row(eul: Array) -> Array:
-    """:func:`alignenv.sim.truth.dcm_from_euler_batch` of one row (same operations in the
-    same order, the products on Python floats)."""
-    cf, ct, cp = np.cos(eul).tolist()
-    sf, st, sp = np.sin(eul).tolist()
-    return np.array([
-        [ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp],
-        [ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp],
-        [-st, sf * ct, cf * ct],
-    ])
-
+        return float(self.batch.initial_error[0])

@@ -267,10 +267,22 @@ class Flexure:
     """
 
     def __init__(self, config: FlexureConfig, rng: np.random.Generator, dt: float) -> None:
-        self.batch = FlexureBatch(config, 1, dt)
-        self.config, self.dt = config, self.batch.dt
-        self.Phi, self.L = self.batch.Phi, self.batch.L
+        self._attach(FlexureBatch(config, 1, dt))
         self.reset(rng)
+
+    @classmethod
+    def of_batch(cls, batch: FlexureBatch) -> Flexure:
+        """The single-station view of a one-slot *batch* (shares its state)."""
+        require(isinstance(batch, FlexureBatch) and batch.n == 1, "batch", batch,
+                "a FlexureBatch with n = 1")
+        flex = cls.__new__(cls)
+        flex._attach(batch)
+        return flex
+
+    def _attach(self, batch: FlexureBatch) -> None:
+        self.batch = batch
+        self.config, self.dt = batch.config, batch.dt
+        self.Phi, self.L = batch.Phi, batch.L
 
     @property
     def x(self) -> Array:

@@ -165,12 +165,24 @@ class MasterIns:
 
     def __init__(self, config: MasterInsConfig | None = None,
                  rng: np.random.Generator | None = None) -> None:
-        self.batch = MasterInsBatch(config, 1)
-        self.config = self.batch.config
         if not isinstance(rng, np.random.Generator):
             raise ConfigError(f"rng={rng!r} is invalid; allowed: a numpy.random.Generator")
-        self.imu = Imu.of_batch(self.batch.imu)
+        self._attach(MasterInsBatch(config, 1))
         self.reset(rng)
+
+    @classmethod
+    def of_batch(cls, batch: MasterInsBatch) -> MasterIns:
+        """The single-INS view of a one-slot *batch* (shares its state)."""
+        require(isinstance(batch, MasterInsBatch) and batch.n == 1, "batch", batch,
+                "a MasterInsBatch with n = 1")
+        ins = cls.__new__(cls)
+        ins._attach(batch)
+        return ins
+
+    def _attach(self, batch: MasterInsBatch) -> None:
+        self.batch = batch
+        self.config = batch.config
+        self.imu = Imu.of_batch(batch.imu)
 
     def reset(self, rng: np.random.Generator) -> None:
         """Draw a new episode's memory error (and redraw the IMU's errors)."""

@@ -161,16 +161,36 @@ class Mounting:
         self.batch = MountingBatch(config, 1)
         self.reset(rng)
 
+    @classmethod
+    def of_batch(cls, batch: MountingBatch) -> Mounting:
+        """The single-mounting view of a one-slot *batch* (reads its current draw)."""
+        require(isinstance(batch, MountingBatch) and batch.n == 1, "batch", batch,
+                "a MountingBatch with n = 1")
+        m = cls.__new__(cls)
+        m.config, m.batch = batch.config, batch
+        return m
+
     def reset(self, rng: np.random.Generator) -> None:
         """Draw the episode's true misalignment (3 normals, always consumed)."""
         self.rng = rng
         self.batch.reset([0], [rng])
-        b = self.batch
-        # fresh arrays per draw (callers may cache on their identity)
-        self.C_ms_nominal = b.C_ms_nominal.copy()
-        self.C_ms_true = b.C_ms_true[0].copy()
-        self.misalignment = b.misalignment[0].copy()
-        self.lever_arm_m = b.lever_arm_m.copy()
+
+    # Copies of the batch's slot (callers may keep them across resets).
+    @property
+    def C_ms_nominal(self) -> Array:
+        return self.batch.C_ms_nominal.copy()
+
+    @property
+    def C_ms_true(self) -> Array:
+        return self.batch.C_ms_true[0].copy()
+
+    @property
+    def misalignment(self) -> Array:
+        return self.batch.misalignment[0].copy()
+
+    @property
+    def lever_arm_m(self) -> Array:
+        return self.batch.lever_arm_m.copy()
 
 
 def slave_truth_samples(omega_ib_m: Array, omegadot_ib_m: Array, f_m: Array, C_ms: Array,

@@ -180,11 +180,22 @@ class Flight:
 
     def __init__(self, config: AircraftConfig | None = None,
                  autopilot: AutopilotConfig | None = None) -> None:
-        self.batch = FlightBatch(config, autopilot, 1)
-        self.aircraft = self.batch.aircraft[0]
+        self._attach(FlightBatch(config, autopilot, 1))
+
+    @classmethod
+    def of_batch(cls, batch: FlightBatch) -> Flight:
+        """The single-flight view of a one-slot *batch* (shares its aircraft and state)."""
+        require(isinstance(batch, FlightBatch) and batch.n == 1, "batch", batch,
+                "a FlightBatch with n = 1")
+        flight = cls.__new__(cls)
+        flight._attach(batch)
+        return flight
+
+    def _attach(self, batch: FlightBatch) -> None:
+        self.batch = batch
+        self.aircraft = batch.aircraft[0]
         self.autopilot = Autopilot(self.aircraft.config.name, {},
-                                   self.aircraft.config.sim_rate_hz,
-                                   batch=self.batch.autopilot)
+                                   self.aircraft.config.sim_rate_hz, batch=batch.autopilot)
 
     @property
     def substeps(self) -> int:
