@@ -364,15 +364,6 @@ def test_bounded_float32_is_cast_nan_to_num_clip() -> None:
         assert np.array(arr.tolist(), dtype=np.float32).tobytes() == o.tobytes()
 
 
-def test_clip_unit_is_np_clip() -> None:
-    from alignenv.envs.transfer_align import _clip_unit
-
-    rng = np.random.default_rng(14)
-    vals = [v for v in _special_floats(rng, 2000) if math.isfinite(v)]
-    want = np.minimum(np.maximum(np.array(vals), -1.0), 1.0)
-    assert np.array(_clip_unit(vals)).tobytes() == want.tobytes()
-
-
 @pytest.mark.parametrize("lim", [5.0, 0.0, -0.0, 150.0, 1e-300])
 def test_reward_mean_excess_is_np_mean(lim: float) -> None:
     from alignenv.envs.rewards import _mean_excess, _mean_shortfall

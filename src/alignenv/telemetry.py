@@ -79,13 +79,16 @@ class Telemetry:
         self.record(run, misalignment, sigma, lipton)
 
     def record(self, run: Any, misalignment: float | None = None, sigma: float | None = None,
-               lipton: float | None = None) -> None:
-        """Append the run's current state (after an agent step)."""
+               lipton: float | None = None, *, truth: Any = None,
+               time: float | None = None) -> None:
+        """Append the run's current state (after an agent step); *truth* (its last row is
+        read) and *time*, when given, replace ``run.truth`` and ``run.time`` (the env
+        hands in the values it reported: a failed step reports the last good one)."""
         s = self._s
         if s is None:
             raise RuntimeError("Telemetry.record() before start()")
-        tb = run.truth
-        s["t"].append(float(run.time))
+        tb = run.truth if truth is None else truth
+        s["t"].append(float(run.time) if time is None else time)
         s["misalignment"].append(float(run.misalignment_error) if misalignment is None
                                  else misalignment)
         s["sigma"].append(float(run.filter.sigma) if sigma is None else sigma)

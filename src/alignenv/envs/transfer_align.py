@@ -24,11 +24,10 @@ from alignenv.envs.config import (
     check_number,
     config_from,
 )
-from alignenv.envs.rewards import RewardState, reward_terms
-from alignenv.errors import ConfigError, FilterDiverged, SimulationDiverged, require
+from alignenv.envs.core import EpisodeBatch, clip_actions
+from alignenv.errors import ConfigError, require
 from alignenv.estimation.filter import MEASUREMENTS, STATE_BLOCKS, FilterConfig
-from alignenv.estimation.lipton_reference import LiptonReference
-from alignenv.observation import OBS_BOUND, encode, obs_size
+from alignenv.observation import OBS_BOUND, obs_size
 from alignenv.observation import OBS_FIELDS as OBS_FIELDS  # re-exported (the old home)
 from alignenv.observation import bounded_float32 as _bounded_float32  # noqa: F401 (tests)
 from alignenv.scenario import AlignmentRun, ScenarioConfig
@@ -41,10 +40,9 @@ from alignenv.sensors import (
 )
 from alignenv.sensors.mounting import DEFAULT_LEVER_ARM_M
 from alignenv.sensors.presets import PRESETS
-from alignenv.sim.aircraft import COL, AircraftConfig, InitialConditions, available_aircraft
-from alignenv.sim.autopilot import AutopilotConfig, Command
+from alignenv.sim.aircraft import AircraftConfig, InitialConditions, available_aircraft
+from alignenv.sim.autopilot import AutopilotConfig
 from alignenv.telemetry import Telemetry
-from alignenv.units import FT, G0, LBF, SLUG
 
 Array = NDArray[np.float64]
 
@@ -99,20 +97,6 @@ def _names(field: str, value: object, allowed: tuple[str, ...], non_empty: bool)
     require(ok and (len(value) > 0 or not non_empty), field, value,  # type: ignore[arg-type]
             f"a {'non-empty ' if non_empty else ''}tuple of names from {', '.join(allowed)}")
 # The observation's layout, scalings and encoding: alignenv.observation (OBS_FIELDS).
-_PHI, _THETA, _PSI = COL["phi-rad"], COL["theta-rad"], COL["psi-rad"]
-_P, _Q, _R = COL["pi-rad_sec"], COL["qi-rad_sec"], COL["ri-rad_sec"]
-_VT, _ALT, _FZ, _MASS = COL["vtrue-fps"], COL["geod-alt-ft"], COL["fbz-total-lbs"], \
-    COL["mass-slugs"]
-
-
-def _clip_unit(vals: list[float]) -> list[float]:
-    """``np.minimum(np.maximum(x, -1.0), 1.0)`` of finite floats, on Python floats:
-    ``x if x > -1 else -1``, then ``... if ... < 1 else 1`` (signed zeros kept alike)."""
-    out = []
-    for x in vals:
-        x = x if x > -1.0 else -1.0
-        out.append(x if x < 1.0 else 1.0)
-    return out
 
 
 def _flexure(value: str | FlexureConfig) -> FlexureConfig:
@@ -407,18 +391,19 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.scenario, self.options = setup.scenario, setup.options
         self.ap_intervals, self.max_steps = setup.ap_intervals, setup.max_steps
         self.dt_agent = setup.dt_agent
-        master_m, slave_m, sig = setup.master_model, setup.slave_model, setup.prior_sigma
+        # The episode logic is the batched core's (N = 1); ``run`` is the single-run view
+        # of its alignment (what the baselines, the evaluation and the export read).
+        self.core = EpisodeBatch(setup, 1)
+        self.run = AlignmentRun.of_batch(self.core.batch)
+        self.reference = self.run.reference
 
-        self.reference = LiptonReference(master_m, slave_m, prior_sigma=sig)
-        self.run = AlignmentRun(self.scenario, reference=self.reference)
-
-        n_act = 3 if self.options.action.mode == "autopilot" else 4
+        n_act = self.core.n_act
         self._n_act = n_act
         self.action_space = spaces.Box(-1.0, 1.0, (n_act,), dtype=np.float32)
         self.obs_size = obs_size(include_estimate)
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (self.obs_size,),
                                             dtype=np.float32)
-        self._prior = np.asarray(sig)
+        self._prior = self.core.prior
         #: The per-agent-step telemetry of the current episode (alignenv.telemetry): the
         #: render history, the evaluation's series and the export's custom properties.
         self.telemetry = Telemetry()
@@ -492,25 +477,14 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     def _reset_episode(self, options: dict[str, Any]) -> tuple[NDArray[np.float32],
                                                               dict[str, Any]]:
         """Reset to the validated *options* (:meth:`_check_options`)."""
-        rng = self.np_random
-        ep = self.options.episode
-        ic = self.scenario.aircraft.ic
-        jitter = float(rng.uniform(-ep.heading_jitter, ep.heading_jitter))
-        heading = options["heading_rad"] if "heading_rad" in options else ic.heading + jitter
-        heading = (heading + math.pi) % (2 * math.pi) - math.pi
-        mis = options.get("misalignment")
-        self.run.reset(rng, replace(ic, heading=heading), misalignment=mis)
-        self._steps = 0
+        core = self.core
+        core.reset([0], [self.np_random], [options])
+        exc = self.run.flight.batch.errors[0]
+        if exc is not None:
+            raise exc
         self._start = self.run.truth
-        self._h0 = float(self._start.alt[0])
-        self._v0 = float(self._start.airspeed[0])
-        self._psi0 = float(self._start.euler[0, 2])
-        # Each filter-derived value once (the properties are pure), as in step().
-        sigma, err = self.run.filter.sigma, self.run.misalignment_error
-        self._rstate = RewardState(sigma=sigma, error=err, sigma0=sigma, error0=max(err, 1e-9))
         self._terminated_reason: str | None = None
-        err, sigma = float(err), float(sigma)
-        lipton = float(self.reference.value().whole_angle)
+        err, sigma, lipton = self._values()
         self.telemetry.start(self.run, err, sigma, lipton)
         out = self._observation(), self._info({name: 0.0 for name in reward_terms_names()},
                                               0.0, err, sigma, lipton)
@@ -522,7 +496,7 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if self._refusal is not None:
             raise ResetNeeded(self._refusal)
         # Cheap per-step checks: a numeric array (no strings, no bools) of the action size,
-        # finite; then the clip, on Python floats (3-4 values: cheaper than numpy calls).
+        # finite; the clip and the step are the batched core's (N = 1).
         if type(action) is np.ndarray:
             arr = action
         else:
@@ -532,47 +506,29 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                 raise self._bad_action(action, "", None) from None
         if arr.dtype.kind not in "fiu" or arr.size != self._n_act:
             raise self._bad_action(action, "", arr.shape)
-        vals = arr.reshape(-1).tolist()
-        if not all(map(math.isfinite, vals)):
+        if not np.isfinite(arr).all():
             raise self._bad_action(action, " (not finite)", None)
-        biggest = max(map(abs, vals))
-        # max |a - clip(a, -1, 1)| over the components (exact: |x| - 1 beyond the bounds).
-        clipped = biggest - 1.0 if biggest > 1.0 else 0.0
-        a = np.array(_clip_unit([float(x) for x in vals]))  # new, never modified: kept
-        self._actions.append(a)
-        reason: str | None = None
-        try:
-            if self.options.action.mode == "autopilot":
-                self.run.advance(self._command(a), self.ap_intervals)
-            else:
-                self._stick(a)
-        except SimulationDiverged as exc:
-            reason = exc.reason
-        except FilterDiverged as exc:
-            reason = f"filter_{exc.reason}"
-        self._steps += 1
-        tb = self.run.truth
-        if reason is None and abs(float(tb.alt[-1]) - self._h0) > \
-                self.options.episode.max_altitude_deviation:
-            reason = "altitude_deviation"
-        terminated = reason is not None
-        truncated = (not terminated) and self._steps >= self.max_steps
-        # Filter-derived values are computed once per step and shared by the reward,
-        # the info dict and the render history.
-        err = float(self.run.misalignment_error)
-        sigma = float(self.run.filter.sigma)
-        lipton = float(self.reference.value().whole_angle)
-        terms = reward_terms(self.options.reward, self._rstate, sigma, err, tb, self._h0, a,
-                             self.dt_agent, terminated, last=terminated or truncated)
-        reward = float(sum(terms.values()))
+        a, clipped = clip_actions(arr.reshape(1, -1))
+        self._actions.append(a[0])  # new, never modified: kept for the replay
+        out = self.core.step(a, clipped)
+        reason = out.reason[0]
+        terminated, truncated = bool(out.terminated[0]), bool(out.truncated[0])
+        err, sigma, lipton = self._values()
+        terms = {k: float(v[0]) for k, v in out.terms.items()}
+        reward = float(out.reward[0])
         self._terminated_reason = reason
         self._record(err, sigma, lipton)
-        info = self._info(terms, clipped, err, sigma, lipton)
+        info = self._info(terms, float(clipped[0]), err, sigma, lipton)
         if terminated or truncated:
             how = f"terminated: {reason}" if terminated else "truncated"
             self._refusal = (f"step() called after the episode ended ({how} at "
-                             f"t={float(self.run.time):.1f} s); call reset()")
+                             f"t={float(self.core.readout.time[0]):.1f} s); call reset()")
         return self._observation(), reward, terminated, truncated, info
+
+    def _values(self) -> tuple[float, float, float]:
+        """The readout's true error, 1-sigma and Lipton reference (floats)."""
+        r = self.core.readout
+        return float(r.error[0]), float(r.sigma[0]), float(r.lipton[0])
 
     def _bad_action(self, action: Any, why: str, shape: tuple[int, ...] | None) -> ConfigError:
         n = self._n_act
@@ -583,49 +539,21 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
                            f"array of shape ({n},) in [-1, 1] ({meaning}; out-of-range values "
                            f"are clipped){got}")
 
-    def _command(self, a: Array) -> Command:
-        c = self.options.action
-        return Command(bank=float(a[0]) * c.max_bank, load_factor=None,
-                       load_factor_offset=float(a[1]) * c.max_load_factor_offset,
-                       airspeed_offset=float(a[2]) * c.max_airspeed_offset)
-
-    def _stick(self, a: Array) -> None:
-        ac = self.run.flight.aircraft
-        trim = ac.trim_controls()
-        ac.set_controls(trim["fcs/aileron-cmd-norm"] + float(a[0]),
-                        trim["fcs/elevator-cmd-norm"] + float(a[1]),
-                        trim["fcs/rudder-cmd-norm"] + float(a[2]), 0.5 * (float(a[3]) + 1.0))
-        n = self.ap_intervals * self.run.flight.substeps
-        self.run.process_rows(ac.run(n))
-
     # ------------------------------------------------------------ observation
     def _observation(self) -> NDArray[np.float32]:
-        # The JSBSim row's values in SI on Python floats; alignenv.observation.encode
-        # scales them and casts once to float32.
-        row = self.run.flight.aircraft.last.tolist()
-        nz = -row[_FZ] / row[_MASS] * (LBF / SLUG) / G0
-        filt = self.run.filter
-        return encode(roll=row[_PHI], pitch=row[_THETA], heading_change=row[_PSI] - self._psi0,
-                      body_rates=(row[_P], row[_Q], row[_R]),
-                      airspeed_change=row[_VT] * FT - self._v0,
-                      altitude_change=row[_ALT] * FT - self._h0, load_factor=nz,
-                      sigma_axes=filt.sigma_axes, prior_sigma=self._prior,
-                      time_fraction=self._steps / self.max_steps,
-                      estimate=(filt.misalignment_estimate
-                                if self.options.episode.include_estimate else None))
+        return self.core.observation()[0]
 
     def _info(self, terms: dict[str, float], action_clipped: float, err: float | None = None,
               sigma: float | None = None, lipton: float | None = None) -> dict[str, Any]:
-        run = self.run
+        v = self.core.info_values(slice(0, 1))
         info: dict[str, Any] = {
-            "misalignment": float(run.misalignment_error) if err is None else err,
-            "misalignment_axes": run.misalignment_error_axes,  # a new float64 array
-            "misalignment_sigma": float(run.filter.sigma) if sigma is None else sigma,
-            "lipton_reference": (float(self.reference.value().whole_angle) if lipton is None
-                                 else lipton),
-            "total_misalignment": float(run.total_misalignment),
-            "reward_terms": {k: float(v) for k, v in terms.items()},
-            "time": float(run.time),
+            "misalignment": float(v["misalignment"][0]) if err is None else err,
+            "misalignment_axes": v["misalignment_axes"][0].copy(),  # a new float64 array
+            "misalignment_sigma": float(v["misalignment_sigma"][0]) if sigma is None else sigma,
+            "lipton_reference": float(v["lipton_reference"][0]) if lipton is None else lipton,
+            "total_misalignment": float(v["total_misalignment"][0]),
+            "reward_terms": {k: float(t) for k, t in terms.items()},
+            "time": float(v["time"][0]),
             "action_clipped": action_clipped,
         }
         if self._terminated_reason is not None:
@@ -635,8 +563,11 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     # ------------------------------------------------------------- rendering
     def _record(self, err: float | None = None, sigma: float | None = None,
                 lipton: float | None = None) -> None:
-        """One agent step into :attr:`telemetry` (the values computed once per step)."""
-        self.telemetry.record(self.run, err, sigma, lipton)
+        """One agent step into :attr:`telemetry` (the readout's values: those of the last
+        good step when the flight failed in this one)."""
+        r = self.core.readout
+        self.telemetry.record(self.run, err, sigma, lipton, truth=r.end_truth(0),
+                              time=float(r.time[0]))
 
     @property
     def _history(self) -> dict[str, list[float]]:

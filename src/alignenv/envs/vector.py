@@ -8,8 +8,6 @@ docs/vector.md.
 from __future__ import annotations
 
 import inspect
-import math
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -20,14 +18,11 @@ from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
 from alignenv.envs.config import check_keys
-from alignenv.envs.rewards import TERM_NAMES, RewardState, reward_terms_batch
+from alignenv.envs.core import EpisodeBatch, clip_actions
+from alignenv.envs.rewards import TERM_NAMES
 from alignenv.envs.transfer_align import ResetNeeded, TransferAlignEnv, _short, env_setup
 from alignenv.errors import ConfigError
-from alignenv.observation import OBS_BOUND, encode, obs_size
-from alignenv.scenario.batch import AlignmentBatch, CommandBatch
-from alignenv.sim.aircraft import COL
-from alignenv.sim.truth import TruthBatch
-from alignenv.units import FT, G0, LBF, SLUG
+from alignenv.observation import OBS_BOUND, obs_size
 
 Array = NDArray[np.float64]
 
@@ -37,10 +32,6 @@ ENV_DEFAULTS: dict[str, Any] = {
     if p.kind is inspect.Parameter.KEYWORD_ONLY}
 _INFO_KEYS = ("misalignment", "misalignment_axes", "misalignment_sigma", "lipton_reference",
               "total_misalignment", "reward_terms", "time", "action_clipped")
-_OBS_COLS = [COL[k] for k in ("phi-rad", "theta-rad", "psi-rad", "pi-rad_sec", "qi-rad_sec",
-                              "ri-rad_sec", "vtrue-fps", "geod-alt-ft", "fbz-total-lbs",
-                              "mass-slugs")]
-_TRIM_KEYS = ("fcs/aileron-cmd-norm", "fcs/elevator-cmd-norm", "fcs/rudder-cmd-norm")
 
 
 class TransferAlignVectorEnv(VectorEnv):
@@ -52,7 +43,8 @@ class TransferAlignVectorEnv(VectorEnv):
     ``observation_space`` / ``action_space`` their batches (N, 16|19) and (N, 3|4).
     Reward, observation, termination (crash or envelope: the simulation's reason; filter
     divergence: ``"filter_<reason>"``; ``"altitude_deviation"``) and truncation (at
-    ``duration``) are the single env's, per slot.
+    ``duration``) are the single env's, per slot: both envs are layers over one batched
+    episode core, :class:`~alignenv.envs.core.EpisodeBatch` (the single env is N = 1).
 
     Info: gymnasium's vector convention -- every key of the single env's info
     (``misalignment``, ``misalignment_axes``, ``misalignment_sigma``, ``lipton_reference``,
@@ -94,20 +86,16 @@ class TransferAlignVectorEnv(VectorEnv):
         self.scenario, self.options = setup.scenario, setup.options
         self.ap_intervals, self.max_steps = setup.ap_intervals, setup.max_steps
         self.dt_agent = setup.dt_agent
-        self._prior = np.asarray(setup.prior_sigma, dtype=float)
-        self._n_act = 3 if self.options.action.mode == "autopilot" else 4
+        self.core = EpisodeBatch(setup, n)
+        self.batch = self.core.batch
+        self._n_act = self.core.n_act
         self.single_action_space = spaces.Box(-1.0, 1.0, (self._n_act,), dtype=np.float32)
         size = obs_size(self.options.episode.include_estimate)
         self.single_observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (size,),
                                                    dtype=np.float32)
         self.action_space = batch_space(self.single_action_space, n)
         self.observation_space = batch_space(self.single_observation_space, n)
-        self.batch = AlignmentBatch(self.scenario, n, reference=True)
         self._rngs: list[np.random.Generator | None] = [None] * n
-        self._steps = np.zeros(n, dtype=np.int64)
-        self._h0, self._v0, self._psi0 = np.zeros(n), np.zeros(n), np.zeros(n)
-        self._trim = np.zeros((n, 4))
-        self._rstate = RewardState(*(np.ones(n) for _ in range(4)))
         self._autoreset = np.zeros(n, dtype=bool)
         self._started = False
 
@@ -137,7 +125,7 @@ class TransferAlignVectorEnv(VectorEnv):
         self._started = True
         info = self._info(slots, {k: np.zeros(len(slots)) for k in TERM_NAMES},
                           np.zeros(len(slots)), None)
-        return self._observation(), info
+        return self.core.observation(), info
 
     def _seeds(self, seed: object) -> list[int | None]:
         n = self.num_envs
@@ -154,70 +142,23 @@ class TransferAlignVectorEnv(VectorEnv):
         return [None if s is None else int(s) for s in seed]  # type: ignore[union-attr]
 
     def _reset_slots(self, slots: Array, options: dict[str, Any]) -> None:
-        """New episodes in *slots* from their Generators (the single env's _reset_episode)."""
-        ep = self.options.episode
-        ic = self.scenario.aircraft.ic
-        ics, mis = [], []
-        for i in slots:  # per-slot draws from the slot's own stream, in the single env's order
-            rng = self._rngs[i]
-            jitter = float(rng.uniform(-ep.heading_jitter, ep.heading_jitter))  # type: ignore
-            heading = options["heading_rad"] if "heading_rad" in options else \
-                ic.heading + jitter
-            heading = (heading + math.pi) % (2 * math.pi) - math.pi
-            ics.append(replace(ic, heading=heading))
-            mis.append(options.get("misalignment"))
-        rows = self.batch.reset(slots, [self._rngs[i] for i in slots], ics, mis)
-        start = TruthBatch.from_rows(rows)
-        self._h0[slots], self._v0[slots] = start.alt, start.airspeed
-        self._psi0[slots] = start.euler[:, 2]
-        self._steps[slots] = 0
+        """New episodes in *slots* from their Generators, with the validated *options*."""
+        self.core.reset(slots, [self._rngs[i] for i in slots], [options] * len(slots))
         self._autoreset[slots] = False
-        if self.options.action.mode == "stick":
-            for i in slots:  # per-aircraft JSBSim reads
-                trim = self.batch.trim_controls(int(i))
-                self._trim[i, :3] = [trim[k] for k in _TRIM_KEYS]
-        sigma, err = self.batch.sigma[slots], self.batch.misalignment_error[slots]
-        st = self._rstate
-        for name, value in (("sigma", sigma), ("error", err), ("sigma0", sigma),
-                            ("error0", np.maximum(err, 1e-9))):
-            arr = np.array(getattr(st, name), dtype=float)
-            arr[slots] = value
-            setattr(st, name, arr)
 
     # ------------------------------------------------------------------- step
     def step(self, actions: Any) -> tuple[NDArray[np.float32], Array, NDArray[np.bool_],
                                           NDArray[np.bool_], dict[str, Any]]:
         if not self._started:
             raise ResetNeeded("step() called before reset(); call reset() first")
-        n = self.num_envs
         a, clipped = self._check_actions(actions)
         restart = np.flatnonzero(self._autoreset)
-        # Every slot is flown (the slots to restart too: their rows are discarded, and the
-        # flight draws no random numbers); then the restarting slots are reset (NEXT_STEP).
-        c = self.options.action
-        if c.mode == "autopilot":
-            self.batch.advance(CommandBatch(bank=a[:, 0] * c.max_bank,
-                                            load_factor_offset=a[:, 1] * c.max_load_factor_offset,
-                                            airspeed_offset=a[:, 2] * c.max_airspeed_offset),
-                               self.ap_intervals)
-        else:
-            controls = self._trim.copy()
-            controls[:, :3] += a[:, :3]
-            controls[:, 3] = 0.5 * (a[:, 3] + 1.0)
-            self.batch.advance_controls(controls, self.ap_intervals * self.batch.substeps)
-        self._steps += 1
-        tb = self.batch.truth
-        reason = np.array(self.batch.failed, dtype=object)
-        off = np.abs(tb.alt[:, -1] - self._h0) > self.options.episode.max_altitude_deviation
-        reason[(reason == None) & off] = "altitude_deviation"  # noqa: E711 (object array)
-        terminated = reason != None  # noqa: E711
-        truncated = ~terminated & (self._steps >= self.max_steps)
-        err, sigma = self.batch.misalignment_error, self.batch.sigma
-        terms = reward_terms_batch(self.options.reward, self._rstate, sigma, err,
-                                   tb.load_factor, tb.alt, tb.airspeed, self._h0, a,
-                                   self.dt_agent, terminated, terminated | truncated)
-        reward = np.sum([terms[k] for k in TERM_NAMES], axis=0)
-        info = self._info(np.arange(n), terms, clipped, reason, err=err, sigma=sigma)
+        # Every slot is flown (the slots to restart too: their outputs are discarded, and
+        # the flight draws no random numbers); then the restarting slots are reset
+        # (NEXT_STEP).
+        out = self.core.step(a, clipped)
+        reward, terminated, truncated = out.reward, out.terminated, out.truncated
+        info = self._info(np.arange(self.num_envs), out.terms, clipped, out.reason)
         if restart.size:
             self._reset_slots(restart, {})
             reset_info = self._info(restart, {k: np.zeros(restart.size) for k in TERM_NAMES},
@@ -227,7 +168,7 @@ class TransferAlignVectorEnv(VectorEnv):
             terminated[restart] = False
             truncated[restart] = False
         self._autoreset = terminated | truncated
-        return self._observation(), reward, terminated.astype(bool), truncated.astype(bool), info
+        return self.core.observation(), reward, terminated, truncated, info
 
     def _check_actions(self, actions: Any) -> tuple[Array, Array]:
         """(N, n_act) finite numbers -> (clipped actions, max_i |a_i - clip(a_i)| per slot)."""
@@ -242,36 +183,18 @@ class TransferAlignVectorEnv(VectorEnv):
             raise ConfigError(f"actions={_short(actions)} is invalid; allowed: a finite float "
                               f"array of shape ({n}, {k}) in [-1, 1] ({meaning}; out-of-range "
                               f"values are clipped); got shape {arr.shape}")
-        arr = arr.reshape(n, k).astype(float)
-        clipped = np.maximum(np.max(np.abs(arr), axis=1) - 1.0, 0.0)
-        return np.clip(arr, -1.0, 1.0), clipped
+        return clip_actions(arr.reshape(n, k))
 
-    # ------------------------------------------------------------ observation
-    def _observation(self) -> NDArray[np.float32]:
-        phi, theta, psi, p, q, r, vt, alt, fz, mass = self.batch.last_rows[:, _OBS_COLS].T
-        return encode(roll=phi, pitch=theta, heading_change=psi - self._psi0,
-                      body_rates=np.stack([p, q, r], axis=-1),
-                      airspeed_change=vt * FT - self._v0, altitude_change=alt * FT - self._h0,
-                      load_factor=-fz / mass * (LBF / SLUG) / G0,
-                      sigma_axes=self.batch.sigma_axes, prior_sigma=self._prior,
-                      time_fraction=self._steps / self.max_steps,
-                      estimate=(self.batch.misalignment_estimate
-                                if self.options.episode.include_estimate else None))
-
-    def _info(self, slots: Array, terms: dict[str, Array], clipped: Array, reason: Any,
-              err: Array | None = None, sigma: Array | None = None) -> dict[str, Any]:
+    # ------------------------------------------------------------------- info
+    def _info(self, slots: Array, terms: dict[str, Array], clipped: Array,
+              reason: Any) -> dict[str, Any]:
         """The info of *slots* in gymnasium's vector convention: arrays of N rows, ``_key``
-        masks True on *slots*.  *terms* and *clipped* are aligned with *slots*; *reason*,
-        *err* and *sigma* (if given) have N rows."""
-        n, b = self.num_envs, self.batch
+        masks True on *slots*.  *terms* and *clipped* are aligned with *slots*; *reason*
+        (if given) has N rows."""
+        n = self.num_envs
         mask = np.zeros(n, dtype=bool)
         mask[slots] = True
-        err = b.misalignment_error[slots] if err is None else err[slots]
-        sigma = b.sigma[slots] if sigma is None else sigma[slots]
-        values = {"misalignment": err, "misalignment_axes": b.misalignment_error_axes[slots],
-                  "misalignment_sigma": sigma, "lipton_reference": b.lipton[slots],
-                  "total_misalignment": b.total_misalignment[slots], "time": b.time[slots],
-                  "action_clipped": clipped}
+        values = {**self.core.info_values(slots), "action_clipped": clipped}
         info: dict[str, Any] = {}
         for key in _INFO_KEYS:
             if key == "reward_terms":
