@@ -245,7 +245,8 @@ def test_a_crash_in_one_slot_leaves_the_others_alone():
     """Stick mode at 150 m: slot 1 pushes the nose down and hits the ground; slots 0 and 2
     fly on unchanged, each equal to the single env of its seed; slot 1 equals the single
     env up to its crash, terminates at the same step with the same reason, and restarts
-    the next step as the single env's next reset()."""
+    the next step as the single env's next reset().  At the crash step the slot reports its
+    last good step's values, as the single env does (compared too)."""
     kw = {"action_mode": "stick", "altitude": 150.0, "duration": 10.0}
     env_id = "alignenv/TransferAlignStick-v0"
     env = make_vec(env_id, 3, **kw)
@@ -268,10 +269,7 @@ def test_a_crash_in_one_slot_leaves_the_others_alone():
             assert bool(got[t][2][i]) == w[2]
             info = unbatch_info(got[t][4], i)
             if i == 1 and t == t_end:
-                # A failed slot's values are undefined until its reset: at the crash step
-                # only the termination and its reason are the single env's.
                 assert info["termination_reason"] == w[-1]["termination_reason"]
-                continue
             np.testing.assert_allclose(got[t][0][i], w[0], atol=OBS_ATOL)
             np.testing.assert_allclose(got[t][1][i], w[1], rtol=RTOL, atol=ATOL)
             _close(info, w[-1], f"slot {i} step {t}")
