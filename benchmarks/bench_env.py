@@ -1,42 +1,53 @@
-"""Side-by-side benchmark of ``alignenv/TransferAlign-v0`` against raw JSBSim (issue 8).
+"""Benchmark of the batched pipeline (issue 14, "Must show"): the vector env against raw JSBSim.
 
-Measured in ONE process, interleaved per repeat so that machine noise hits
-both sides alike:
+ONE run measures, in one process (the memory probes and the evaluation in subprocesses):
 
-(a) raw JSBSim: the env's aircraft (f16), time step (1/120 s) and initial
-    condition (5000 m, 220 m/s, 45 deg N, heading 0, trimmed straight and
-    level), stepped the same number of simulation steps as the env, with the
-    four control properties set through cached property nodes once per
-    autopilot interval (every 3 steps), like the env's autopilot does, and a
-    JSBSim reset-to-initial-conditions (not timed) every 60 s of flight, like
-    the env's episodes;
-(b) ``env.step()`` of ``gym.make("alignenv/TransferAlign-v0")`` with seeded
-    random actions, auto-reset on episode end; step calls and reset calls are
-    timed apart (the overhead ratio uses the step time only, as the peer table
-    in ``anchors.md`` does);
-(c) ``env.reset()``;
-(d) stable-baselines3 PPO (``MlpPolicy``, default hyperparameters, one env,
-    ``torch.set_num_threads(1)``) training throughput, and the time per env step
-    spent inside ``env.step``/``env.reset`` during that training (``ppo_env_ms_per_step``;
-    it is higher than in (b), likely because torch's work between the steps leaves the
-    env colder caches);
-(e) memory growth (resident set size, ``VmRSS`` of ``/proc/self/status``)
-    over 2,000 short episodes (``duration=1`` s) after 100 warm-up episodes.
+(a) **Overhead, per registered id** (:data:`alignenv.envs.ENV_IDS`) and per batch size N
+    (``--n``, default 1, 8 and 32; the headline is N = 32), interleaved per repeat:
 
-Two floors put the targets in perspective (round 5 of issue 8; docs/performance.md, section 4):
+    - *raw JSBSim*: N bare ``FGFDMExec`` with the env's aircraft, simulation rate and
+      initial condition (``scenario.aircraft.ic``, trimmed straight and level once), stepped
+      interval-major like the batched flight (per autopilot interval: for each aircraft, its
+      four controls set through cached property nodes, then ``substeps`` ``run()`` calls),
+      for the same simulated time as the env's aircraft, reset to the initial condition
+      (untimed) every episode (``max_steps`` agent steps), as the env's episodes;
+    - *the vector env*: ``gym.make_vec(env_id, num_envs=N,
+      vectorization_mode="vector_entry_point")`` (``--vectorization``), every sensor, filter
+      and reference computation on, ``step()`` with seeded random actions (uniform in the
+      action box, a new (N, n_act) batch per call).  A step call in which at least one slot
+      is auto-reset (NEXT_STEP: the call after a slot ended; SAME_STEP: the call in which it
+      ended) is an *autoreset call*: timed and counted apart and left out of the ratio, so
+      the ratio compares aircraft-steps that both sides fly.  The other calls are *clean
+      calls*; each is N aircraft-steps (one aircraft-step = one agent step of one slot:
+      ``sim_steps_per_agent_step`` JSBSim steps).
 
-(f) the env's own flight alone (``alignenv.sim.flight.Flight``: the aircraft with its
-    23 property reads per simulation step, its envelope check and the autopilot at
-    40 Hz, holding level flight), no sensors, no filter, no env: ``floor_ratio`` is its
-    cost over raw JSBSim in the same repeats.  Everything the env does on top of it
-    (two IMUs, lever arm, flexure, two filter updates, the Lipton reference,
-    observation, reward) adds to this ratio;
-(g) SB3 PPO (same settings as (d)) on a do-nothing env with the env's observation and
-    action spaces and episode length: ``ppo_null_steps_per_s``, SB3's own cost per
-    env step, the ceiling of (d) whatever the env costs.
+    ``overhead_ratio[env_id]`` = median over the repeats of (env time per aircraft-step in
+    clean calls / raw JSBSim time per aircraft-step), at N = 32.  Target <= 1.5.
+(b) **SB3 PPO** (``MlpPolicy``, SB3's default hyperparameters except ``n_steps``, see below;
+    ``torch.set_num_threads(1)``, ``device="cpu"``) on ``alignenv/TransferAlign-v0`` through
+    ``alignenv.envs.sb3.Sb3VecEnv(vector env)`` with ``n_envs = 16``: env steps (summed over
+    the envs) per wall second of ``model.learn`` (rollouts and gradient steps).  Target
+    >= 1000.  Beside it, SB3's own ceiling: the same PPO on a do-nothing SB3 ``VecEnv`` with
+    the same spaces, ``n_envs`` and episode length (zero observations and rewards).
+    ``n_steps`` (per env; SB3's default is 2048) is 256 (``--ppo-n-steps``): a 4,096-step
+    rollout, so that each repeat runs whole rollouts and updates in seconds; it sets the
+    length of a rollout, not the work per env step.  If ``alignenv.envs.sb3`` cannot be
+    imported the run falls back to SB3's ``DummyVecEnv`` of 16 single envs and says so
+    (``ppo_vec_env``).
+(c) **Memory**: resident set size (``VmRSS`` of ``/proc/<pid>/status``) of a fresh
+    subprocess that builds the vector env with N slots, resets it and steps 20 calls, for
+    N = 1 and N = 32 (``--memory-n``); the growth per added slot; and, in this process, RSS
+    over 2,000 short episodes (``duration=1`` s, counted over all slots of a vector env of
+    16, after 100 warm-up episodes).
+(d) **Evaluation** (``--eval``, on by default, off with ``--quick``): 1,000 episodes of
+    ``baseline:s_turn`` through ``alignenv evaluate`` (default backend) in a subprocess,
+    wall time of the whole command (start-up included).  Target <= 180 s.
 
-(a)-(d), (f) and (g) are repeated ``--repeats`` times (default 5); min and median
-are reported.  (e) is one run (a growth, not a rate).  Prints a table and writes JSON.
+Repeats: (a) ``--repeats`` times (default 5), (b) ``--ppo-repeats`` times (default 3); every
+summary is ``{"min", "median", "max"}`` over the repeats (the spread is max - min).  Prints a
+table and writes JSON.  ``--quick`` (the CI smoke run, seconds, no thresholds): N = 1 and 4,
+16 aircraft-steps per measurement, 2 repeats, PPO with 4 envs for one 64-step rollout,
+memory probes at N = 1 and 4, 10 episodes of growth, no evaluation.
 
 Output: ``reports/benchmarks/bench_env_<YYYYmmdd-HHMMSS>.json`` by default (``bench_env_quick_...``
 with ``--quick``; ``reports/`` is git-ignored: results are not committed, the README's table
@@ -45,62 +56,80 @@ checked before anything is measured (``benchmarks/_reports.py``).
 
 Usage::
 
-    python benchmarks/bench_env.py                 # full run, ~5 min on 2 cores
+    python benchmarks/bench_env.py                 # full run, a few minutes on 2 cores
     python benchmarks/bench_env.py --quick         # CI smoke run (seconds, no thresholds)
-    python benchmarks/bench_env.py --out /tmp/b.json --overwrite
+    python benchmarks/bench_env.py --ids alignenv/TransferAlign-v0 --n 32 --no-eval
 
-JSON keys (times are wall-clock; "summary" is ``{"min", "median", "max"}`` over the repeats;
-"per agent step" means the ``sim_steps_per_agent_step`` = 24 JSBSim steps of one
-``env.step()``):
+JSON keys (times are wall-clock; "summary" = ``{"min", "median", "max"}`` over the repeats;
+us = microseconds):
 
-- ``quick`` (bool), ``env_id``, ``repeats``, ``agent_steps_per_repeat``,
-  ``sim_steps_per_agent_step``, ``ppo_total_steps`` (env steps of each PPO run): the run's
-  settings.
-- ``overhead_ratio``: median over the repeats of (env step time / raw JSBSim time for the
-  same simulation steps), step calls only, auto-resets excluded -- (b) over (a);
-  ``overhead_ratio_min`` its best repeat; ``overhead_ratio_runs`` the list, one per repeat.
-- ``raw_ms_per_agent_step``: summary of (a), ms per agent step's worth of simulation.
-- ``env_step_ms``: summary of (b), ms per ``env.step()`` call;
-  ``env_step_incl_autoreset_ms`` the same with the auto-reset calls added in.
-- ``raw_s_per_sim_s``, ``env_s_per_sim_s``: medians of (a) and (b) as wall seconds per
-  simulated second.
-- ``reset_ms``: median over the repeats of (c), each repeat the median of 200 resets
-  (5 with ``--quick``), ms; ``reset_ms_runs`` its summary.
-- ``ppo_steps_per_s``: median of (d), env steps per wall second of ``model.learn``;
-  ``ppo_steps_per_s_runs`` its summary; ``ppo_env_ms_per_step``: summary of (d)'s ms per
-  env step spent inside ``env.step``/``env.reset`` (the rest is SB3).  ``null`` with
-  ``--skip-ppo``.
-- ``ppo_null_steps_per_s``: median of (g), steps/s of SB3 on the do-nothing env;
-  ``ppo_null_steps_per_s_runs`` its summary (``null`` with ``--skip-ppo``).
-- ``floor_ratio``: median of (f) / (a) per repeat; ``floor_ratio_runs`` the list;
-  ``floor_ms_per_agent_step``: summary of (f), ms.
-- ``memory``: (e) -- ``method`` ("RSS (VmRSS, /proc/self/status)"), ``episodes``,
-  ``episode_duration_s``, ``warmup_episodes``, ``rss_start_mb``, ``rss_end_mb``,
-  ``growth_mb``, ``trace_mb`` (RSS after the warm-up and after every eighth of the run);
-  ``memory_growth_mb`` is ``memory["growth_mb"]``.
+- the run's settings: ``quick`` (bool), ``vectorization`` (the ``vectorization_mode`` used),
+  ``ids`` (the env ids measured), ``n_values`` (the batch sizes), ``n_headline`` (the N of
+  ``overhead_ratio``: 32, or the largest of ``n_values``), ``repeats``,
+  ``aircraft_steps_per_measurement`` (aircraft-steps of each side per (id, N, repeat); the
+  env makes ``aircraft_steps_per_measurement // N`` step calls), ``sim_steps_per_agent_step``
+  (JSBSim steps in one aircraft-step), ``agent_dt_s`` (simulated seconds per aircraft-step).
+- ``overhead_ratio``: ``{env_id: ratio}`` at ``n_headline`` (see (a)); ``overhead_ratio_max``
+  the largest of them.
+- ``overhead``: ``{env_id: {str(N): entry}}``, every measured (id, N); an entry has
+  ``ratio`` (median over the repeats of env / raw per aircraft-step, clean calls),
+  ``ratio_runs`` (the list, one per repeat), ``raw_us_per_aircraft_step`` and
+  ``env_us_per_aircraft_step`` (summaries), ``env_s_per_sim_s`` (median env wall seconds per
+  simulated second of one aircraft; divide by N for the batch), ``clean_calls`` and
+  ``autoreset_calls`` (step calls over all repeats, see (a)), ``slot_resets`` (slots reset
+  in the autoreset calls), ``autoreset_call_ms`` (median wall time of an autoreset call,
+  ``null`` if there was none).
+- ``ppo_steps_per_s``: median of (b), env steps per second; ``ppo_steps_per_s_runs`` its
+  summary; ``ppo_env_ms_per_step``: summary of the ms per env step spent inside the VecEnv's
+  ``reset``/``step_async``/``step_wait`` (the rest is SB3); ``ppo_null_steps_per_s``: median
+  of SB3's ceiling on the do-nothing VecEnv, ``ppo_null_steps_per_s_runs`` its summary;
+  ``ppo_n_envs``, ``ppo_n_steps`` (per env), ``ppo_total_steps`` (per repeat),
+  ``ppo_repeats``, ``ppo_vec_env`` (``"Sb3VecEnv"`` or ``"DummyVecEnv (fallback)"``).  All
+  ``null`` with ``--skip-ppo``.
+- ``memory``: (c) -- ``method`` ("RSS (VmRSS, /proc/<pid>/status)"), ``rss_mb_by_n``
+  (``{str(N): MB}`` of the probes), ``per_aircraft_mb`` ((RSS at the largest N - RSS at N =
+  1) / (N - 1)), ``episodes``, ``episode_duration_s``, ``warmup_episodes``, ``num_envs`` (of
+  the growth run), ``rss_start_mb``, ``rss_end_mb``, ``growth_mb``, ``trace_mb`` (RSS after
+  the warm-up and after every eighth of the episodes); ``memory_per_aircraft_mb`` and
+  ``memory_growth_mb`` repeat ``memory["per_aircraft_mb"]`` and ``memory["growth_mb"]``.
+- ``evaluation``: (d) -- ``command`` (argv after the interpreter), ``episodes``,
+  ``wall_s``, ``returncode``; ``null`` without ``--eval``.  ``eval_wall_s`` repeats
+  ``evaluation["wall_s"]`` (``null`` without it).
 - ``machine``: ``cpu``, ``cores``, ``platform``, ``python``, ``numpy``, ``jsbsim``,
-  ``gymnasium``, ``loadavg_at_start`` (1, 5 and 15 min load averages).
+  ``gymnasium``, ``loadavg_at_start``, ``loadavg_at_end`` (1, 5 and 15 min load averages).
 """
 
 from __future__ import annotations
 
 import argparse
 import gc
+import json
 import os
 import platform
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from _reports import add_out_arguments, check_out, write_json
 
-ENV_ID = "alignenv/TransferAlign-v0"
-EPISODE_SECONDS = 60.0  # the env's default duration
+PPO_ENV_ID = "alignenv/TransferAlign-v0"
+EVAL_POLICY = "baseline:s_turn"
+RSS_METHOD = "RSS (VmRSS, /proc/<pid>/status)"
 
 
 # ----------------------------------------------------------------- machine
+def loadavg() -> list[float]:
+    try:
+        return [round(x, 2) for x in os.getloadavg()]
+    except OSError:  # pragma: no cover - not Unix
+        return []
+
+
 def machine() -> dict[str, Any]:
     import gymnasium
     import jsbsim
@@ -114,20 +143,10 @@ def machine() -> dict[str, Any]:
                     break
     except OSError:  # pragma: no cover - not Linux
         pass
-    info: dict[str, Any] = {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "platform": platform.platform(),
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "jsbsim": jsbsim.__version__,
-        "gymnasium": gymnasium.__version__,
-    }
-    try:
-        info["loadavg_at_start"] = [round(x, 2) for x in os.getloadavg()]
-    except OSError:  # pragma: no cover
-        pass
-    return info
+    return {"cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform(),
+            "python": platform.python_version(), "numpy": np.__version__,
+            "jsbsim": jsbsim.__version__, "gymnasium": gymnasium.__version__,
+            "loadavg_at_start": loadavg()}
 
 
 def rss_mb() -> float:
@@ -142,24 +161,120 @@ def rss_mb() -> float:
     return 0.0
 
 
+def summarize(xs: list[float]) -> dict[str, float]:
+    return {"min": min(xs), "median": statistics.median(xs), "max": max(xs)}
+
+
+# --------------------------------------------------------------- vector env
+def make_vector_env(env_id: str, n: int, mode: str, **kwargs: Any) -> Any:
+    import gymnasium as gym
+
+    import alignenv  # noqa: F401  (registers the ids)
+
+    return gym.make_vec(env_id, num_envs=n, vectorization_mode=mode, **kwargs)
+
+
+def default_vectorization() -> str:
+    """``vector_entry_point`` when the ids register a native vector env, else ``sync``."""
+    import gymnasium as gym
+
+    import alignenv  # noqa: F401
+
+    spec = gym.spec(PPO_ENV_ID)
+    return "vector_entry_point" if getattr(spec, "vector_entry_point", None) else "sync"
+
+
+class EnvFacts:
+    """What both sides need to fly the same thing: scenario, rates and episode length."""
+
+    def __init__(self, venv: Any) -> None:
+        base = venv.unwrapped
+        single = base if hasattr(base, "scenario") else base.envs[0].unwrapped
+        self.scenario = single.scenario
+        self.ap_intervals = int(single.ap_intervals)
+        self.max_steps = int(single.max_steps)
+        ac = self.scenario.aircraft
+        self.substeps = int(round(ac.sim_rate_hz / self.scenario.autopilot.rate_hz))
+        self.dt = 1.0 / ac.sim_rate_hz
+        self.sim_steps_per_agent_step = self.ap_intervals * self.substeps
+        self.agent_dt = self.sim_steps_per_agent_step * self.dt
+
+
+class VecStepper:
+    """Steps a vector env with seeded random actions; times clean and autoreset calls apart."""
+
+    def __init__(self, venv: Any, seed: int) -> None:
+        from gymnasium.vector import AutoresetMode
+
+        self.venv = venv
+        self.n = int(venv.num_envs)
+        self.rng = np.random.default_rng(seed)
+        mode = venv.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
+        self.mode = AutoresetMode(mode) if not isinstance(mode, AutoresetMode) else mode
+        self.next_step = self.mode == AutoresetMode.NEXT_STEP
+        self.same_step = self.mode == AutoresetMode.SAME_STEP
+        self.pending = np.zeros(self.n, dtype=bool)
+        venv.reset(seed=seed)
+        self.low = venv.single_action_space.low
+        self.high = venv.single_action_space.high
+
+    def run(self, calls: int) -> dict[str, Any]:
+        """Wall times of *calls* step calls: clean seconds/calls, autoreset seconds/calls."""
+        step, clock = self.venv.step, time.perf_counter
+        shape = (calls, self.n, self.low.shape[0])
+        actions = self.rng.uniform(self.low, self.high, shape).astype(np.float32)
+        clean_s, clean, auto_times, slot_resets = 0.0, 0, [], 0
+        for a in actions:
+            resetting = int(self.pending.sum()) if self.next_step else 0
+            t0 = clock()
+            _, _, term, trunc, _ = step(a)
+            dt = clock() - t0
+            done = np.logical_or(term, trunc)
+            if self.same_step:
+                resetting = int(done.sum())
+            elif not self.next_step and done.any():  # DISABLED: we reset the ended slots
+                t1 = clock()
+                self.venv.reset(options={"reset_mask": done})
+                dt += clock() - t1
+                resetting = int(done.sum())
+            if resetting:
+                auto_times.append(dt)
+                slot_resets += resetting
+            else:
+                clean_s += dt
+                clean += 1
+            self.pending = done
+        return {"clean_s": clean_s, "clean_calls": clean, "autoreset_times": auto_times,
+                "slot_resets": slot_resets}
+
+
 # ------------------------------------------------------------- raw JSBSim
 class RawJSBSim:
-    """Bare JSBSim at the env's aircraft, dt and initial condition (trimmed once)."""
+    """N bare JSBSim aircraft at the env's aircraft, rate and initial condition (trimmed once),
+    stepped interval-major with the four controls set through cached nodes every interval."""
 
-    def __init__(self, env: Any) -> None:
+    CONTROLS = ("fcs/aileron-cmd-norm", "fcs/elevator-cmd-norm", "fcs/rudder-cmd-norm",
+                "fcs/throttle-cmd-norm")
+
+    def __init__(self, facts: EnvFacts, n: int) -> None:
+        self.facts = facts
+        self.fdms = [self._aircraft() for _ in range(n)]
+        self.trim = [[float(f[c]) for c in self.CONTROLS] for f in self.fdms]
+        self.nodes = [[f.get_property_manager().get_node(c, False) for c in self.CONTROLS]
+                      for f in self.fdms]
+        self.flown = 0  # agent steps since the last reset
+
+    def _aircraft(self) -> Any:
         import jsbsim
 
         from alignenv.units import FT
 
-        scen = env.unwrapped.scenario
-        ac = scen.aircraft
+        ac = self.facts.scenario.aircraft
         ic = ac.ic
-        self.substeps = int(round(ac.sim_rate_hz / scen.autopilot.rate_hz))
-        self.dt = 1.0 / ac.sim_rate_hz
         fdm = jsbsim.FGFDMExec(jsbsim.get_default_root_dir())
         fdm.set_debug_level(0)
         fdm.load_model(ac.name)
-        fdm.set_dt(self.dt)
+        fdm.set_dt(self.facts.dt)
         fdm["ic/lat-geod-rad"] = ic.latitude
         fdm["ic/long-gc-rad"] = ic.longitude
         fdm["ic/h-sl-ft"] = ic.altitude / FT
@@ -169,359 +284,416 @@ class RawJSBSim:
         fdm.run_ic()
         fdm.get_propulsion().init_running(-1)
         fdm["simulation/do_simple_trim"] = 1
-        pm = fdm.get_property_manager()
-        names = ("fcs/aileron-cmd-norm", "fcs/elevator-cmd-norm", "fcs/rudder-cmd-norm",
-                 "fcs/throttle-cmd-norm")
-        self.trim = [float(fdm[n]) for n in names]
-        self.nodes = [pm.get_node(n, False) for n in names]
-        self.fdm = fdm
+        return fdm
 
     def reset(self) -> None:
-        self.fdm.reset_to_initial_conditions(0)
-        self.fdm.get_propulsion().init_running(-1)
+        for f in self.fdms:
+            f.reset_to_initial_conditions(0)
+            f.get_propulsion().init_running(-1)
+        self.flown = 0
 
-    def fly(self, n_steps: int) -> float:
-        """Seconds of wall time for *n_steps* simulation steps (resets every 60 s, untimed)."""
-        run = self.fdm.run
-        sets = [n.set_double_value for n in self.nodes]
-        a, e, r, t = self.trim
-        m = self.substeps
-        per_episode = int(round(EPISODE_SECONDS / self.dt))
-        total = 0.0
-        done = 0
-        while done < n_steps:
-            self.reset()
-            chunk = min(per_episode, n_steps - done)
+    def fly(self, agent_steps: int) -> float:
+        """Wall seconds for *agent_steps* agent steps of every aircraft (resets untimed)."""
+        fx = self.facts
+        runs = [f.run for f in self.fdms]
+        setters = [[node.set_double_value for node in nodes] for nodes in self.nodes]
+        plan = list(zip(runs, setters, self.trim, strict=True))
+        m = fx.substeps
+        total, done = 0.0, 0
+        while done < agent_steps:
+            if self.flown >= fx.max_steps:
+                self.reset()
+            chunk = min(fx.max_steps - self.flown, agent_steps - done)
             t0 = time.perf_counter()
-            for k in range(0, chunk, m):
-                sets[0](a)
-                sets[1](e)
-                sets[2](r)
-                sets[3](t)
-                for _ in range(min(m, chunk - k)):
-                    run()
+            for _ in range(chunk * fx.ap_intervals):
+                for run, (sa, se, sr, st), (a, e, r, t) in plan:
+                    sa(a)
+                    se(e)
+                    sr(r)
+                    st(t)
+                    for _ in range(m):
+                        run()
             total += time.perf_counter() - t0
             done += chunk
+            self.flown += chunk
         return total
 
 
-class FlightFloor:
-    """The env's flight without sensors, filter or env: a fresh :class:`Flight` of the
-    env's scenario (aircraft, autopilot), holding level flight, reset every 60 s (untimed).
+def measure_overhead(env_id: str, n_values: list[int], repeats: int, aircraft_steps: int,
+                     mode: str) -> tuple[dict[str, Any], EnvFacts]:
+    """(a) for one id: per N, raw and env interleaved per repeat."""
+    envs = {n: make_vector_env(env_id, n, mode) for n in n_values}
+    facts = EnvFacts(envs[n_values[0]])
+    raw_all = RawJSBSim(facts, max(n_values))
+    steppers = {n: VecStepper(envs[n], seed=1000 + n) for n in n_values}
+    for n in n_values:  # warm-up, untimed
+        steppers[n].run(3)
+    raw_all.fly(2)
+    raws = {}
+    for n in n_values:
+        raw = RawJSBSim.__new__(RawJSBSim)
+        raw.facts, raw.fdms = facts, raw_all.fdms[:n]
+        raw.trim, raw.nodes, raw.flown = raw_all.trim[:n], raw_all.nodes[:n], 0
+        raws[n] = raw
+    acc: dict[int, dict[str, list[Any]]] = {
+        n: {"raw": [], "env": [], "ratio": [], "auto": [], "clean": [], "resets": []}
+        for n in n_values}
+    for _ in range(repeats):
+        for n in n_values:
+            calls = max(1, aircraft_steps // n)
+            t_raw = raws[n].fly(calls)
+            r = steppers[n].run(calls)
+            a = acc[n]
+            raw_us = t_raw / (calls * n) * 1e6
+            a["raw"].append(raw_us)
+            a["clean"].append(r["clean_calls"])
+            a["auto"].extend(r["autoreset_times"])
+            a["resets"].append(r["slot_resets"])
+            if r["clean_calls"]:
+                env_us = r["clean_s"] / (r["clean_calls"] * n) * 1e6
+                a["env"].append(env_us)
+                a["ratio"].append(env_us / raw_us)
+    for e in envs.values():
+        e.close()
+    out: dict[str, Any] = {}
+    for n in n_values:
+        a = acc[n]
+        if not a["env"]:  # pragma: no cover - every call an autoreset call
+            raise SystemExit(f"bench_env.py: error: {env_id} N={n}: no clean step call")
+        out[str(n)] = {
+            "ratio": statistics.median(a["ratio"]),
+            "ratio_runs": a["ratio"],
+            "raw_us_per_aircraft_step": summarize(a["raw"]),
+            "env_us_per_aircraft_step": summarize(a["env"]),
+            "env_s_per_sim_s": statistics.median(a["env"]) / 1e6 / facts.agent_dt,
+            "clean_calls": sum(a["clean"]),
+            "autoreset_calls": len(a["auto"]),
+            "slot_resets": sum(a["resets"]),
+            "autoreset_call_ms": statistics.median(a["auto"]) * 1e3 if a["auto"] else None,
+        }
+    return out, facts
 
-    *flight* replaces that Flight by anything with its ``reset(rng)``, ``step(cmd, n)``,
-    ``substeps`` and ``aircraft`` (``compiled_flight_probe.CompiledFlight``)."""
 
-    def __init__(self, env: Any, flight: Any = None) -> None:
-        from alignenv.sim.autopilot import Command
-        from alignenv.sim.flight import Flight
+# -------------------------------------------------------------------- PPO
+def timed_vec_env(venv: Any) -> Any:
+    """An SB3 ``VecEnvWrapper`` adding up the wall time of reset/step_async/step_wait."""
+    from stable_baselines3.common.vec_env import VecEnvWrapper
 
-        un = env.unwrapped
-        scen = un.scenario
-        self.flight = flight or Flight(scen.aircraft, scen.autopilot)
-        self.intervals = un.ap_intervals
-        self.cmd = Command()
-        agent_dt = self.intervals * self.flight.substeps * self.flight.aircraft.dt
-        self.per_episode = int(round(EPISODE_SECONDS / agent_dt))
-        self._rng = np.random.default_rng(0)
-
-    def fly(self, n_agent_steps: int) -> float:
-        """Seconds of wall time for *n_agent_steps* agent steps' worth of flight."""
-        step, cmd, m = self.flight.step, self.cmd, self.intervals
-        per_episode = self.per_episode
-        total = 0.0
-        done = 0
-        while done < n_agent_steps:
-            self.flight.reset(self._rng)
-            chunk = min(per_episode, n_agent_steps - done)
-            t0 = time.perf_counter()
-            for _ in range(chunk):
-                step(cmd, m)
-            total += time.perf_counter() - t0
-            done += chunk
-        return total
-
-
-# -------------------------------------------------------------------- env
-def env_steps(env: Any, actions: np.ndarray) -> tuple[float, float, int]:
-    """(step seconds, reset seconds, resets) for ``len(actions)`` steps with auto-reset."""
-    t_step = t_reset = 0.0
-    resets = 0
     clock = time.perf_counter
-    step = env.step
-    for a in actions:
-        t0 = clock()
-        _, _, term, trunc, _ = step(a)
-        t1 = clock()
-        t_step += t1 - t0
-        if term or trunc:
-            env.reset()
-            t_reset += clock() - t1
-            resets += 1
-    return t_step, t_reset, resets
+
+    class Timed(VecEnvWrapper):
+        seconds = 0.0
+
+        def reset(self) -> Any:
+            t0 = clock()
+            try:
+                return self.venv.reset()
+            finally:
+                Timed.seconds += clock() - t0
+
+        def step_async(self, actions: np.ndarray) -> None:
+            t0 = clock()
+            try:
+                self.venv.step_async(actions)
+            finally:
+                Timed.seconds += clock() - t0
+
+        def step_wait(self) -> Any:
+            t0 = clock()
+            try:
+                return self.venv.step_wait()
+            finally:
+                Timed.seconds += clock() - t0
+
+    return Timed(venv)
 
 
-def reset_cost(env: Any, n: int, seed: int) -> float:
-    """Median wall time of one ``env.reset()`` [ms] over *n* resets (after one warm-up)."""
-    env.reset(seed=seed)
-    times = []
-    for _ in range(n):
-        t0 = time.perf_counter()
-        env.reset()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times) * 1e3
-
-
-class _EnvClock:
-    """Wraps an env to add up the wall time of its ``step`` and ``reset`` calls."""
-
-    def __init__(self, env: Any) -> None:
+def sb3_vec_env(n_envs: int, mode: str) -> tuple[Any, str]:
+    try:
+        from alignenv.envs.sb3 import Sb3VecEnv
+    except ImportError:
         import gymnasium as gym
+        from stable_baselines3.common.vec_env import DummyVecEnv
 
-        clock = time.perf_counter
-        outer = self
+        import alignenv  # noqa: F401
 
-        class Timed(gym.Wrapper):
-            def step(self, action: Any) -> Any:
-                t0 = clock()
-                try:
-                    return self.env.step(action)
-                finally:
-                    outer.seconds += clock() - t0
-
-            def reset(self, **kwargs: Any) -> Any:
-                t0 = clock()
-                try:
-                    return self.env.reset(**kwargs)
-                finally:
-                    outer.seconds += clock() - t0
-
-        self.seconds = 0.0
-        self.env = Timed(env)
+        return (DummyVecEnv([lambda: gym.make(PPO_ENV_ID)] * n_envs),
+                "DummyVecEnv (fallback)")
+    return Sb3VecEnv(make_vector_env(PPO_ENV_ID, n_envs, mode)), "Sb3VecEnv"
 
 
-def ppo_throughput(total_steps: int, n_steps: int, seed: int) -> tuple[float, float]:
-    """(env steps/s of PPO training, ms per env step spent inside the env, resets included)."""
+def null_vec_env(like: Any, episode_steps: int) -> Any:
+    """A do-nothing SB3 VecEnv with *like*'s spaces, ``num_envs`` and episode length."""
+    from stable_baselines3.common.vec_env import VecEnv
+
+    class NullVecEnv(VecEnv):
+        def __init__(self) -> None:
+            super().__init__(like.num_envs, like.observation_space, like.action_space)
+            shape = (self.num_envs, *(self.observation_space.shape or ()))
+            self._obs = np.zeros(shape, self.observation_space.dtype)
+            self._t = 0
+
+        def reset(self) -> np.ndarray:
+            self._t = 0
+            return self._obs.copy()
+
+        def step_async(self, actions: np.ndarray) -> None:
+            self._t += 1
+
+        def step_wait(self) -> Any:
+            n = self.num_envs
+            done = self._t >= episode_steps
+            infos: list[dict[str, Any]] = [{} for _ in range(n)]
+            if done:
+                for info in infos:
+                    info["terminal_observation"] = self._obs[0].copy()
+                    info["TimeLimit.truncated"] = True
+                self._t = 0
+            return (self._obs.copy(), np.zeros(n, np.float32), np.full(n, done), infos)
+
+        def close(self) -> None:
+            pass
+
+        def get_attr(self, name: str, indices: Any = None) -> list[Any]:
+            return [None] * len(self._get_indices(indices))
+
+        def set_attr(self, name: str, value: Any, indices: Any = None) -> None:
+            pass
+
+        def env_method(self, name: str, *a: Any, indices: Any = None, **k: Any) -> list[Any]:
+            return [None] * len(self._get_indices(indices))
+
+        def env_is_wrapped(self, wrapper_class: Any, indices: Any = None) -> list[bool]:
+            return [False] * len(self._get_indices(indices))
+
+    return NullVecEnv()
+
+
+def ppo_rate(venv: Any, total_steps: int, n_steps: int, seed: int) -> tuple[float, float]:
+    """(env steps/s of ``model.learn``, ms per env step inside the VecEnv)."""
     import torch
     from stable_baselines3 import PPO
 
     torch.set_num_threads(1)
-    import gymnasium as gym
-
-    clock = _EnvClock(gym.make(ENV_ID))
-    model = PPO("MlpPolicy", clock.env, n_steps=n_steps, batch_size=min(64, n_steps),
-                seed=seed, device="cpu", verbose=0)
-    clock.seconds = 0.0
+    timed = timed_vec_env(venv)
+    model = PPO("MlpPolicy", timed, n_steps=n_steps, batch_size=min(64, n_steps *
+                venv.num_envs), seed=seed, device="cpu", verbose=0)
+    type(timed).seconds = 0.0
     t0 = time.perf_counter()
     model.learn(total_timesteps=total_steps)
     dt = time.perf_counter() - t0
-    clock.env.close()
-    return model.num_timesteps / dt, clock.seconds / model.num_timesteps * 1e3
+    steps = model.num_timesteps
+    return steps / dt, type(timed).seconds / steps * 1e3
 
 
-def null_env(like: Any) -> Any:
-    """A gymnasium env with *like*'s observation and action spaces and episode length
-    that does nothing: zero observations and rewards (SB3's own cost per env step)."""
-    import gymnasium as gym
-
-    episode_steps = int(like.unwrapped.max_steps)
-
-    class NullEnv(gym.Env):
-        observation_space = like.observation_space
-        action_space = like.action_space
-
-        def __init__(self) -> None:
-            self._t = 0
-            self._obs = np.zeros(self.observation_space.shape, self.observation_space.dtype)
-
-        def reset(self, *, seed: int | None = None,
-                  options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
-            super().reset(seed=seed)
-            self._t = 0
-            return self._obs.copy(), {}
-
-        def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-            self._t += 1
-            return self._obs.copy(), 0.0, False, self._t >= episode_steps, {}
-
-    return NullEnv()
+def measure_ppo(n_envs: int, n_steps: int, total: int, repeats: int, mode: str,
+                episode_steps: int) -> dict[str, Any]:
+    rates, in_env, null = [], [], []
+    kind = ""
+    for rep in range(repeats):
+        venv, kind = sb3_vec_env(n_envs, mode)
+        rate, ms = ppo_rate(venv, total, n_steps, seed=rep)
+        rates.append(rate)
+        in_env.append(ms)
+        null.append(ppo_rate(null_vec_env(venv, episode_steps), total, n_steps, seed=rep)[0])
+        venv.close()
+    return {"ppo_steps_per_s": statistics.median(rates), "ppo_steps_per_s_runs":
+            summarize(rates), "ppo_env_ms_per_step": summarize(in_env),
+            "ppo_null_steps_per_s": statistics.median(null),
+            "ppo_null_steps_per_s_runs": summarize(null), "ppo_n_envs": n_envs,
+            "ppo_n_steps": n_steps, "ppo_total_steps": total, "ppo_repeats": repeats,
+            "ppo_vec_env": kind}
 
 
-def ppo_null_throughput(like: Any, total_steps: int, n_steps: int, seed: int) -> float:
-    import torch
-    from stable_baselines3 import PPO
-
-    torch.set_num_threads(1)
-    model = PPO("MlpPolicy", null_env(like), n_steps=n_steps, batch_size=min(64, n_steps),
-                seed=seed, device="cpu", verbose=0)
-    t0 = time.perf_counter()
-    model.learn(total_timesteps=total_steps)
-    return model.num_timesteps / (time.perf_counter() - t0)
+# ----------------------------------------------------------------- memory
+def rss_probe(n: int, mode: str) -> float:
+    """RSS [MB] of this process after building a vector env of *n*, a reset and 20 steps."""
+    venv = make_vector_env(PPO_ENV_ID, n, mode)
+    VecStepper(venv, seed=0).run(20)
+    gc.collect()
+    return rss_mb()
 
 
-def memory_growth(episodes: int, warmup: int) -> dict[str, Any]:
-    import gymnasium as gym
+def probe_in_subprocess(n: int, mode: str) -> float:
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--rss-probe", str(n),
+           "--vectorization", mode]
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if proc.returncode != 0:
+        raise SystemExit(f"bench_env.py: error: memory probe N={n} failed: "
+                         f"{proc.stderr.strip().splitlines()[-1:]}")
+    return float(json.loads(proc.stdout.strip().splitlines()[-1])["rss_mb"])
 
-    env = gym.make(ENV_ID, duration=1.0)
-    rng = np.random.default_rng(7)
-    env.reset(seed=7)
 
-    def episode() -> None:
-        env.reset()
-        done = False
-        while not done:
-            _, _, term, trunc, _ = env.step(rng.uniform(-1, 1, 3).astype(np.float32))
-            done = term or trunc
+def memory_growth(episodes: int, warmup: int, num_envs: int, mode: str) -> dict[str, Any]:
+    """RSS over *episodes* 1-s episodes (summed over the slots), after *warmup* of them."""
+    venv = make_vector_env(PPO_ENV_ID, num_envs, mode, duration=1.0)
+    stepper = VecStepper(venv, seed=7)
 
-    for _ in range(warmup):
-        episode()
+    def fly(n_episodes: int) -> None:
+        ended = 0
+        while ended < n_episodes:
+            step = stepper.venv.step
+            a = stepper.rng.uniform(stepper.low, stepper.high,
+                                    (num_envs, stepper.low.shape[0])).astype(np.float32)
+            _, _, term, trunc, _ = step(a)
+            ended += int(np.logical_or(term, trunc).sum())
+
+    fly(warmup)
     gc.collect()
     start = rss_mb()
     trace = [round(start, 2)]
-    every = max(1, episodes // 8)
-    for i in range(1, episodes + 1):
-        episode()
-        if i % every == 0:
-            gc.collect()
-            trace.append(round(rss_mb(), 2))
+    eighth = max(1, episodes // 8)
+    done = 0
+    while done < episodes:
+        chunk = min(eighth, episodes - done)
+        fly(chunk)
+        done += chunk
+        gc.collect()
+        trace.append(round(rss_mb(), 2))
     end = rss_mb()
-    env.close()
-    return {"method": "RSS (VmRSS, /proc/self/status)", "episodes": episodes,
-            "episode_duration_s": 1.0, "warmup_episodes": warmup,
-            "rss_start_mb": round(start, 2), "rss_end_mb": round(end, 2),
-            "growth_mb": round(end - start, 2), "trace_mb": trace}
+    venv.close()
+    return {"episodes": episodes, "episode_duration_s": 1.0, "warmup_episodes": warmup,
+            "num_envs": num_envs, "rss_start_mb": round(start, 2),
+            "rss_end_mb": round(end, 2), "growth_mb": round(end - start, 2), "trace_mb": trace}
+
+
+# ------------------------------------------------------------- evaluation
+def measure_evaluation(episodes: int) -> dict[str, Any]:
+    with tempfile.TemporaryDirectory() as tmp:
+        argv = ["-m", "alignenv", "evaluate", "--policy", EVAL_POLICY, "--episodes",
+                str(episodes), "--json", str(Path(tmp) / "report.json"), "--no-progress"]
+        t0 = time.perf_counter()
+        proc = subprocess.run([sys.executable, *argv], capture_output=True, text=True,
+                              check=False)
+        wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        print(f"bench_env.py: evaluation failed: {proc.stderr.strip()[-500:]}", file=sys.stderr)
+    return {"command": ["python", *argv[:-3], "--json", "FILE", "--no-progress"],
+            "episodes": episodes, "wall_s": round(wall, 2), "returncode": proc.returncode}
 
 
 # ------------------------------------------------------------------- main
-def summarize(xs: list[float]) -> dict[str, float]:
-    return {"min": min(xs), "median": statistics.median(xs), "max": max(xs)}
-
-
-def main(argv: list[str] | None = None) -> dict[str, Any]:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--quick", action="store_true", help="CI smoke run: few steps, no thresholds")
-    p.add_argument("--repeats", type=int, default=None)
-    p.add_argument("--steps", type=int, default=None, help="agent steps per repeat (>= 5000)")
-    p.add_argument("--ppo-steps", type=int, default=None)
-    p.add_argument("--episodes", type=int, default=None, help="episodes of the memory run")
+def parse(argv: list[str] | None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=(__doc__ or "").split("\n")[0])
+    p.add_argument("--quick", action="store_true", help="CI smoke run: seconds, no thresholds")
+    p.add_argument("--ids", nargs="+", default=None, help="env ids (default: every ENV_IDS)")
+    p.add_argument("--n", nargs="+", type=int, default=None, help="batch sizes (1 8 32)")
+    p.add_argument("--repeats", type=int, default=None, help="repeats of (a) (default 5)")
+    p.add_argument("--aircraft-steps", type=int, default=None,
+                   help="aircraft-steps per (id, N, repeat) and side (default 1920)")
+    p.add_argument("--vectorization", default=None,
+                   choices=("vector_entry_point", "sync", "async"),
+                   help="gym.make_vec mode (default: vector_entry_point if registered)")
     p.add_argument("--skip-ppo", action="store_true")
+    p.add_argument("--ppo-repeats", type=int, default=None)
+    p.add_argument("--ppo-n-steps", type=int, default=None, help="PPO n_steps per env (256)")
+    p.add_argument("--ppo-steps", type=int, default=None, help="PPO timesteps per repeat")
+    p.add_argument("--memory-n", nargs=2, type=int, default=None, metavar=("N1", "N2"))
+    p.add_argument("--episodes", type=int, default=None, help="episodes of the growth run")
+    p.add_argument("--eval", action=argparse.BooleanOptionalAction, default=None,
+                   help="1,000 evaluation episodes (default: on, off with --quick)")
+    p.add_argument("--eval-episodes", type=int, default=1000)
+    p.add_argument("--rss-probe", type=int, default=None, help=argparse.SUPPRESS)
     add_out_arguments(p)
-    args = p.parse_args(argv)
+    return p.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any] | None:
+    args = parse(argv)
+    if args.rss_probe is not None:  # a memory probe (subprocess of a run)
+        mode = args.vectorization or default_vectorization()
+        print(json.dumps({"rss_mb": rss_probe(args.rss_probe, mode)}))
+        return None
     q = args.quick
     out = check_out(args, "bench_env", quick=q)  # before anything is measured
+    mc = machine()
+    from alignenv.envs import ENV_IDS
+
+    mode = args.vectorization or default_vectorization()
+    ids = args.ids or list(ENV_IDS)
+    n_values = sorted(set(args.n or ([1, 4] if q else [1, 8, 32])))
+    n_head = 32 if 32 in n_values else max(n_values)
     repeats = args.repeats or (2 if q else 5)
-    steps = args.steps or (60 if q else 5000)
-    ppo_steps = args.ppo_steps or (128 if q else 4096)
-    ppo_n = 64 if q else 2048
+    steps = args.aircraft_steps or (16 if q else 1920)
+    ppo_envs = 4 if q else 16
+    ppo_n_steps = args.ppo_n_steps or (16 if q else 256)
+    ppo_total = args.ppo_steps or ppo_envs * ppo_n_steps * (1 if q else 2)
+    ppo_repeats = args.ppo_repeats or (1 if q else 3)
+    mem_n = args.memory_n or ([1, 4] if q else [1, 32])
     episodes = args.episodes or (10 if q else 2000)
-    n_resets = 5 if q else 200
+    do_eval = (not q) if args.eval is None else args.eval
 
-    import gymnasium as gym
-
-    import alignenv  # noqa: F401  (registers the env ids)
-
-    env = gym.make(ENV_ID)
-    env.reset(seed=0)
-    un: Any = env.unwrapped
-    sim_steps_per_agent = un.ap_intervals * un.run.flight.substeps
-    raw = RawJSBSim(env)
-    rng = np.random.default_rng(0)
-    shape: tuple[int, ...] = env.action_space.shape or ()
-    actions = rng.uniform(-1.0, 1.0, (steps, *shape)).astype(np.float32)
-    env_steps(env, actions[: min(50, steps)])  # warm-up
-    raw.fly(240)
-    floor = FlightFloor(env)
-    floor.fly(10)
-
-    def series(n: int) -> list[list[float]]:
-        return [[] for _ in range(n)]
-
-    raw_ms, env_ms, ratios, reset_ms, env_loop_ms, ppo = series(6)
-    floor_ms, floor_ratios, ppo_null, ppo_env_ms = series(4)
-    n_sim = steps * sim_steps_per_agent
-    for rep in range(repeats):
-        t_raw = raw.fly(n_sim)
-        raw_ms.append(t_raw / steps * 1e3)  # per agent step's worth of simulation
-        t_floor = floor.fly(steps)
-        floor_ms.append(t_floor / steps * 1e3)
-        floor_ratios.append(t_floor / t_raw)
-        env.reset(seed=rep)
-        t_step, t_reset, _ = env_steps(env, actions)
-        env_ms.append(t_step / steps * 1e3)
-        env_loop_ms.append((t_step + t_reset) / steps * 1e3)
-        ratios.append(t_step / t_raw)
-        reset_ms.append(reset_cost(env, n_resets, seed=100 + rep))
+    overhead: dict[str, Any] = {}
+    facts = None
+    for env_id in ids:
+        overhead[env_id], facts = measure_overhead(env_id, n_values, repeats, steps, mode)
+    assert facts is not None
+    ppo: dict[str, Any] = dict.fromkeys(
+        ("ppo_steps_per_s", "ppo_steps_per_s_runs", "ppo_env_ms_per_step",
+         "ppo_null_steps_per_s", "ppo_null_steps_per_s_runs", "ppo_n_envs", "ppo_n_steps",
+         "ppo_total_steps", "ppo_repeats", "ppo_vec_env"))
     if not args.skip_ppo:
-        for rep in range(repeats):
-            rate, in_env = ppo_throughput(ppo_steps, ppo_n, seed=rep)
-            ppo.append(rate)
-            ppo_env_ms.append(in_env)
-            ppo_null.append(ppo_null_throughput(env, ppo_steps, ppo_n, seed=rep))
-    mem = memory_growth(episodes, warmup=5 if q else 100)
-    env.close()
-
-    sim_seconds_per_agent = sim_steps_per_agent * raw.dt
+        ppo = measure_ppo(ppo_envs, ppo_n_steps, ppo_total, ppo_repeats, mode, facts.max_steps)
+    rss = {str(n): round(probe_in_subprocess(n, mode), 2) for n in mem_n}
+    memory = {"method": RSS_METHOD, "rss_mb_by_n": rss,
+              "per_aircraft_mb": round((rss[str(mem_n[1])] - rss[str(mem_n[0])])
+                                       / (mem_n[1] - mem_n[0]), 3),
+              **memory_growth(episodes, 5 if q else 100, 4 if q else 16, mode)}
+    evaluation = measure_evaluation(args.eval_episodes) if do_eval else None
+    mc["loadavg_at_end"] = loadavg()
+    ratios = {env_id: overhead[env_id][str(n_head)]["ratio"] for env_id in ids}
     result: dict[str, Any] = {
-        "quick": q,
-        "env_id": ENV_ID,
-        "repeats": repeats,
-        "agent_steps_per_repeat": steps,
-        "sim_steps_per_agent_step": sim_steps_per_agent,
-        "overhead_ratio": statistics.median(ratios),
-        "overhead_ratio_min": min(ratios),
-        "overhead_ratio_runs": ratios,
-        "raw_ms_per_agent_step": summarize(raw_ms),
-        "env_step_ms": summarize(env_ms),
-        "env_step_incl_autoreset_ms": summarize(env_loop_ms),
-        "raw_s_per_sim_s": statistics.median(raw_ms) / 1e3 / sim_seconds_per_agent,
-        "env_s_per_sim_s": statistics.median(env_ms) / 1e3 / sim_seconds_per_agent,
-        "reset_ms": statistics.median(reset_ms),
-        "reset_ms_runs": summarize(reset_ms),
-        "ppo_steps_per_s": statistics.median(ppo) if ppo else None,
-        "ppo_steps_per_s_runs": summarize(ppo) if ppo else None,
-        "ppo_total_steps": ppo_steps,
-        "memory": mem,
-        "memory_growth_mb": mem["growth_mb"],
-        # Floors (round 5): the env's flight alone (JSBSim + property reads + envelope
-        # check + autopilot, no sensors/filter/env) over raw JSBSim, and SB3 PPO on a
-        # do-nothing env of the same spaces (SB3's own ceiling).
-        "floor_ratio": statistics.median(floor_ratios),
-        "floor_ratio_runs": floor_ratios,
-        "floor_ms_per_agent_step": summarize(floor_ms),
-        # Inside PPO training: ms per env step spent in env.step/reset (the rest is SB3).
-        "ppo_env_ms_per_step": summarize(ppo_env_ms) if ppo_env_ms else None,
-        "ppo_null_steps_per_s": statistics.median(ppo_null) if ppo_null else None,
-        "ppo_null_steps_per_s_runs": summarize(ppo_null) if ppo_null else None,
-        "machine": machine(),
+        "quick": q, "vectorization": mode, "ids": ids, "n_values": n_values,
+        "n_headline": n_head, "repeats": repeats, "aircraft_steps_per_measurement": steps,
+        "sim_steps_per_agent_step": facts.sim_steps_per_agent_step,
+        "agent_dt_s": facts.agent_dt,
+        "overhead_ratio": ratios, "overhead_ratio_max": max(ratios.values()),
+        "overhead": overhead,
+        **ppo,
+        "memory": memory, "memory_per_aircraft_mb": memory["per_aircraft_mb"],
+        "memory_growth_mb": memory["growth_mb"],
+        "evaluation": evaluation, "eval_wall_s": evaluation["wall_s"] if evaluation else None,
+        "machine": mc,
     }
     print_table(result)
     write_json(out, result)
     return result
 
 
+def _fmt(s: dict[str, float], digits: int = 1) -> str:
+    return (f"{s['median']:.{digits}f} ({s['min']:.{digits}f}-{s['max']:.{digits}f})")
+
+
 def print_table(r: dict[str, Any]) -> None:
-    rows = [
-        ("raw JSBSim, ms per agent step (24 sim steps)", r["raw_ms_per_agent_step"]),
-        ("flight alone (no sensors/filter), ms", r["floor_ms_per_agent_step"]),
-        ("floor ratio (flight alone / raw)", summarize(r["floor_ratio_runs"])),
-        ("env.step(), ms", r["env_step_ms"]),
-        ("env.step() incl. auto-reset, ms", r["env_step_incl_autoreset_ms"]),
-        ("overhead ratio (env step / raw)", summarize(r["overhead_ratio_runs"])),
-        ("env.reset(), ms", r["reset_ms_runs"]),
-    ]
+    print(f"\nper aircraft-step ({r['sim_steps_per_agent_step']} JSBSim steps), us, median "
+          f"(min-max) of {r['repeats']} repeats; vectorization={r['vectorization']}")
+    print(f"{'env id':32s} {'N':>3s} {'raw JSBSim us':>22s} {'vector env us':>22s} "
+          f"{'overhead ratio':>22s} {'autoreset calls':>16s}")
+    for env_id, by_n in r["overhead"].items():
+        for n, e in by_n.items():
+            rr = summarize(e["ratio_runs"])
+            print(f"{env_id:32s} {n:>3s} {_fmt(e['raw_us_per_aircraft_step']):>22s} "
+                  f"{_fmt(e['env_us_per_aircraft_step']):>22s} {_fmt(rr, 2):>22s} "
+                  f"{e['autoreset_calls']:>16d}")
+    print(f"overhead ratio at N = {r['n_headline']} (target <= 1.5): " + ", ".join(
+        f"{k.split('/')[-1]} {v:.2f}" for k, v in r["overhead_ratio"].items()))
     if r["ppo_steps_per_s_runs"]:
-        rows.append(("SB3 PPO, env steps/s", r["ppo_steps_per_s_runs"]))
-        rows.append(("  of which in env.step/reset, ms per step", r["ppo_env_ms_per_step"]))
-        rows.append(("SB3 PPO on a do-nothing env, steps/s", r["ppo_null_steps_per_s_runs"]))
-    print(f"\n{'measurement':48s} {'min':>10s} {'median':>10s}   (n={r['repeats']})")
-    for name, s in rows:
-        print(f"{name:48s} {s['min']:10.3f} {s['median']:10.3f}")
+        print(f"SB3 PPO, {r['ppo_n_envs']} envs ({r['ppo_vec_env']}), env steps/s "
+              f"(target >= 1000): {_fmt(r['ppo_steps_per_s_runs'], 0)}; in the env "
+              f"{_fmt(r['ppo_env_ms_per_step'], 3)} ms per step")
+        print(f"SB3 PPO on a do-nothing VecEnv, steps/s: "
+              f"{_fmt(r['ppo_null_steps_per_s_runs'], 0)}")
     m = r["memory"]
-    print(f"{'memory growth, MB over ' + str(m['episodes']) + ' episodes (RSS)':48s} "
-          f"{m['growth_mb']:10.2f}")
+    print(f"memory: RSS {m['rss_mb_by_n']} MB by N, {m['per_aircraft_mb']:.2f} MB per "
+          f"aircraft; growth {m['growth_mb']:.2f} MB over {m['episodes']} episodes")
+    if r["evaluation"]:
+        e = r["evaluation"]
+        print(f"evaluation: {e['episodes']} episodes of {EVAL_POLICY} in {e['wall_s']:.1f} s "
+              f"(target <= 180 s; exit {e['returncode']})")
     mc = r["machine"]
     print(f"machine: {mc['cpu']}, {mc['cores']} cores, python {mc['python']}, numpy "
-          f"{mc['numpy']}, jsbsim {mc['jsbsim']}, gymnasium {mc['gymnasium']}")
+          f"{mc['numpy']}, jsbsim {mc['jsbsim']}, gymnasium {mc['gymnasium']}; load "
+          f"{mc['loadavg_at_start']} -> {mc['loadavg_at_end']}")
 
 
 if __name__ == "__main__":
