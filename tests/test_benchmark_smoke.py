@@ -1,4 +1,5 @@
-"""Smoke run of the benchmark (issue 8): it runs and writes its JSON keys; no timing thresholds.
+"""Smoke runs of the benchmarks (issues 8, 14, 18): they run and write their JSON keys; no
+timing thresholds.
 
 Every run here writes into ``tmp_path``; by default the scripts write to the git-ignored
 ``reports/benchmarks/`` (issue 14), checked before they measure anything.
@@ -11,6 +12,7 @@ import importlib.util
 import json
 import subprocess
 import sys
+from collections.abc import Iterable
 from pathlib import Path
 
 import pytest
@@ -19,44 +21,72 @@ ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "benchmarks" / "bench_env.py"
 
 
+def _documented(doc: str, keys: Iterable[str]) -> None:
+    for key in keys:
+        assert f"``{key}``" in doc, key
+
+
 def test_bench_env_quick_writes_json(tmp_path: Path) -> None:
+    """Issue 14: one --quick run measures every part and writes its documented JSON keys."""
     pytest.importorskip("stable_baselines3")
+    from alignenv.envs import ENV_IDS
+
     out = tmp_path / "bench.json"
     out.write_text("an older run\n")  # replaced only because of --overwrite
     proc = subprocess.run([sys.executable, str(SCRIPT), "--quick", "--out", str(out),
-                           "--overwrite"], capture_output=True, text=True, timeout=120, cwd=ROOT)
+                           "--overwrite"], capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    assert "overhead ratio" in proc.stdout
+    assert "overhead ratio" in proc.stdout and "do-nothing VecEnv" in proc.stdout
     assert f"wrote {out}" in proc.stdout
     r = json.loads(out.read_text())
-    # issue 14: every key of the JSON is documented in the script's docstring
+    # every key of the JSON is documented in the script's docstring
     doc = ast.get_docstring(ast.parse(SCRIPT.read_text())) or ""
-    for key in (*r, *r["machine"], *r["memory"]):
-        assert f"``{key}``" in doc, key
-    for key in ("overhead_ratio", "reset_ms", "ppo_steps_per_s", "memory", "memory_growth_mb",
-                "machine", "raw_ms_per_agent_step", "env_step_ms"):
-        assert key in r, key
-    for key in ("cpu", "cores", "python", "numpy", "jsbsim"):
+    entries = [e for by_n in r["overhead"].values() for e in by_n.values()]
+    _documented(doc, (*r, *r["machine"], *r["memory"], *(k for e in entries for k in e)))
+    assert r["quick"] is True and r["evaluation"] is None and r["eval_wall_s"] is None
+    assert r["ids"] == list(ENV_IDS) and set(r["overhead"]) == set(ENV_IDS)
+    assert set(r["overhead_ratio"]) == set(ENV_IDS)
+    assert r["overhead_ratio_max"] == max(r["overhead_ratio"].values()) > 0
+    for by_n in r["overhead"].values():
+        assert list(by_n) == [str(n) for n in r["n_values"]]
+        for e in by_n.values():
+            assert len(e["ratio_runs"]) == r["repeats"] and e["ratio"] > 0
+            assert e["raw_us_per_aircraft_step"]["median"] > 0
+            assert e["env_us_per_aircraft_step"]["min"] > 0 and e["clean_calls"] > 0
+    for key in ("cpu", "cores", "python", "numpy", "jsbsim", "loadavg_at_end"):
         assert key in r["machine"], key
-    assert r["overhead_ratio"] > 0 and r["reset_ms"] > 0 and r["ppo_steps_per_s"] > 0
-    assert r["memory"]["method"].startswith("RSS")
-
-
-def test_bench_env_reports_the_floors(tmp_path: Path) -> None:
-    """Round 5: the flight-alone floor and SB3's do-nothing-env ceiling are in the JSON."""
-    pytest.importorskip("stable_baselines3")
-    out = tmp_path / "bench.json"
-    proc = subprocess.run([sys.executable, str(SCRIPT), "--quick", "--out",
-                           str(out)], capture_output=True, text=True, timeout=120, cwd=ROOT)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    r = json.loads(out.read_text())
-    assert len(r["floor_ratio_runs"]) == r["repeats"]
-    assert r["floor_ratio"] > 0 and r["floor_ms_per_agent_step"]["median"] > 0
-    assert r["ppo_null_steps_per_s"] > 0
+    assert r["ppo_steps_per_s"] > 0 and r["ppo_null_steps_per_s"] > 0
     # the env's share of PPO training: positive, and less than the whole time per step
-    share = r["ppo_env_ms_per_step"]["median"]
-    assert 0 < share < 1e3 / r["ppo_steps_per_s"]
-    assert "floor ratio" in proc.stdout and "do-nothing env" in proc.stdout
+    assert 0 < r["ppo_env_ms_per_step"]["median"] < 1e3 / r["ppo_steps_per_s_runs"]["min"]
+    m = r["memory"]
+    assert m["method"].startswith("RSS") and len(m["rss_mb_by_n"]) == 2
+    assert r["memory_per_aircraft_mb"] == m["per_aircraft_mb"]
+    assert m["episodes"] == 10 and len(m["trace_mb"]) >= 2
+
+
+def test_bench_env_counts_autoreset_calls_apart() -> None:
+    """A step call that auto-resets a slot is timed apart and left out of the ratio."""
+    import gymnasium as gym
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        spec = importlib.util.spec_from_file_location("bench_env", SCRIPT)
+        assert spec is not None and spec.loader is not None
+        bench = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(bench)
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    mode = bench.default_vectorization()
+    venv = bench.make_vector_env("alignenv/TransferAlign-v0", 2, mode, duration=0.6)
+    stepper = bench.VecStepper(venv, seed=3)
+    next_step = venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.NEXT_STEP
+    assert stepper.next_step == next_step
+    r = stepper.run(8)  # 3 steps per episode: both slots end at calls 3 and 7
+    venv.close()
+    if next_step:  # ... and are reset in calls 4 and 8
+        assert r["clean_calls"] == 6 and r["slot_resets"] == 4
+    assert len(r["autoreset_times"]) + r["clean_calls"] == 8
+    assert r["slot_resets"] == 2 * len(r["autoreset_times"])
 
 
 def test_bench_env_refuses_an_existing_out_before_measuring(tmp_path: Path) -> None:
