@@ -1,27 +1,44 @@
-"""Where the time of one ``TransferAlign-v0`` agent step goes (issue 8, docs/performance.md).
+"""Where the time of one batched step goes (issue 14, docs/performance.md): the vector env
+by layer.
 
-Two views of the same random-action rollout (seeded, auto-reset):
+One seeded random-action rollout of ``gym.make_vec(ENV_ID, num_envs=N,
+vectorization_mode="vector_entry_point")`` (``--env-id``, ``--n``, ``--steps`` step calls,
+autoresets included), measured three ways:
 
-* ``--sections`` (default): wall time per agent step of each stage, measured
-  by wrapping the stage's method with a timer (no profiler overhead inside
-  the stages; the wrappers cost ~0.3 us each), next to bare ``FGFDMExec.run``
-  for the same number of steps;
-* ``--cprofile``: the top functions by own time under cProfile (which
-  inflates Python-heavy code relative to JSBSim's C++).
+* without a profiler: wall time per aircraft-step (one agent step of one slot) of the env's
+  ``step()``, next to raw JSBSim stepping N aircraft for the same simulated time
+  (``bench_env.RawJSBSim``);
+* under cProfile, the *own* time of every function, summed by where the function lives:
+  ``alignenv.<package>`` (the Python of ``alignenv.sim``, ``.sensors``, ``.nav``,
+  ``.estimation``, ``.scenario``, ``.envs``, ...), ``numpy`` (its Python wrappers and the
+  C methods cProfile sees), ``jsbsim``, ``gymnasium``, ``python`` (built-ins and the standard
+  library) and ``other``.  Two limits: cProfile does not see calls into Cython methods
+  (JSBSim's ``FGFDMExec.run`` and property access) nor numpy's ufuncs, so their time is
+  charged to the Python function that calls them -- JSBSim's C++ is inside
+  ``alignenv.sim`` (compare it with the raw JSBSim line); and cProfile adds a cost per
+  Python call, so Python-heavy layers weigh more than they do unprofiled.  Read the shares
+  as a ranking, not as exact fractions;
+* ``--cprofile``: the top 30 functions by own time as pstats prints them (``.txt``).
 
-Prints a table and writes it to ``reports/benchmarks/profile_step_<YYYYmmdd-HHMMSS>.json``
-(git-ignored; ``.txt`` with ``--cprofile``: the printed statistics), or ``--out PATH`` (an
-existing file only with ``--overwrite``), checked before the rollout
-(``benchmarks/_reports.py``).  JSON keys: ``steps``, ``kernels`` (``numpy`` or ``numba``),
-``sim_steps_per_agent_step``, ``env_step_us`` (the whole ``env.step()``), ``bare_run_us``
-(bare ``FGFDMExec.run`` for the same number of simulation steps, after the rollout),
-``stages_us`` (each timed stage, by the label printed; nested labels are indented and part
-of the stage above), ``rest_us`` (action checks, reward, wrappers), all in microseconds per
-agent step, and ``machine`` (as in ``bench_env.py``).
+The layer table replaces the round-4 stage timers of the single env: the batched code has
+no per-aircraft stage calls left to wrap, and the question it answers is "which layer's
+Python is left per aircraft-step, and how does it compare to JSBSim's own time".
+
+Prints a table and writes ``reports/benchmarks/profile_step_<YYYYmmdd-HHMMSS>.json``
+(git-ignored; ``.txt`` with ``--cprofile``), or ``--out PATH`` (an existing file only with
+``--overwrite``), checked before the rollout (``benchmarks/_reports.py``).  JSON keys:
+``env_id``, ``num_envs``, ``calls`` (step calls of each rollout), ``vectorization``,
+``sim_steps_per_agent_step``, ``env_us_per_aircraft_step`` (unprofiled ``step()``),
+``raw_us_per_aircraft_step`` (N raw aircraft, same simulated time), ``profiled_s`` (total
+own time under cProfile), ``layers`` (``{layer: {"share", "us_per_aircraft_step"}}``: the
+layer's fraction of the profiled own time, and that fraction of the unprofiled
+``env_us_per_aircraft_step``), ``top`` (the 15 functions with the most own time:
+``function``, ``share``, ``calls_per_step``), ``machine`` (as in ``bench_env.py``).
 
 Usage::
 
-    python benchmarks/profile_step.py [--steps 3000] [--cprofile] [--out PATH [--overwrite]]
+    python benchmarks/profile_step.py [--env-id ID] [--n 32] [--steps 200] [--cprofile]
+                                      [--out PATH [--overwrite]]
 """
 
 from __future__ import annotations
@@ -35,158 +52,104 @@ import time
 from collections import defaultdict
 from typing import Any
 
-import numpy as np
 from _reports import add_out_arguments, check_out, write_json, write_text
 
 
-def _wrap(obj: Any, name: str, key: str, acc: dict[str, float]) -> None:
-    f = getattr(obj, name, None)
-    if f is None:  # older versions of the code (profiling a baseline)
-        return
-    clock = time.perf_counter
-
-    def timed(*a: Any, **k: Any) -> Any:
-        t0 = clock()
-        try:
-            return f(*a, **k)
-        finally:
-            acc[key] += clock() - t0
-
-    setattr(obj, name, timed)
+def layer_of(filename: str, funcname: str) -> str:
+    """The layer a profiled function is charged to (see the module docstring)."""
+    path = filename.replace("\\", "/")
+    if "jsbsim" in funcname or "/jsbsim/" in path:
+        return "jsbsim"
+    if "/alignenv/" in path:
+        tail = path.rsplit("/alignenv/", 1)[1].split("/")
+        return "alignenv." + (tail[0] if len(tail) > 1 else tail[0].removesuffix(".py"))
+    if "numpy" in funcname or "/numpy/" in path:
+        return "numpy"
+    if "/gymnasium/" in path:
+        return "gymnasium"
+    if filename == "~" or "/lib/python" in path:
+        return "python"
+    return "other"
 
 
 def main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--steps", type=int, default=3000)
-    p.add_argument("--cprofile", action="store_true")
+    p = argparse.ArgumentParser(description=(__doc__ or "").split("\n")[0])
+    p.add_argument("--env-id", default="alignenv/TransferAlign-v0")
+    p.add_argument("--n", type=int, default=32, help="num_envs (default 32)")
+    p.add_argument("--steps", type=int, default=200, help="step calls per rollout")
+    p.add_argument("--vectorization", default=None, choices=("vector_entry_point", "sync"))
+    p.add_argument("--cprofile", action="store_true", help="print the top functions instead")
     add_out_arguments(p)
     args = p.parse_args(argv)
     out = check_out(args, "profile_step", suffix=".txt" if args.cprofile else ".json")
 
-    import gymnasium as gym
+    from bench_env import (
+        EnvFacts,
+        RawJSBSim,
+        VecStepper,
+        default_vectorization,
+        machine,
+        make_vector_env,
+    )
 
-    import alignenv  # noqa: F401
+    mc = machine()
+    mode = args.vectorization or default_vectorization()
+    venv = make_vector_env(args.env_id, args.n, mode)
+    facts = EnvFacts(venv)
+    stepper = VecStepper(venv, seed=0)
+    stepper.run(min(20, args.steps))  # warm-up
+    n, calls = args.n, args.steps
 
-    env = gym.make("alignenv/TransferAlign-v0")
-    env.reset(seed=0)
-    un = env.unwrapped
-    run = un.run
-    rng = np.random.default_rng(0)
-    acts = rng.uniform(-1, 1, (args.steps, 3)).astype(np.float32)
+    t0 = time.perf_counter()
+    stepper.run(calls)
+    t_env = time.perf_counter() - t0
+    prof = cProfile.Profile()
+    prof.enable()
+    stepper.run(calls)
+    prof.disable()
+    venv.close()
+    raw = RawJSBSim(facts, n)
+    raw.fly(2)
+    t_raw = raw.fly(calls)
 
-    def rollout(n: int) -> float:
-        t0 = time.perf_counter()
-        for i in range(n):
-            _, _, term, trunc, _ = env.step(acts[i])
-            if term or trunc:
-                env.reset()
-        return time.perf_counter() - t0
-
-    rollout(min(200, args.steps))
+    stats = pstats.Stats(prof)
     if args.cprofile:
-        prof = cProfile.Profile()
-        prof.enable()
-        rollout(args.steps)
-        prof.disable()
         text = io.StringIO()
-        pstats.Stats(prof, stream=text).sort_stats("tottime").print_stats(30)
+        stats.stream = text  # type: ignore[attr-defined]
+        stats.sort_stats("tottime").print_stats(30)
         print(text.getvalue())
         write_text(out, text.getvalue())
         return
-
-    acc: dict[str, float] = defaultdict(float)
-    ac = run.flight.aircraft
-    bare = ac._fdm.run
-    _wrap(ac, "run_rows", "aircraft.run_rows (JSBSim + reads + check)", acc)
-    if not hasattr(ac, "run_rows"):
-        _wrap(ac, "run", "aircraft.run (JSBSim + reads + check)", acc)
-    ap = run.flight.autopilot
-    if hasattr(ap, "law"):  # Flight.step sets up the command's law once, then calls it
-        make_law, clock = ap.law, time.perf_counter
-
-        def law(cmd: Any) -> Any:
-            t0 = clock()
-            f = make_law(cmd)
-            acc["autopilot.controls"] += clock() - t0
-
-            def timed(row: Any) -> Any:
-                t1 = clock()
-                try:
-                    return f(row)
-                finally:
-                    acc["autopilot.controls"] += clock() - t1
-
-            return timed
-
-        ap.law = law
-    else:
-        _wrap(ap, "controls", "autopilot.controls", acc)
-    _wrap(ac, "set_controls", "aircraft.set_controls", acc)
-    _wrap(run.flight, "step", "flight.step (total)", acc)
-    _wrap(run, "process_rows", "pipeline.process_rows (total)", acc)
-    _wrap(run, "_slave_samples", "  slave truth (lever arm, flexure)", acc)
-    import alignenv.scenario.run as pipeline_mod
-
-    if hasattr(pipeline_mod, "paired_increments"):  # master + slave in one stacked pass
-        _wrap(pipeline_mod, "paired_increments", "  increments (master + slave)", acc)
-        if hasattr(pipeline_mod, "paired_increments_compiled"):  # ALIGNENV_KERNELS=numba
-            _wrap(pipeline_mod, "paired_increments_compiled", "  increments (master + slave)",
-                  acc)
-    else:  # older versions of the code (profiling a baseline)
-        _wrap(run._m_integ, "step_increments", "  increments (master)", acc)
-        _wrap(run._s_integ, "step_increments", "  increments (slave)", acc)
-    _wrap(run.filter, "add_samples", "  filter.add_samples", acc)
-    _wrap(run.filter, "_interval", "    filter._interval (update)", acc)
-    _wrap(run.reference, "update", "  lipton.update", acc)
-    _wrap(un, "_observation", "env._observation", acc)
-    _wrap(un, "_info", "env._info", acc)
-    _wrap(un, "_record", "env._record", acc)
-
-    # The IMUs are rebuilt at every reset: time them through the class.
-    from alignenv.sensors.imu import Imu
-
-    orig_measure = Imu.measure
-
-    def measure(self: Any, *a: Any) -> Any:
-        t0 = time.perf_counter()
-        try:
-            return orig_measure(self, *a)
-        finally:
-            acc["  imu.measure (master + slave)"] += time.perf_counter() - t0
-
-    Imu.measure = measure  # type: ignore[method-assign]
-    n = args.steps
-    total = rollout(n)
-    Imu.measure = orig_measure  # type: ignore[method-assign]
-    steps_per_agent = un.ap_intervals * run.flight.substeps
-    t0 = time.perf_counter()
-    for _ in range(n * steps_per_agent):
-        bare()
-    t_bare = time.perf_counter() - t0
-
-    try:
-        from alignenv.kernels import ACTIVE as kernels_active
-    except ImportError:  # older trees
-        kernels_active = "numpy"
-    print(f"\nper agent step ({steps_per_agent} JSBSim steps), {n} steps, microseconds "
-          f"(kernels: {kernels_active}):")
-    print(f"{'env.step() total':48s} {total / n * 1e6:9.1f}")
-    print(f"{'bare FGFDMExec.run x' + str(steps_per_agent) + ' (same count, after)':48s} "
-          f"{t_bare / n * 1e6:9.1f}")
-    for k, v in acc.items():
-        print(f"{k:48s} {v / n * 1e6:9.1f}")
-    known = acc["flight.step (total)"] + acc["pipeline.process_rows (total)"] + \
-        acc["env._observation"] + acc["env._info"] + acc["env._record"]
-    print(f"{'rest of env.step (action checks, reward, wrappers)':48s} "
-          f"{(total - known) / n * 1e6:9.1f}")
-    from bench_env import machine
-
-    write_json(out, {
-        "steps": n, "kernels": kernels_active, "sim_steps_per_agent_step": steps_per_agent,
-        "env_step_us": total / n * 1e6, "bare_run_us": t_bare / n * 1e6,
-        "stages_us": {k: v / n * 1e6 for k, v in acc.items()},
-        "rest_us": (total - known) / n * 1e6, "machine": machine(),
-    })
+    own: dict[str, float] = defaultdict(float)
+    funcs = []
+    raw_stats: dict[Any, Any] = stats.stats  # type: ignore[attr-defined]
+    for (filename, line, funcname), (_cc, ncalls, tottime, _ct, _callers) in raw_stats.items():
+        own[layer_of(filename, funcname)] += tottime
+        funcs.append((tottime, ncalls, f"{filename}:{line}({funcname})"))
+    total = sum(own.values())
+    env_us = t_env / (calls * n) * 1e6
+    layers = {k: {"share": v / total, "us_per_aircraft_step": v / total * env_us}
+              for k, v in sorted(own.items(), key=lambda kv: -kv[1])}
+    top = [{"function": name, "share": t / total, "calls_per_step": c / calls}
+           for t, c, name in sorted(funcs, reverse=True)[:15]]
+    result = {"env_id": args.env_id, "num_envs": n, "calls": calls, "vectorization": mode,
+              "sim_steps_per_agent_step": facts.sim_steps_per_agent_step,
+              "env_us_per_aircraft_step": env_us,
+              "raw_us_per_aircraft_step": t_raw / (calls * n) * 1e6,
+              "profiled_s": total, "layers": layers, "top": top, "machine": mc}
+    print(f"\n{args.env_id}, N = {n}, {calls} step calls ({mode}); per aircraft-step "
+          f"({facts.sim_steps_per_agent_step} JSBSim steps), us:")
+    print(f"{'vector env step() (unprofiled)':40s} {env_us:9.1f}")
+    print(f"{'raw JSBSim, N aircraft, same sim time':40s} "
+          f"{result['raw_us_per_aircraft_step']:9.1f}")
+    print("own time under cProfile by layer (share; share x unprofiled step); JSBSim's C++ "
+          "is in alignenv.sim:")
+    for k, v in layers.items():
+        print(f"  {k:38s} {v['share']:8.1%} {v['us_per_aircraft_step']:9.1f}")
+    print("top functions by own time:")
+    for f in top[:10]:
+        print(f"  {f['share']:6.1%} {f['calls_per_step']:8.1f}/call  {f['function'][-90:]}")
+    write_json(out, result)
 
 
 if __name__ == "__main__":

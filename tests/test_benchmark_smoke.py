@@ -145,3 +145,18 @@ def test_bench_backends_quick(tmp_path: Path) -> None:
     assert all(s["episodes_per_s"] > 0 and s["model_s"] > 0 for s in r["scaling"])
     assert r["t_episode_s"] > 0 and r["result_bytes_per_episode"] > 0
     assert {p["episodes"] for p in r["projection"]} == {1_000, 10_000}
+
+
+def test_profile_step_writes_its_layers(tmp_path: Path) -> None:
+    """Issue 14: the batched profile (vector env by layer) runs and writes documented keys."""
+    script = ROOT / "benchmarks" / "profile_step.py"
+    out = tmp_path / "profile.json"
+    proc = subprocess.run([sys.executable, str(script), "--n", "2", "--steps", "3", "--out",
+                           str(out)], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    r = json.loads(out.read_text())
+    doc = ast.get_docstring(ast.parse(script.read_text())) or ""
+    _documented(doc, (*r, *r["top"][0]))
+    assert r["num_envs"] == 2 and r["env_us_per_aircraft_step"] > 0
+    assert abs(sum(v["share"] for v in r["layers"].values()) - 1.0) < 1e-9
+    assert any(k.startswith("alignenv.") for k in r["layers"])
