@@ -16,10 +16,11 @@ ONE run measures, in one process (the memory probes and the evaluation in subpro
       and reference computation on, ``step()`` with seeded random actions (uniform in the
       action box, a new (N, n_act) batch per call).  A step call in which at least one slot
       is auto-reset (NEXT_STEP: the call after a slot ended; SAME_STEP: the call in which it
-      ended) is an *autoreset call*: timed and counted apart and left out of the ratio, so
-      the ratio compares aircraft-steps that both sides fly.  The other calls are *clean
-      calls*; each is N aircraft-steps (one aircraft-step = one agent step of one slot:
-      ``sim_steps_per_agent_step`` JSBSim steps).
+      ended; DISABLED: the call in which it ended, with the harness's ``reset(options=
+      {"reset_mask": ended})`` after it) is an *autoreset call*: timed and counted apart
+      and left out of the ratio, so the ratio compares aircraft-steps that both sides fly.
+      The other calls are *clean calls*; each is N aircraft-steps (one aircraft-step = one
+      agent step of one slot: ``sim_steps_per_agent_step`` JSBSim steps).
 
     ``overhead_ratio[env_id]`` = median over the repeats of (env time per aircraft-step in
     clean calls / raw JSBSim time per aircraft-step), at N = 32.  Target <= 1.5.
@@ -223,13 +224,14 @@ class VecStepper:
         step, clock = self.venv.step, time.perf_counter
         shape = (calls, self.n, self.low.shape[0])
         actions = self.rng.uniform(self.low, self.high, shape).astype(np.float32)
-        clean_s, clean, auto_times, slot_resets = 0.0, 0, [], 0
+        clean_s, clean, auto_times, slot_resets, ended = 0.0, 0, [], 0, 0
         for a in actions:
             resetting = int(self.pending.sum()) if self.next_step else 0
             t0 = clock()
             _, _, term, trunc, _ = step(a)
             dt = clock() - t0
             done = np.logical_or(term, trunc)
+            ended += int(done.sum())
             if self.same_step:
                 resetting = int(done.sum())
             elif not self.next_step and done.any():  # DISABLED: we reset the ended slots
@@ -245,7 +247,7 @@ class VecStepper:
                 clean += 1
             self.pending = done
         return {"clean_s": clean_s, "clean_calls": clean, "autoreset_times": auto_times,
-                "slot_resets": slot_resets}
+                "slot_resets": slot_resets, "ended": ended}
 
 
 # ------------------------------------------------------------- raw JSBSim
@@ -532,11 +534,7 @@ def memory_growth(episodes: int, warmup: int, num_envs: int, mode: str) -> dict[
     def fly(n_episodes: int) -> None:
         ended = 0
         while ended < n_episodes:
-            step = stepper.venv.step
-            a = stepper.rng.uniform(stepper.low, stepper.high,
-                                    (num_envs, stepper.low.shape[0])).astype(np.float32)
-            _, _, term, trunc, _ = step(a)
-            ended += int(np.logical_or(term, trunc).sum())
+            ended += stepper.run(1)["ended"]
 
     fly(warmup)
     gc.collect()
