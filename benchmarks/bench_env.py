@@ -57,7 +57,7 @@ checked before anything is measured (``benchmarks/_reports.py``).
 
 Usage::
 
-    python benchmarks/bench_env.py                 # full run, a few minutes on 2 cores
+    python benchmarks/bench_env.py                 # full run: ~6 min on 2 cores + the evaluation
     python benchmarks/bench_env.py --quick         # CI smoke run (seconds, no thresholds)
     python benchmarks/bench_env.py --ids alignenv/TransferAlign-v0 --n 32 --no-eval
 
