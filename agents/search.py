@@ -157,25 +157,40 @@ class Actor:
         return sum(w[0] * w[1] + b[0] for w, b in self.shapes)
 
     def layers(self, theta: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """``(W, b)`` per layer of *theta* (P,), or their stacks ``(N, o, i)``, ``(N, o)``
+        of a stack of parameter vectors (N, P)."""
+        lead = theta.shape[:-1]
         out, i = [], 0
         for (wo, wi), (bo,) in self.shapes:
-            w = theta[i:i + wo * wi].reshape(wo, wi)
+            w = theta[..., i:i + wo * wi].reshape(*lead, wo, wi)
             i += wo * wi
-            out.append((w, theta[i:i + bo]))
+            out.append((w, theta[..., i:i + bo]))
             i += bo
         return out
 
-    def __call__(self, theta: np.ndarray, obs: np.ndarray) -> np.ndarray:
+    def normalize(self, obs: np.ndarray) -> np.ndarray:
+        """``VecNormalize.normalize_obs`` with the frozen statistics (float64)."""
         x = np.asarray(obs, dtype=np.float64)
-        if self.obs_mean is not None and self.obs_var is not None:
-            # VecNormalize.normalize_obs with the frozen statistics
-            x = np.clip((x - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon),
-                        -self.clip_obs, self.clip_obs)
-        layers = self.layers(theta)
+        if self.obs_mean is None or self.obs_var is None:
+            return x
+        return np.clip((x - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon),
+                       -self.clip_obs, self.clip_obs)
+
+    def batch(self, thetas: np.ndarray, obs: np.ndarray) -> np.ndarray:
+        """The actions (N, act_dim) of N parameter vectors *thetas* (N, P) on N
+        observations *obs* (N, obs_dim), row by row: ``x <- tanh(W_n x_n + b_n)`` for the
+        hidden layers, ``clip(W_n x_n + b_n)`` for the last, one batched product per
+        layer over the N weight stacks."""
+        x = self.normalize(obs)
+        layers = self.layers(np.asarray(thetas, dtype=np.float64))
         for w, b in layers[:-1]:
-            x = np.tanh(w @ x + b)
+            x = np.tanh(np.einsum("noi,ni->no", w, x) + b)
         w, b = layers[-1]
-        return np.clip(w @ x + b, self.low, self.high)
+        return np.clip(np.einsum("noi,ni->no", w, x) + b, self.low, self.high)
+
+    def __call__(self, theta: np.ndarray, obs: np.ndarray) -> np.ndarray:
+        """The action of one parameter vector on one observation (:meth:`batch`, N = 1)."""
+        return self.batch(np.asarray(theta)[None], np.asarray(obs)[None])[0]
 
 
 def actor_of(model: Any, venv: Any) -> tuple[Actor, np.ndarray]:
@@ -239,25 +254,28 @@ class WorkerSpec:
 #: (parameters or None, seeds, baseline or None): one candidate on a few seeds
 Chunk = tuple[np.ndarray | None, list[int], str | None]
 Result = tuple[float, float, bool]  # (return, final misalignment [rad], terminated)
+#: One backend task: the candidates ``(theta or None, baseline or None)`` and the slots
+#: ``(candidate index, seed)`` of one vector-env batch.
+Batch = tuple[list[tuple[np.ndarray | None, str | None]], list[tuple[int, int]]]
 
-#: per-process cache of the workers (every backend): env key -> env, built on first use
-_ENVS: dict[str, Any] = {}
+#: per-process cache of the workers (every backend): (env key, slots) -> vector env
+_VENVS: dict[tuple[str, int], Any] = {}
 
 
-def _env(spec: WorkerSpec) -> Any:
-    key = spec.env_key()
-    if key not in _ENVS:
-        import gymnasium as gym
+def _vector_env(spec: WorkerSpec, n: int) -> Any:
+    """This process's vector env of *n* slots for *spec* (built on first use)."""
+    from alignenv.evaluation.episodes import make_vector_env
 
-        import alignenv  # noqa: F401  (registers the ids)
-
-        _ENVS[key] = gym.make(spec.env_id, **spec.env_kwargs)
-    return _ENVS[key]
+    key = (spec.env_key(), int(n))
+    if key not in _VENVS:
+        _VENVS[key] = make_vector_env(spec.env_id, n, spec.env_kwargs)
+    return _VENVS[key]
 
 
 def _rollout(env: Any, actor: Actor, theta: np.ndarray | None, seed: int,
              baseline: str | None = None) -> Result:
-    """(return, final misalignment [rad], terminated) of one episode on *seed*."""
+    """(return, final misalignment [rad], terminated) of one episode on *seed* on the
+    single env *env*: the reference the batched :func:`fly_batch_task` is tested against."""
     policy = None
     if baseline is not None:
         from alignenv.baselines import make_baseline
@@ -273,15 +291,53 @@ def _rollout(env: Any, actor: Actor, theta: np.ndarray | None, seed: int,
     return total, float(info.get("misalignment", math.nan)), bool(term)
 
 
-def fly_chunk(task: tuple[WorkerSpec, Chunk]) -> list[Result]:
-    """One backend task: a candidate (or a baseline) on its seeds, in a worker."""
-    spec, (theta, seeds, baseline) = task
-    env = _env(spec)
-    return [_rollout(env, spec.actor, theta, s, baseline) for s in seeds]
+def batch_actor(venv: Any, actor: Actor, cands: Sequence[tuple[np.ndarray | None, str | None]],
+                owner: Sequence[int]) -> Any:
+    """``act(obs (N, obs_dim)) -> (N, act_dim)`` for a batch whose slot ``i`` flies
+    candidate ``cands[owner[i]]``: the parameter candidates' slots in one
+    :meth:`Actor.batch` call (each slot with its own parameters), each baseline's slots
+    in one call of its (batched) ``predict``."""
+    from alignenv.baselines import make_baseline
+    from alignenv.evaluation.episodes import slot_env
+
+    owner_a = np.asarray(owner)
+    is_theta = np.array([cands[k][0] is not None for k in owner], dtype=bool)
+    learned = np.flatnonzero(is_theta)
+    stack = (np.stack([cands[owner[i]][0] for i in learned]) if learned.size else None)
+    scripted: list[tuple[np.ndarray, Any]] = []
+    for name in sorted({c[1] for c in cands if c[0] is None and c[1] is not None}):
+        idx = np.flatnonzero(~is_theta & np.isin(owner_a, [k for k, c in enumerate(cands)
+                                                           if c[0] is None and c[1] == name]))
+        if idx.size:
+            scripted.append((idx, make_baseline(name, env=slot_env(venv, 0))))
+    n_act = int(np.prod(venv.single_action_space.shape))
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        a = np.zeros((len(obs), n_act), dtype=np.float32)
+        if stack is not None:
+            a[learned] = actor.batch(stack, obs[learned])
+        for idx, policy in scripted:
+            a[idx] = policy.predict(obs[idx])[0]
+        return a
+
+    return act
+
+
+def fly_batch_task(task: tuple[WorkerSpec, Batch]) -> list[Result]:
+    """One backend task: a batch of (candidate, seed) slots flown as one vector-env batch
+    in a worker (:func:`alignenv.evaluation.episodes.fly_batch`); results in slot order."""
+    from alignenv.evaluation.episodes import fly_batch
+
+    spec, (cands, slots) = task
+    venv = _vector_env(spec, len(slots))
+    act = batch_actor(venv, spec.actor, cands, [k for k, _ in slots])
+    eps = fly_batch(venv, act, [s for _, s in slots])
+    return [(e.episode_return, float(e.final_info.get("misalignment", math.nan)), e.terminated)
+            for e in eps]
 
 
 def chunk_size(episodes: int, workers: int) -> int:
-    """Seeds per task so that *episodes* episodes make at least *workers* tasks."""
+    """Slots per task so that *episodes* episodes make at least *workers* tasks."""
     return max(1, -(-episodes // workers))
 
 
@@ -307,8 +363,9 @@ def search_backend(backend: str = "local", workers: int = 2,
 class Evaluator:
     """Flies candidate parameter vectors on given seeds on an execution backend.
 
-    Each candidate's seeds go out in chunks (:func:`chunk_size`); the results come back
-    in the order of the candidates and seeds whatever the backend and worker count.
+    Every (candidate, seed) pair of a :meth:`run` is one slot of one batch; the slots are
+    split into one vector-env batch per worker (:func:`chunk_size`), and the results come
+    back in the order of the candidates and seeds whatever the backend and worker count.
     *backend* (an open :class:`~alignenv.execution.Backend`) is used and left open;
     otherwise one is made from *backend_name*, *workers*, *address* and closed by
     :meth:`close`.
@@ -325,17 +382,14 @@ class Evaluator:
 
     def run(self, candidates: Sequence[Chunk]) -> list[list[Result]]:
         """Per candidate ``(theta, seeds, baseline)``: its results on its seeds, in order."""
-        total = sum(len(c[1]) for c in candidates)
-        size = chunk_size(total, self.workers)
-        tasks: list[tuple[WorkerSpec, Chunk]] = []
-        owner: list[int] = []
-        for k, (theta, seeds, baseline) in enumerate(candidates):
-            for part in range(0, len(seeds), size):
-                tasks.append((self.spec, (theta, list(seeds[part:part + size]), baseline)))
-                owner.append(k)
+        cands = [(theta, baseline) for theta, _, baseline in candidates]
+        slots = [(k, int(s)) for k, (_, seeds, _) in enumerate(candidates) for s in seeds]
+        size = chunk_size(len(slots), self.workers)
+        tasks = [(self.spec, (cands, slots[i:i + size])) for i in range(0, len(slots), size)]
         out: list[list[Result]] = [[] for _ in candidates]
-        for k, res in zip(owner, self.backend.map(fly_chunk, tasks), strict=True):
-            out[k].extend(res)
+        flat = [r for res in self.backend.map(fly_batch_task, tasks) for r in res]
+        for (k, _), r in zip(slots, flat, strict=True):
+            out[k].append(r)
         return out
 
     def close(self) -> None:

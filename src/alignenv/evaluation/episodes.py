@@ -23,6 +23,14 @@ Metrics of an episode (:class:`EpisodeResult`; angles in radians):
   steps with a negative ``load_factor``, ``altitude`` or ``airspeed`` reward
   term; ``termination_reason`` -- ``info["termination_reason"]``, or
   ``"time_limit"`` when truncated.
+
+Batched flights (issue 14): :func:`run_episodes` flies a chunk of seeds of one policy as
+one batch on a gymnasium vector env (:func:`make_vector_env`, one slot per seed) and
+gives every seed the same :class:`EpisodeResult` as :func:`run_episode` on the single env
+(to floating-point tolerance: a seed's episode does not depend on its slot or on N).
+:func:`fly_batch` is the loop underneath (also the policy search's, ``agents/search.py``):
+both gymnasium autoreset modes (``metadata["autoreset_mode"]``) are handled, and a slot's
+outputs after its episode ended are ignored.
 """
 
 from __future__ import annotations
@@ -173,6 +181,187 @@ def run_episode(env: Any, policy: Any, seed: int,
                            for th in thresholds},
         episode_return=ret, envelope_violations=violations, termination_reason=reason,
         steps=steps, duration=float(info["time"]), series=series)
+
+
+# ------------------------------------------------------------------ batched flights
+#: How :func:`make_vector_env` builds its vector env: gymnasium's ``vectorization_mode``.
+VECTORIZATION_MODE = "sync"
+
+
+def make_vector_env(env_id: str, n: int, env_kwargs: dict[str, Any] | None = None,
+                    wrappers: Sequence[Callable[[Any], Any]] | None = None) -> Any:
+    """A gymnasium vector env of *n* slots of *env_id* (``gym.make_vec``) with *env_kwargs*.
+
+    The one place where the training, the search and the evaluation build their batched
+    env.  *wrappers* (per-slot ``gymnasium.Wrapper`` factories, e.g. the training's
+    ``PairedBaselineReward``) need per-slot envs: with them the vector env is gymnasium's
+    ``sync`` one whatever :data:`VECTORIZATION_MODE` says.
+    """
+    import gymnasium as gym
+
+    import alignenv  # noqa: F401 - registers the ids
+
+    mode = VECTORIZATION_MODE if not wrappers else "sync"
+    kw: dict[str, Any] = {"wrappers": list(wrappers)} if wrappers else {}
+    return gym.make_vec(env_id, num_envs=int(n), vectorization_mode=mode,
+                        **kw, **dict(env_kwargs or {}))
+
+
+def sb3_vec_env(vector_env: Any) -> Any:
+    """The stable-baselines3 ``VecEnv`` of a gymnasium vector env (from
+    :func:`make_vector_env`): slot ``i`` is SB3's env ``i``, so ``seed(s)`` before the
+    first reset seeds slot ``i`` with ``s + i``."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    return DummyVecEnv([(lambda e=e: e) for e in vector_env.envs])
+
+
+def autoreset_mode(venv: Any) -> str:
+    """``"NextStep"``, ``"SameStep"`` or ``"Disabled"``: the vector env's autoreset mode
+    (``metadata["autoreset_mode"]``, gymnasium's default NEXT_STEP when absent)."""
+    mode = (getattr(venv, "metadata", None) or {}).get("autoreset_mode", "NextStep")
+    return str(getattr(mode, "value", mode))
+
+
+def slot_env(venv: Any, i: int) -> Any:
+    """The single env flying slot *i* (its ``telemetry`` and ``run``), for the end of an
+    episode: read it before the slot's next step (NEXT_STEP autoreset resets it then)."""
+    return venv.envs[i].unwrapped
+
+
+@dataclass
+class BatchEpisode:
+    """What :func:`fly_batch` measured of one slot's episode."""
+
+    seed: int
+    episode_return: float
+    steps: int
+    terminated: bool
+    initial_info: dict[str, Any]
+    final_info: dict[str, Any]
+    envelope_violations: int
+    end: Any = None  #: what ``at_end(venv, slot, info)`` returned at the episode's end
+
+
+def _slot_info(info: dict[str, Any], i: int) -> dict[str, Any]:
+    """Slot *i*'s entries of a vector info dict (gymnasium's arrays + ``_key`` masks)."""
+    out: dict[str, Any] = {}
+    for k, v in info.items():
+        if k.startswith("_"):
+            continue
+        mask = info.get("_" + k)
+        if mask is not None and not bool(np.asarray(mask)[i]):
+            continue
+        if isinstance(v, dict):
+            out[k] = _slot_info(v, i)
+        else:
+            x = v[i]
+            out[k] = x.item() if isinstance(x, np.generic) else x
+    return out
+
+
+def _envelope_flags(info: dict[str, Any], n: int) -> np.ndarray:
+    """(n,) bool: the slots whose step had a negative envelope reward term."""
+    terms = info.get("reward_terms") or {}
+    bad = np.zeros(n, dtype=bool)
+    for k in ENVELOPE_TERMS:
+        if k in terms:
+            bad |= np.asarray(terms[k], dtype=float) < 0.0
+    return bad
+
+
+def fly_batch(venv: Any, act: Callable[[np.ndarray], np.ndarray], seeds: Sequence[int],
+              at_end: Callable[[Any, int, dict[str, Any]], Any] | None = None
+              ) -> list[BatchEpisode]:
+    """Fly one episode per slot of *venv* (``len(seeds) == venv.num_envs``) from
+    ``venv.reset(seed=seeds)``, every slot's actions from ``act(obs (N, obs_dim))``, until
+    every slot's episode has ended.
+
+    A slot whose episode has ended keeps being stepped with the others (its autoreset
+    episode is ignored).  The end of an episode is read from the step that ended it:
+    under NEXT_STEP autoreset that step's info, under SAME_STEP its ``final_info``.
+    ``at_end(venv, slot, final_info)`` is called right then (before the next step).
+    """
+    n = int(venv.num_envs)
+    if len(seeds) != n:
+        raise ValueError(f"fly_batch: {len(seeds)} seeds for a vector env of {n} slots")
+    same_step = autoreset_mode(venv) == "SameStep"
+    obs, info = venv.reset(seed=[int(s) for s in seeds])
+    initial = [_slot_info(info, i) for i in range(n)]
+    running = np.ones(n, dtype=bool)
+    ret = np.zeros(n)
+    steps = np.zeros(n, dtype=int)
+    violations = np.zeros(n, dtype=int)
+    out: list[BatchEpisode | None] = [None] * n
+    while running.any():
+        obs, reward, term, trunc, info = venv.step(act(obs))
+        done = running & (np.asarray(term) | np.asarray(trunc))
+        ret[running] += np.asarray(reward, dtype=float)[running]
+        steps[running] += 1
+        flags = _envelope_flags(info, n)
+        final = info.get("final_info") if same_step else None
+        if final is not None:  # the done slots' own values are in final_info
+            fmask = np.asarray(info.get("_final_info", np.ones(n, dtype=bool)), dtype=bool)
+            flags = np.where(fmask, _envelope_flags(final, n), flags)
+        violations[running & flags] += 1
+        for i in np.flatnonzero(done):
+            src = final if (same_step and final is not None) else info
+            fin = _slot_info(src, int(i))
+            out[i] = BatchEpisode(int(seeds[i]), float(ret[i]), int(steps[i]), bool(term[i]),
+                                  initial[i], fin, int(violations[i]),
+                                  at_end(venv, int(i), fin) if at_end is not None else None)
+        running &= ~done
+    return [o for o in out if o is not None]
+
+
+def _end_state(venv: Any, i: int, info: dict[str, Any]) -> tuple[dict[str, list[float]],
+                                                                  float, float]:
+    """Slot *i*'s telemetry series and final tilt/heading, at the end of its episode."""
+    base = slot_env(venv, i)
+    tilt, heading = _tilt_heading(base, info["misalignment_axes"])
+    return base.telemetry.series(), tilt, heading
+
+
+def _result(ep: BatchEpisode, thresholds: Sequence[float]) -> EpisodeResult:
+    """The :class:`EpisodeResult` of a batched episode (the same fields as
+    :func:`run_episode`'s, from the slot's infos and its end state)."""
+    info = ep.final_info
+    series, tilt, heading = ep.end
+    final = float(info["misalignment"])
+    ref = float(info["lipton_reference"])
+    reason = (str(info.get("termination_reason", "terminated")) if ep.terminated
+              else "time_limit")
+    return EpisodeResult(
+        seed=ep.seed, final_misalignment=final, final_tilt=tilt, final_heading=heading,
+        final_sigma=float(info["misalignment_sigma"]), lipton_reference=ref,
+        ratio_to_reference=final / ref if ref > 0 else float("nan"),
+        initial_misalignment=float(ep.initial_info["misalignment"]),
+        time_to_threshold={threshold_key(th): time_to_threshold(series["t"],
+                                                               series["misalignment"], th)
+                           for th in thresholds},
+        episode_return=ep.episode_return, envelope_violations=ep.envelope_violations,
+        termination_reason=reason, steps=ep.steps, duration=float(info["time"]),
+        series=series)
+
+
+def batch_actions(policy: Any, n_act: int) -> Callable[[np.ndarray], np.ndarray]:
+    """``act(obs (N, obs_dim)) -> (N, n_act) float32``: the deterministic actions of
+    *policy* (``predict`` interface, batched: an SB3 model or a scripted baseline)."""
+    def act(obs: np.ndarray) -> np.ndarray:
+        a, _ = policy.predict(obs, deterministic=True)
+        return np.asarray(a, dtype=np.float32).reshape(len(obs), n_act)
+
+    return act
+
+
+def run_episodes(venv: Any, policy: Any, seeds: Sequence[int],
+                 thresholds: Sequence[float] = DEFAULT_THRESHOLDS) -> list[EpisodeResult]:
+    """:func:`run_episode` of every seed of *seeds* as one batch on *venv* (a vector env
+    of ``len(seeds)`` slots, :func:`make_vector_env`), the policy's ``predict`` called once
+    per agent step on all slots; results in the order of *seeds*."""
+    n_act = int(np.prod(venv.single_action_space.shape))
+    eps = fly_batch(venv, batch_actions(policy, n_act), seeds, at_end=_end_state)
+    return [_result(ep, thresholds) for ep in eps]
 
 
 def evaluate(env: Any, policy: Any, seeds: Sequence[int],
