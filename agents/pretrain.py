@@ -94,55 +94,105 @@ class Demonstrations:
     final_misalignment: list[float]
 
 
+def episode_seeds(cfg: PretrainConfig, paired: dict[str, Any] | None = None) -> list[int]:
+    """The env seed of every demonstration: ``seed + k``, or with the paired reward the
+    seed its wrapper draws from ``seed + k`` (``PairedBaselineReward.reset``)."""
+    seeds = [cfg.seed + k for k in range(cfg.episodes)]
+    if paired is None:
+        return seeds
+    return [int(np.random.default_rng(s).integers(0, 2**31 - 1)) for s in seeds]
+
+
 def collect(env_id: str, env_kwargs: dict[str, Any], cfg: PretrainConfig,
             gamma: float, progress: bool = True,
             paired: dict[str, Any] | None = None) -> Demonstrations:
-    """Roll out the baseline with DART noise (see the module docs).
+    """Roll out the baseline with DART noise (see the module docs), every episode one
+    slot of one vector-env batch.
 
-    With *paired* (keyword arguments of ``PairedBaselineReward``) the returns are those
-    of the paired training reward, so that the value head learns what PPO will see.
+    The noise of episode ``k`` at step ``t`` is the same draw of ``default_rng(seed)`` as
+    when the episodes flew one after the other (episode-major, ``max_steps`` steps each;
+    an episode that terminates early leaves its remaining draws unused).  With *paired*
+    (keyword arguments of ``PairedBaselineReward``) the returns are those of the paired
+    training reward, so that the value head learns what PPO will see: the clean baseline
+    flies the same episode seeds in the same batch (the wrapper's shadow) and its
+    alignment term is subtracted step by step.
     """
     import gymnasium as gym
 
-    env = gym.make(env_id, **env_kwargs)
-    if paired is not None:
-        from alignenv.envs.wrappers import PairedBaselineReward
+    from alignenv.evaluation.episodes import fly_batch, make_vector_env
 
-        env = PairedBaselineReward(env, **paired)
-    policy = make_baseline(cfg.baseline, env=env, **cfg.params)
-    rng = np.random.default_rng(cfg.seed)
-    obs_l: list[np.ndarray] = []
-    act_l: list[np.ndarray] = []
-    ret_l: list[np.ndarray] = []
-    ep_returns: list[float] = []
-    finals: list[float] = []
-    it = range(cfg.episodes)
-    if progress:
-        it = progress_bar(it, desc=f"demonstrations ({cfg.baseline})", unit="episode",
-                          leave=True)
-    for k in it:
-        obs, _ = env.reset(seed=cfg.seed + k)
-        rewards: list[float] = []
-        done = False
-        info: dict[str, Any] = {}
-        while not done:
-            a = np.asarray(policy.predict(obs, deterministic=True)[0], dtype=np.float32)
-            obs_l.append(np.asarray(obs, dtype=np.float32).copy())
-            act_l.append(a.copy())
-            noisy = np.clip(a + cfg.noise * rng.standard_normal(a.shape), -1.0, 1.0)
-            obs, r, term, trunc, info = env.step(noisy.astype(np.float32))
-            rewards.append(float(r))
-            done = term or trunc
-        g = np.zeros(len(rewards))
+    probe = gym.make(env_id, **env_kwargs)
+    try:
+        policy = make_baseline(cfg.baseline, env=probe, **cfg.params)
+        shadow_policy = (None if paired is None else
+                         make_baseline(paired["baseline"], env=probe,
+                                       **(paired.get("params") or {})))
+        max_steps = int(probe.unwrapped.max_steps)
+    finally:
+        probe.close()
+    seeds = episode_seeds(cfg, paired)
+    k = len(seeds)
+    shadow = shadow_policy is not None
+    venv = make_vector_env(env_id, 2 * k if shadow else k, env_kwargs)
+    noise = cfg.noise * np.random.default_rng(cfg.seed).standard_normal((k, max_steps, 3))
+    t = 0
+    labels: np.ndarray | None = None
+    obs_l: list[list[np.ndarray]] = [[] for _ in range(k)]
+    act_l: list[list[np.ndarray]] = [[] for _ in range(k)]
+    rew_l: list[list[float]] = [[] for _ in range(k)]
+    base_l: list[list[float]] = [[] for _ in range(k)]
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        nonlocal labels
+        labels = np.asarray(policy.predict(obs[:k], deterministic=True)[0], dtype=np.float32)
+        noisy = np.clip(labels + noise[:, min(t, max_steps - 1)], -1.0, 1.0).astype(np.float32)
+        if shadow_policy is None:
+            return noisy
+        clean = np.asarray(shadow_policy.predict(obs[k:], deterministic=True)[0],
+                           dtype=np.float32)
+        return np.concatenate([noisy, clean])
+
+    def on_step(obs: np.ndarray, _a: np.ndarray, reward: np.ndarray, running: np.ndarray,
+                info: dict[str, Any]) -> None:
+        nonlocal t
+        assert labels is not None
+        align = np.asarray(info["reward_terms"]["alignment"], dtype=float)
+        for i in range(k):
+            if running[i]:
+                obs_l[i].append(np.asarray(obs[i], dtype=np.float32).copy())
+                act_l[i].append(labels[i].copy())
+                rew_l[i].append(float(reward[i]))
+            if shadow and running[k + i]:
+                base_l[i].append(float(align[k + i]))
+        t += 1
+
+    bar = progress_bar(total=k, desc=f"demonstrations ({cfg.baseline})", unit="episode",
+                       leave=True) if progress else None
+    try:
+        eps = fly_batch(venv, act, seeds + seeds if shadow else seeds, on_step=on_step)
+    finally:
+        venv.close()
+        if bar is not None:
+            bar.update(k)
+            bar.close()
+    ret_l, ep_returns = [], []
+    for i in range(k):
+        r = np.asarray(rew_l[i])
+        if shadow:  # r'_t = r_t - a^b_t (PairedBaselineReward.step)
+            b = np.zeros(len(r))
+            m = min(len(r), len(base_l[i]))
+            b[:m] = base_l[i][:m]
+            r = r - b
+        g = np.zeros(len(r))
         acc = 0.0
-        for i in range(len(rewards) - 1, -1, -1):
-            acc = rewards[i] + gamma * acc
-            g[i] = acc
+        for j in range(len(r) - 1, -1, -1):
+            acc = r[j] + gamma * acc
+            g[j] = acc
         ret_l.append(g)
-        ep_returns.append(float(sum(rewards)))
-        finals.append(float(info.get("misalignment", np.nan)))
-    env.close()
-    return Demonstrations(np.stack(obs_l), np.stack(act_l), np.concatenate(ret_l),
+        ep_returns.append(float(sum(r.tolist())))
+    finals = [float(e.final_info.get("misalignment", np.nan)) for e in eps[:k]]
+    return Demonstrations(np.stack([o for ep in obs_l for o in ep]),
+                          np.stack([a for ep in act_l for a in ep]), np.concatenate(ret_l),
                           ep_returns, finals)
 
 

@@ -28,9 +28,11 @@ time) beside its checkpoints, which ``--resume`` can continue from.
 episodes (``alignenv.execution``; the same results on every backend).  The backend is
 started (or the cluster joined) before the run directory is created.
 
-Training seeds: env ``i`` of ``n_envs`` is seeded ``seed + i`` and then runs
-on its own stream; evaluation (``alignenv evaluate``) uses seeds from 100000
-and refuses an overlap with ``run.json["train_seeds"]``.
+Training: the ``n_envs`` training envs are the slots of one vector env in this
+process (``gym.make_vec``, through the SB3 adapter; ``VecNormalize`` on top), and
+so is the evaluation callback's env.  Training seeds: slot ``i`` of ``n_envs`` is
+seeded ``seed + i`` and then runs on its own stream; evaluation (``alignenv
+evaluate``) uses seeds from 100000 and refuses an overlap with ``run.json["train_seeds"]``.
 """
 
 from __future__ import annotations
@@ -103,7 +105,6 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--resume", default=None, metavar="ZIP",
                    help="continue from a saved model or checkpoint")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--vec", choices=("subproc", "dummy"), default="subproc")
     g = p.add_argument_group("policy search backend (override the search block)")
     g.add_argument("--backend", choices=BACKENDS, default=None,
                    help="where the search flies its episodes (search.backend; default local)")
@@ -381,6 +382,31 @@ def train(args: argparse.Namespace) -> Path:
     return run
 
 
+def training_vec_env(env_id: str, n_envs: int, env_kwargs: dict[str, Any], seed: int,
+                     wrappers: list[Any] | None = None) -> Any:
+    """The SB3 ``VecEnv`` PPO/SAC train on: *n_envs* slots of one vector env in this
+    process (``alignenv.evaluation.episodes.make_vector_env``, through its SB3 adapter),
+    episode statistics from ``VecMonitor``; slot ``i`` is seeded ``seed + i`` at the first
+    reset and then runs on its own stream.  *wrappers* (per-slot gymnasium wrappers, the
+    paired reward) make it gymnasium's sync vector env of single envs."""
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from alignenv.evaluation.episodes import make_vector_env, sb3_vec_env
+
+    venv = VecMonitor(sb3_vec_env(make_vector_env(env_id, n_envs, env_kwargs, wrappers)))
+    venv.seed(seed)
+    return venv
+
+
+def paired_wrapper(paired: dict[str, Any]) -> Any:
+    """The per-slot wrapper factory of the paired reward (``PairedBaselineReward``)."""
+    from functools import partial
+
+    from alignenv.envs.wrappers import PairedBaselineReward
+
+    return partial(PairedBaselineReward, **paired)
+
+
 def _train(args: argparse.Namespace, plan: Plan, t_start: float, backend: Any = None) -> None:
     import torch
     from stable_baselines3.common.callbacks import (
@@ -388,8 +414,7 @@ def _train(args: argparse.Namespace, plan: Plan, t_start: float, backend: Any = 
         CheckpointCallback,
         EvalCallback,
     )
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
+    from stable_baselines3.common.vec_env import VecNormalize
 
     from agents.callbacks import AlignmentMetricsCallback, ProgressCallback
     from agents.pretrain import collect, fit
@@ -398,9 +423,7 @@ def _train(args: argparse.Namespace, plan: Plan, t_start: float, backend: Any = 
                                                   plan.search_cfg, plan.run)
     torch.set_num_threads(1)
     algo_cls = algo_class(cfg["algo"])
-    env_id = f"alignenv:{args.env}"  # "module:id" so worker processes register the ids
     n_envs = int(cfg["n_envs"])
-    vec_cls = SubprocVecEnv if (args.vec == "subproc" and n_envs > 1) else DummyVecEnv
     (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
     (run / "command.txt").write_text(shlex.join([sys.executable] + sys.argv) + "\n")
     (run / "versions.json").write_text(json.dumps(versions(), indent=2) + "\n")
@@ -423,17 +446,13 @@ def _train(args: argparse.Namespace, plan: Plan, t_start: float, backend: Any = 
         (run / "run.json").write_text(json.dumps(meta, indent=2) + "\n")
 
     write_meta()
-    wrapper: dict[str, Any] = {}
+    wrappers = None
     if paired is not None:  # training reward only; the eval env keeps the env's reward
-        from alignenv.envs.wrappers import PairedBaselineReward
-
-        wrapper = {"wrapper_class": PairedBaselineReward, "wrapper_kwargs": paired}
         meta["paired_baseline"] = paired
         write_meta()
-    venv: Any = make_vec_env(env_id, n_envs=n_envs, seed=args.seed, vec_env_cls=vec_cls,
-                        env_kwargs=cfg["env_kwargs"], **wrapper)
-    eval_env = make_vec_env(env_id, n_envs=1, seed=50_000 + args.seed,
-                            env_kwargs=cfg["env_kwargs"])
+        wrappers = [paired_wrapper(paired)]
+    venv: Any = training_vec_env(args.env, n_envs, cfg["env_kwargs"], args.seed, wrappers)
+    eval_env: Any = training_vec_env(args.env, 1, cfg["env_kwargs"], 50_000 + args.seed)
     try:
         if args.resume:
             resume = Path(args.resume)

@@ -20,7 +20,7 @@ from agents import run as main_job  # noqa: E402
 from agents import train  # noqa: E402
 
 #: a cheap config: 1 env, no workers, one 4-s demonstration, no search
-CHEAP = ["--n-envs", "1", "--vec", "dummy", "--no-progress", "--n-timesteps", "0",
+CHEAP = ["--n-envs", "1", "--no-progress", "--n-timesteps", "0",
          "--set", "search.iterations=0", "--set", "pretrain.episodes=1",
          "--set", "pretrain.epochs=1", "--set", "env_kwargs.duration=4.0"]
 
