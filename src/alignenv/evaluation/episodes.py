@@ -247,7 +247,7 @@ def _slot_info(info: dict[str, Any], i: int) -> dict[str, Any]:
     """Slot *i*'s entries of a vector info dict (gymnasium's arrays + ``_key`` masks)."""
     out: dict[str, Any] = {}
     for k, v in info.items():
-        if k.startswith("_"):
+        if k.startswith("_") or k in ("final_info", "final_obs"):
             continue
         mask = info.get("_" + k)
         if mask is not None and not bool(np.asarray(mask)[i]):
@@ -270,17 +270,45 @@ def _envelope_flags(info: dict[str, Any], n: int) -> np.ndarray:
     return bad
 
 
+def _merge_final(info: dict[str, Any], final: dict[str, Any], mask: np.ndarray
+                 ) -> dict[str, Any]:
+    """*info* with the slots of *mask* taken from *final* (a SAME_STEP ``final_info``:
+    the values of the step that ended those slots' episodes), in the vector convention."""
+    out = dict(info)
+    for k, v in final.items():
+        if k.startswith("_"):
+            continue
+        m = mask & np.asarray(final.get("_" + k, np.ones_like(mask)), dtype=bool)
+        if isinstance(v, dict):
+            out[k] = _merge_final(info.get(k) or {}, v, m)
+            continue
+        had = np.asarray(info.get("_" + k, np.full_like(mask, k in info)), dtype=bool)
+        if k in info:
+            arr = np.array(info[k], copy=True)
+            arr[m] = np.asarray(v)[m]
+        else:
+            arr = np.array(v, copy=True)
+        out[k] = arr
+        out["_" + k] = had & ~mask | m
+    return out
+
+
 def fly_batch(venv: Any, act: Callable[[np.ndarray], np.ndarray], seeds: Sequence[int],
-              at_end: Callable[[Any, int, dict[str, Any]], Any] | None = None
+              at_end: Callable[[Any, int, dict[str, Any]], Any] | None = None,
+              on_step: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                 dict[str, Any]], None] | None = None
               ) -> list[BatchEpisode]:
     """Fly one episode per slot of *venv* (``len(seeds) == venv.num_envs``) from
     ``venv.reset(seed=seeds)``, every slot's actions from ``act(obs (N, obs_dim))``, until
-    every slot's episode has ended.
+    every slot's episode has ended; one :class:`BatchEpisode` per slot, in slot order.
 
     A slot whose episode has ended keeps being stepped with the others (its autoreset
-    episode is ignored).  The end of an episode is read from the step that ended it:
-    under NEXT_STEP autoreset that step's info, under SAME_STEP its ``final_info``.
-    ``at_end(venv, slot, final_info)`` is called right then (before the next step).
+    episode is ignored).  A step's values for a slot whose episode it ended are that
+    step's info under NEXT_STEP autoreset and its ``final_info`` under SAME_STEP
+    (``metadata["autoreset_mode"]``).  ``on_step(obs, actions, reward, running, info)``
+    sees every step (*running*: the slots whose episode the step belongs to; *info* with
+    the ended slots' own values); ``at_end(venv, slot, final_info)`` is called when a
+    slot's episode ends (before the next step).
     """
     n = int(venv.num_envs)
     if len(seeds) != n:
@@ -294,19 +322,21 @@ def fly_batch(venv: Any, act: Callable[[np.ndarray], np.ndarray], seeds: Sequenc
     violations = np.zeros(n, dtype=int)
     out: list[BatchEpisode | None] = [None] * n
     while running.any():
-        obs, reward, term, trunc, info = venv.step(act(obs))
+        actions = act(obs)
+        nxt, reward, term, trunc, info = venv.step(actions)
+        if same_step and "final_info" in info:
+            info = _merge_final(info, info["final_info"],
+                                np.asarray(info.get("_final_info", term | trunc), dtype=bool))
+        reward = np.asarray(reward, dtype=float)
+        if on_step is not None:
+            on_step(obs, actions, reward, running.copy(), info)
+        obs = nxt
         done = running & (np.asarray(term) | np.asarray(trunc))
-        ret[running] += np.asarray(reward, dtype=float)[running]
+        ret[running] += reward[running]
         steps[running] += 1
-        flags = _envelope_flags(info, n)
-        final = info.get("final_info") if same_step else None
-        if final is not None:  # the done slots' own values are in final_info
-            fmask = np.asarray(info.get("_final_info", np.ones(n, dtype=bool)), dtype=bool)
-            flags = np.where(fmask, _envelope_flags(final, n), flags)
-        violations[running & flags] += 1
+        violations[running & _envelope_flags(info, n)] += 1
         for i in np.flatnonzero(done):
-            src = final if (same_step and final is not None) else info
-            fin = _slot_info(src, int(i))
+            fin = _slot_info(info, int(i))
             out[i] = BatchEpisode(int(seeds[i]), float(ret[i]), int(steps[i]), bool(term[i]),
                                   initial[i], fin, int(violations[i]),
                                   at_end(venv, int(i), fin) if at_end is not None else None)

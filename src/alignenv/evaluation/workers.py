@@ -14,6 +14,14 @@ chunks reuse both.  Every policy has its own env, as in the serial runner before
 backends.  Episodes depend on their seed only (``env.reset(seed=s)`` gives the same bits
 whatever ran before), so the results do not depend on which process flies which chunk.
 
+A chunk flies as one batch: its seeds are the slots of one vector env
+(:func:`alignenv.evaluation.episodes.run_episodes`; an SB3 model's ``predict`` or a scripted
+baseline's runs on all slots at once), cached per slot count like the env.  Two kinds of
+episode fly one at a time on the single env instead (:func:`~alignenv.evaluation.episodes.
+run_episode`; the same results): the recorded ones (``--export`` attaches its recorder to
+the single env's pipeline) and every episode of ``baseline:greedy_information``, which plans
+on a copy of its env's filter.
+
 Nothing is refused here that the runner has not already checked in the main process
 (the env kwargs, the policy specs, the model files): a worker only repeats the builds.
 Model files must therefore be readable at the same path on every worker (always true
@@ -26,7 +34,12 @@ import json
 from dataclasses import dataclass
 from typing import Any
 
-from alignenv.evaluation.episodes import EpisodeResult, run_episode
+from alignenv.evaluation.episodes import (
+    EpisodeResult,
+    make_vector_env,
+    run_episode,
+    run_episodes,
+)
 from alignenv.evaluation.policies import PolicySpec
 
 
@@ -64,6 +77,8 @@ def kwargs_json(env_kwargs: dict[str, Any]) -> str:
 
 #: This process's envs and policies: ``Chunk.key`` -> ``(env, policy)``.
 _CACHE: dict[tuple[str, str, str], tuple[Any, Any]] = {}
+#: This process's vector envs: ``(env id, env kwargs as JSON, slots)`` -> vector env.
+_VECTOR: dict[tuple[str, str, int], Any] = {}
 
 
 def prime(chunk_key: tuple[str, str, str], env: Any, policy: Any) -> None:
@@ -77,6 +92,8 @@ def clear_cache() -> None:
     while _CACHE:
         _, (env, _policy) = _CACHE.popitem()
         env.close()
+    while _VECTOR:
+        _VECTOR.popitem()[1].close()
 
 
 def _env_and_policy(chunk: Chunk) -> tuple[Any, Any]:
@@ -95,13 +112,31 @@ def _env_and_policy(chunk: Chunk) -> tuple[Any, Any]:
     return hit
 
 
+def batched(spec: PolicySpec) -> bool:
+    """Whether *spec*'s episodes fly as a vector-env batch: SB3 models and the scripted
+    baselines (the greedy information policy plans on its own single env)."""
+    return spec.kind == "sb3" or (spec.baseline or spec.name) != "greedy_information"
+
+
+def _vector_env(chunk: Chunk, n: int) -> Any:
+    key = (chunk.env_id, chunk.env_kwargs_json, int(n))
+    if key not in _VECTOR:
+        _VECTOR[key] = make_vector_env(chunk.env_id, n, json.loads(chunk.env_kwargs_json))
+    return _VECTOR[key]
+
+
 def fly_chunk(chunk: Chunk) -> list[EpisodeResult]:
     """Fly every seed of *chunk* (see the module docstring); results in seed order."""
     env, policy = _env_and_policy(chunk)
+    single = chunk.record if batched(chunk.spec) else len(chunk.seeds)
     out: list[EpisodeResult] = []
     try:
-        for i, s in enumerate(chunk.seeds):
+        for i, s in enumerate(chunk.seeds[:single]):
             out.append(run_episode(env, policy, s, chunk.thresholds, record=i < chunk.record))
+        rest = list(chunk.seeds[single:])
+        if rest:
+            out.extend(run_episodes(_vector_env(chunk, len(rest)), policy, rest,
+                                    chunk.thresholds))
     except KeyboardInterrupt as exc:
         if isinstance(exc, ChunkInterrupted):
             raise
@@ -109,4 +144,5 @@ def fly_chunk(chunk: Chunk) -> list[EpisodeResult]:
     return out
 
 
-__all__ = ["Chunk", "ChunkInterrupted", "clear_cache", "fly_chunk", "kwargs_json", "prime"]
+__all__ = ["Chunk", "ChunkInterrupted", "batched", "clear_cache", "fly_chunk", "kwargs_json",
+           "prime"]
