@@ -298,7 +298,7 @@ def batch_actor(venv: Any, actor: Actor, cands: Sequence[tuple[np.ndarray | None
     :meth:`Actor.batch` call (each slot with its own parameters), each baseline's slots
     in one call of its (batched) ``predict``."""
     from alignenv.baselines import make_baseline
-    from alignenv.evaluation.episodes import slot_env
+    from alignenv.evaluation.episodes import settings_env
 
     owner_a = np.asarray(owner)
     is_theta = np.array([cands[k][0] is not None for k in owner], dtype=bool)
@@ -309,7 +309,7 @@ def batch_actor(venv: Any, actor: Actor, cands: Sequence[tuple[np.ndarray | None
         idx = np.flatnonzero(~is_theta & np.isin(owner_a, [k for k, c in enumerate(cands)
                                                            if c[0] is None and c[1] == name]))
         if idx.size:
-            scripted.append((idx, make_baseline(name, env=slot_env(venv, 0))))
+            scripted.append((idx, make_baseline(name, env=settings_env(venv))))
     n_act = int(np.prod(venv.single_action_space.shape))
 
     def act(obs: np.ndarray) -> np.ndarray:

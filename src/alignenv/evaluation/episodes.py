@@ -102,8 +102,7 @@ class EpisodeResult:
         return d
 
 
-def _tilt_heading(base: Any, axes: np.ndarray) -> tuple[float, float]:
-    run = base.run
+def _tilt_heading(run: Any, axes: np.ndarray) -> tuple[float, float]:
     C_nb = np.asarray(run.truth.C_nb[-1])
     phi_n = C_nb @ np.asarray(run.filter.C_ms_est) @ np.asarray(axes, dtype=float)
     return float(math.hypot(phi_n[0], phi_n[1])), float(abs(phi_n[2]))
@@ -169,7 +168,7 @@ def run_episode(env: Any, policy: Any, seed: int,
     # every step (alignenv.telemetry; the same values as each step's info).
     series = base.telemetry.series()
     final = float(info["misalignment"])
-    tilt, heading = _tilt_heading(base, info["misalignment_axes"])
+    tilt, heading = _tilt_heading(base.run, info["misalignment_axes"])
     ref = float(info["lipton_reference"])
     return EpisodeResult(
         seed=int(seed), final_misalignment=final, final_tilt=tilt, final_heading=heading,
@@ -223,10 +222,26 @@ def autoreset_mode(venv: Any) -> str:
     return str(getattr(mode, "value", mode))
 
 
-def slot_env(venv: Any, i: int) -> Any:
-    """The single env flying slot *i* (its ``telemetry`` and ``run``), for the end of an
-    episode: read it before the slot's next step (NEXT_STEP autoreset resets it then)."""
-    return venv.envs[i].unwrapped
+def _base(venv: Any) -> Any:
+    return getattr(venv, "unwrapped", venv)
+
+
+def settings_env(venv: Any) -> Any:
+    """What ``make_baseline(name, env=...)`` reads the episode length and the action
+    scaling from: the native vector env itself (it has the single env's ``options``), or
+    the first slot of gymnasium's sync vector env."""
+    base = _base(venv)
+    return base if hasattr(base, "options") else base.envs[0]
+
+
+def slot_run(venv: Any, i: int) -> Any:
+    """Slot *i*'s alignment run (``time``, ``truth``, ``filter``, ``reference``: what
+    :class:`~alignenv.telemetry.Telemetry` and the final tilt/heading read): the native
+    vector env's ``batch.run(i)`` or the sync vector env's slot env's ``run``."""
+    base = _base(venv)
+    if hasattr(base, "batch"):
+        return base.batch.run(i)
+    return base.envs[i].unwrapped.run
 
 
 @dataclass
@@ -296,7 +311,8 @@ def _merge_final(info: dict[str, Any], final: dict[str, Any], mask: np.ndarray
 def fly_batch(venv: Any, act: Callable[[np.ndarray], np.ndarray], seeds: Sequence[int],
               at_end: Callable[[Any, int, dict[str, Any]], Any] | None = None,
               on_step: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                                 dict[str, Any]], None] | None = None
+                                 dict[str, Any]], None] | None = None,
+              on_reset: Callable[[dict[str, Any]], None] | None = None
               ) -> list[BatchEpisode]:
     """Fly one episode per slot of *venv* (``len(seeds) == venv.num_envs``) from
     ``venv.reset(seed=seeds)``, every slot's actions from ``act(obs (N, obs_dim))``, until
@@ -307,14 +323,16 @@ def fly_batch(venv: Any, act: Callable[[np.ndarray], np.ndarray], seeds: Sequenc
     step's info under NEXT_STEP autoreset and its ``final_info`` under SAME_STEP
     (``metadata["autoreset_mode"]``).  ``on_step(obs, actions, reward, running, info)``
     sees every step (*running*: the slots whose episode the step belongs to; *info* with
-    the ended slots' own values); ``at_end(venv, slot, final_info)`` is called when a
-    slot's episode ends (before the next step).
+    the ended slots' own values); ``on_reset(info)`` the reset; ``at_end(venv, slot,
+    final_info)`` is called when a slot's episode ends (before the next step).
     """
     n = int(venv.num_envs)
     if len(seeds) != n:
         raise ValueError(f"fly_batch: {len(seeds)} seeds for a vector env of {n} slots")
     same_step = autoreset_mode(venv) == "SameStep"
     obs, info = venv.reset(seed=[int(s) for s in seeds])
+    if on_reset is not None:
+        on_reset(info)
     initial = [_slot_info(info, i) for i in range(n)]
     running = np.ones(n, dtype=bool)
     ret = np.zeros(n)
@@ -342,14 +360,6 @@ def fly_batch(venv: Any, act: Callable[[np.ndarray], np.ndarray], seeds: Sequenc
                                   at_end(venv, int(i), fin) if at_end is not None else None)
         running &= ~done
     return [o for o in out if o is not None]
-
-
-def _end_state(venv: Any, i: int, info: dict[str, Any]) -> tuple[dict[str, list[float]],
-                                                                  float, float]:
-    """Slot *i*'s telemetry series and final tilt/heading, at the end of its episode."""
-    base = slot_env(venv, i)
-    tilt, heading = _tilt_heading(base, info["misalignment_axes"])
-    return base.telemetry.series(), tilt, heading
 
 
 def _result(ep: BatchEpisode, thresholds: Sequence[float]) -> EpisodeResult:
@@ -387,10 +397,43 @@ def batch_actions(policy: Any, n_act: int) -> Callable[[np.ndarray], np.ndarray]
 def run_episodes(venv: Any, policy: Any, seeds: Sequence[int],
                  thresholds: Sequence[float] = DEFAULT_THRESHOLDS) -> list[EpisodeResult]:
     """:func:`run_episode` of every seed of *seeds* as one batch on *venv* (a vector env
-    of ``len(seeds)`` slots, :func:`make_vector_env`), the policy's ``predict`` called once
-    per agent step on all slots; results in the order of *seeds*."""
+    of ``len(seeds)`` slots, :func:`make_vector_env`, NEXT_STEP autoreset), the policy's
+    ``predict`` called once per agent step on all slots; results in the order of *seeds*.
+
+    Each slot's series is recorded by its own :class:`~alignenv.telemetry.Telemetry`
+    from the slot's run (:func:`slot_run`) and the step's info, as the single env's is.
+    """
+    if autoreset_mode(venv) != "NextStep":
+        raise ValueError(f"run_episodes reads each slot's run after its last step; the "
+                         f"vector env's autoreset mode is {autoreset_mode(venv)!r}, allowed: "
+                         f"'NextStep'")
+    from alignenv.telemetry import Telemetry
+
     n_act = int(np.prod(venv.single_action_space.shape))
-    eps = fly_batch(venv, batch_actions(policy, n_act), seeds, at_end=_end_state)
+    tel = [Telemetry() for _ in seeds]
+
+    def values(info: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return (np.asarray(info["misalignment"], dtype=float),
+                np.asarray(info["misalignment_sigma"], dtype=float),
+                np.asarray(info["lipton_reference"], dtype=float))
+
+    def on_reset(info: dict[str, Any]) -> None:
+        err, sigma, lipton = values(info)
+        for i, t in enumerate(tel):
+            t.start(slot_run(venv, i), float(err[i]), float(sigma[i]), float(lipton[i]))
+
+    def on_step(_obs: Any, _a: Any, _r: Any, running: np.ndarray,
+                info: dict[str, Any]) -> None:
+        err, sigma, lipton = values(info)
+        for i in np.flatnonzero(running):
+            tel[i].record(slot_run(venv, int(i)), float(err[i]), float(sigma[i]),
+                          float(lipton[i]))
+
+    def at_end(_venv: Any, i: int, info: dict[str, Any]) -> tuple[Any, float, float]:
+        return (tel[i].series(), *_tilt_heading(slot_run(venv, i), info["misalignment_axes"]))
+
+    eps = fly_batch(venv, batch_actions(policy, n_act), seeds, at_end=at_end,
+                    on_step=on_step, on_reset=on_reset)
     return [_result(ep, thresholds) for ep in eps]
 
 
