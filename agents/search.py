@@ -31,6 +31,14 @@ the saved model will see them.  The policy is evaluated in numpy (float64) insid
 processes; the saved SB3 model is the same function in float32 (``tests/test_agents.py``
 checks that both choose the same actions).
 
+Batches: every (candidate, seed) pair of an iteration -- ``2 * directions * episodes``
+of them -- is one slot of one vector-env batch, and so is every seed of a validation.
+:class:`Evaluator` splits the batch into one sub-batch per worker
+(:func:`fly_batch_task`: one vector env per worker process), and one agent step of a
+sub-batch is one :meth:`Actor.batch` call, each slot with its own parameters.  A slot's
+episode is the one :func:`_rollout` flies on the single env with the same parameters and
+seed (``tests/test_vector_training.py``).
+
 Config block (all keys optional)::
 
     search:
