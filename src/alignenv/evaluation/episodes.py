@@ -102,9 +102,10 @@ class EpisodeResult:
         return d
 
 
-def _tilt_heading(run: Any, axes: np.ndarray) -> tuple[float, float]:
-    C_nb = np.asarray(run.truth.C_nb[-1])
-    phi_n = C_nb @ np.asarray(run.filter.C_ms_est) @ np.asarray(axes, dtype=float)
+def _tilt_heading(C_nb: Any, C_ms_est: Any, axes: np.ndarray) -> tuple[float, float]:
+    """Tilt and heading of the error rotation vector *axes* (estimated-slave axes):
+    ``phi_n = C_nb C_ms_est phi_s`` (see the module docs)."""
+    phi_n = np.asarray(C_nb) @ np.asarray(C_ms_est) @ np.asarray(axes, dtype=float)
     return float(math.hypot(phi_n[0], phi_n[1])), float(abs(phi_n[2]))
 
 
@@ -168,7 +169,8 @@ def run_episode(env: Any, policy: Any, seed: int,
     # every step (alignenv.telemetry; the same values as each step's info).
     series = base.telemetry.series()
     final = float(info["misalignment"])
-    tilt, heading = _tilt_heading(base.run, info["misalignment_axes"])
+    tilt, heading = _tilt_heading(base.run.truth.C_nb[-1], base.run.filter.C_ms_est,
+                                  info["misalignment_axes"])
     ref = float(info["lipton_reference"])
     return EpisodeResult(
         seed=int(seed), final_misalignment=final, final_tilt=tilt, final_heading=heading,
@@ -234,14 +236,42 @@ def settings_env(venv: Any) -> Any:
     return base if hasattr(base, "options") else base.envs[0]
 
 
-def slot_run(venv: Any, i: int) -> Any:
-    """Slot *i*'s alignment run (``time``, ``truth``, ``filter``, ``reference``: what
-    :class:`~alignenv.telemetry.Telemetry` and the final tilt/heading read): the native
-    vector env's ``batch.run(i)`` or the sync vector env's slot env's ``run``."""
+#: The truth fields the telemetry and the final tilt/heading read (their last sample).
+_LAST_TRUTH = ("lat", "lon", "alt", "euler", "load_factor", "airspeed", "C_nb")
+
+
+def slot_states(venv: Any) -> list[Any]:
+    """Every slot's state after the last reset or step, as the single env's run shows it
+    to :class:`~alignenv.telemetry.Telemetry`: ``time`` and ``truth`` (whose ``[-1]`` is
+    the last sample).  The native vector env's from its batch (one read of each truth
+    field for all slots), gymnasium's sync vector env's the slot envs' runs."""
+    from types import SimpleNamespace
+
     base = _base(venv)
-    if hasattr(base, "batch"):
-        return base.batch.run(i)
-    return base.envs[i].unwrapped.run
+    batch = getattr(base, "batch", None)
+    if batch is None:
+        return [e.unwrapped.run for e in base.envs]
+    from alignenv.sim.truth import TruthBatch
+
+    # each slot's last raw row (its reset row after a reset): the last truth sample
+    tb = TruthBatch.from_rows(np.asarray(batch.last_rows)[:, None, :])
+    last = {k: np.asarray(getattr(tb, k)) for k in _LAST_TRUTH}
+    time = np.asarray(batch.time, dtype=float)
+    return [SimpleNamespace(time=float(time[i]),
+                            truth=SimpleNamespace(**{k: v[i] for k, v in last.items()}))
+            for i in range(int(venv.num_envs))]
+
+
+def mounting_estimate(venv: Any, i: int) -> np.ndarray:
+    """Slot *i*'s mounting estimate ``C_ms_est`` (3, 3), for the final tilt/heading."""
+    base = _base(venv)
+    batch = getattr(base, "batch", None)
+    if batch is None:
+        return np.asarray(base.envs[i].unwrapped.run.filter.C_ms_est)
+    for holder in (batch, getattr(batch, "filter", None)):
+        if holder is not None and hasattr(holder, "C_ms_est"):
+            return np.asarray(holder.C_ms_est)[i]
+    return np.asarray(batch._slot[i].filter.C_ms_est)  # INTERIM: per-slot filters
 
 
 @dataclass
@@ -401,7 +431,7 @@ def run_episodes(venv: Any, policy: Any, seeds: Sequence[int],
     ``predict`` called once per agent step on all slots; results in the order of *seeds*.
 
     Each slot's series is recorded by its own :class:`~alignenv.telemetry.Telemetry`
-    from the slot's run (:func:`slot_run`) and the step's info, as the single env's is.
+    from the slot's state (:func:`slot_states`) and the step's info, as the single env's.
     """
     if autoreset_mode(venv) != "NextStep":
         raise ValueError(f"run_episodes reads each slot's run after its last step; the "
@@ -417,20 +447,24 @@ def run_episodes(venv: Any, policy: Any, seeds: Sequence[int],
                 np.asarray(info["misalignment_sigma"], dtype=float),
                 np.asarray(info["lipton_reference"], dtype=float))
 
+    states: list[Any] = []  # the slots' states after the current step
+
     def on_reset(info: dict[str, Any]) -> None:
         err, sigma, lipton = values(info)
-        for i, t in enumerate(tel):
-            t.start(slot_run(venv, i), float(err[i]), float(sigma[i]), float(lipton[i]))
+        for i, (t, state) in enumerate(zip(tel, slot_states(venv), strict=True)):
+            t.start(state, float(err[i]), float(sigma[i]), float(lipton[i]))
 
     def on_step(_obs: Any, _a: Any, _r: Any, running: np.ndarray,
                 info: dict[str, Any]) -> None:
         err, sigma, lipton = values(info)
+        states[:] = slot_states(venv)
         for i in np.flatnonzero(running):
-            tel[i].record(slot_run(venv, int(i)), float(err[i]), float(sigma[i]),
-                          float(lipton[i]))
+            tel[i].record(states[i], float(err[i]), float(sigma[i]), float(lipton[i]))
 
     def at_end(_venv: Any, i: int, info: dict[str, Any]) -> tuple[Any, float, float]:
-        return (tel[i].series(), *_tilt_heading(slot_run(venv, i), info["misalignment_axes"]))
+        C_nb = states[i].truth.C_nb[-1]
+        return (tel[i].series(),
+                *_tilt_heading(C_nb, mounting_estimate(venv, i), info["misalignment_axes"]))
 
     eps = fly_batch(venv, batch_actions(policy, n_act), seeds, at_end=at_end,
                     on_step=on_step, on_reset=on_reset)
