@@ -2,7 +2,11 @@
 
 * :func:`lever_arm_specific_force`: the specific force at a body-fixed point;
 * :func:`step_delta_v`: the velocity increment of one step of JSBSim's discrete flight;
-* :class:`IncrementIntegrator`: ideal IMU increments of JSBSim's discrete flight.
+* :func:`discrete_increments`, :class:`IncrementIntegrator`: ideal IMU increments of
+  JSBSim's discrete flight, batched over a leading slot axis N.
+
+Everything broadcasts over leading axes: a single series is (K, 3), a batch of N slots
+(N, K, 3).
 """
 
 from __future__ import annotations
@@ -16,72 +20,42 @@ Array = NDArray[np.float64]
 
 
 def cross(a: Array, b: Array) -> Array:
-    """Row-wise cross product of (..., 3) arrays (a fast ``numpy.cross`` for 3-vectors).
-
-    ``numpy.cross`` spends most of its time on axis handling for the small
-    batches of the per-step hot path; this writes the three components directly.
-    """
-    if (isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.dtype == np.float64
-            and b.dtype == np.float64 and a.ndim and b.ndim):
-        # Both rolled products in one gather per operand: columns 0-2 of p hold
-        # (a1 b2, a2 b0, a0 b1), columns 3-5 (a2 b1, a0 b2, a1 b0); their difference is the
-        # per-element arithmetic below (two gathers, one product, one difference: four
-        # numpy calls where the rolled form took seven).
-        p = a.take(_IA, axis=-1) * b.take(_IB, axis=-1)
-        return p[..., :3] - p[..., 3:]
-    sa, sb = np.shape(a), np.shape(b)
+    """Row-wise cross product of (..., 3) arrays, broadcasting like ``numpy.cross``:
+    ``(a1 b2 - a2 b1, a2 b0 - a0 b2, a0 b1 - a1 b0)`` (without ``numpy.cross``'s axis
+    handling, which dominates for small arrays)."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    out = np.empty(sa if sa == sb else np.broadcast_shapes(sa, sb))
-    out[..., 0] = a1 * b2 - a2 * b1
-    out[..., 1] = a2 * b0 - a0 * b2
-    out[..., 2] = a0 * b1 - a1 * b0
+    c0 = a1 * b2 - a2 * b1
+    out = np.empty(c0.shape + (3,))
+    out[..., 0] = c0
+    np.subtract(a2 * b0, a0 * b2, out=out[..., 1])
+    np.subtract(a0 * b1, a1 * b0, out=out[..., 2])
     return out
-
-
-_IA = np.array([1, 2, 0, 2, 0, 1])
-_IB = np.array([2, 0, 1, 1, 2, 0])
-
-
-#: [r x] per lever arm (x cross r == x @ [r x] for rows x), built once per point.
-_SKEW_R: dict[tuple[float, float, float], Array] = {}
-
-
-def _skew_r(r: Array) -> Array:
-    key = (float(r[0]), float(r[1]), float(r[2]))
-    Sr = _SKEW_R.get(key)
-    if Sr is None:
-        Sr = np.array([[0.0, -key[2], key[1]], [key[2], 0.0, -key[0]],
-                       [-key[1], key[0], 0.0]])
-        if len(_SKEW_R) < 64:
-            _SKEW_R[key] = Sr
-    return Sr
 
 
 def lever_arm_specific_force(f: Array | float, omega: Array, omegadot: Array, r: Array) -> Array:
     """Specific force at body point *r*: ``f + omegadot x r + omega x (omega x r)``.
 
-    All arguments in body axes; *f*, *omega*, *omegadot* may be (3,) or (N, 3).
-    *omega* must be the inertial rate omega_ib (thesis §3.6.3: the slave
+    All arguments in body axes, broadcasting over leading axes: *f*, *omega*,
+    *omegadot* (3,), (K, 3) or (N, K, 3); *r* (3,) (one point for all) or per slot
+    (N, 1, 3).  *omega* must be the inertial rate omega_ib (thesis §3.6.3: the slave
     accelerometers sense the master's motion plus the lever-arm terms).
     """
-    r = np.asarray(r, dtype=float)
-    w = np.asarray(omega, dtype=float)
-    wd = np.asarray(omegadot, dtype=float)
-    f = np.asarray(f, dtype=float)
-    if r.shape == (3,) and w.ndim == 2 and wd.shape == w.shape:
-        # One point for the whole batch: x cross r == x @ [r x], and
-        # w x (w x r) == w (w . r) - r |w|^2 (no per-row cross products).
-        ww = (w * w).sum(axis=1)
-        return f + wd @ _skew_r(r) + (w @ r)[:, None] * w - ww[:, None] * r
-    r = np.broadcast_to(r, np.shape(f))
-    return f + cross(wd, r) + cross(w, cross(w, r))
+    return f + lever_arm_acceleration(omega, omegadot, r)
 
 
 def lever_arm_acceleration(omega: Array, omegadot: Array, r: Array) -> Array:
     """Acceleration of body point *r* relative to the origin,
-    ``omegadot x r + omega x (omega x r)``: :func:`lever_arm_specific_force` with ``f = 0``."""
-    return lever_arm_specific_force(0.0, omega, omegadot, r)
+    ``omegadot x r + omega x (omega x r)`` (shapes as :func:`lever_arm_specific_force`),
+    the centripetal term by the triple product ``omega x (omega x r) = omega (omega . r)
+    - r |omega|^2``."""
+    r = np.asarray(r, dtype=np.float64)
+    w = np.asarray(omega, dtype=np.float64)
+    w_r = (w * r).sum(axis=-1)[..., None]
+    w_w = (w * w).sum(axis=-1)[..., None]
+    return cross(omegadot, r) + w * w_r - r * w_w
 
 
 def step_delta_v(f_start: Array, f_before: Array, dth_before: Array, dth: Array,
@@ -99,8 +73,56 @@ def step_delta_v(f_start: Array, f_before: Array, dth_before: Array, dth: Array,
     return (F - 0.5 * cross(dth, F)) * dt
 
 
+#: Rows of an increment integrator's state (..., 4, 3).
+OMEGA_PREV, F_PREV2, F_PREV, DTH_PREV = range(4)
+
+
+def discrete_increments(w: Array, fa: Array, dth_prev: Array, dt: float) -> tuple[Array, Array]:
+    """Per-step increments of JSBSim's discrete flight (:class:`IncrementIntegrator`).
+
+    For K steps, step j running from state j-1 to state j: *w* (..., K+1, 3) the rates
+    ``omega_{-1} .. omega_{K-1}`` at the steps' starts (then the last state's), *fa*
+    (..., K+2, 3) the specific forces ``f_{-2} .. f_{K-1}``, *dth_prev* (..., 3) the
+    angle increment of step -1 (the one that ended at state -1):
+
+    * ``dtheta_j = omega_{j-1} dt`` (rectangular Euler: the rate at the step's start);
+    * ``dv_j = step_delta_v(f_{j-1}, f_{j-2}, dtheta_{j-1}, dtheta_j, dt)`` (Adams-Bashforth 2).
+
+    Returns ``(dtheta, dv)`` (..., K, 3).
+    """
+    dth = w[..., :-1, :] * dt
+    dth_before = np.empty_like(dth)
+    dth_before[..., 0, :] = dth_prev
+    dth_before[..., 1:, :] = dth[..., :-1, :]
+    return dth, step_delta_v(fa[..., 1:-1, :], fa[..., :-2, :], dth_before, dth, dt)
+
+
+def _histories(state: Array, omega: Array, f: Array, w: Array, fa: Array) -> None:
+    """Fill the histories *w* (..., K+1, 3), *fa* (..., K+2, 3) of
+    :func:`discrete_increments` from a *state* (..., 4, 3) and the K new states."""
+    w[..., 0, :] = state[..., OMEGA_PREV, :]
+    w[..., 1:, :] = omega
+    fa[..., :2, :] = state[..., F_PREV2:F_PREV + 1, :]
+    fa[..., 2:, :] = f
+
+
+def _advance(state: Array, w: Array, fa: Array, dth: Array) -> None:
+    """The *state* (..., 4, 3) after the steps of :func:`discrete_increments` (in place)."""
+    state[..., OMEGA_PREV, :] = w[..., -1, :]
+    state[..., F_PREV2:F_PREV + 1, :] = fa[..., -2:, :]
+    state[..., DTH_PREV, :] = dth[..., -1, :]
+
+
+def _interval_sums(x: Array, substeps: int) -> Array:
+    """Sums of consecutive blocks of *substeps* rows of (..., K, 3) -> (..., K/m, 3)."""
+    if substeps == 1:
+        return x
+    return x.reshape(*x.shape[:-2], -1, substeps, 3).sum(axis=-2)
+
+
 class IncrementIntegrator:
-    """Ideal IMU increments (delta-theta, delta-v) consistent with JSBSim's discrete flight.
+    """Ideal IMU increments (delta-theta, delta-v) consistent with JSBSim's discrete flight,
+    for N slots at once: ``IncrementIntegrator(dt, substeps, n=1)``.
 
     JSBSim advances attitude by rectangular Euler with the rate at the start
     of each step and inertial velocity by 2nd-order Adams-Bashforth
@@ -113,71 +135,83 @@ class IncrementIntegrator:
     * ``dtheta_k = omega_k dt``
     * ``dv_k = (F_k - dtheta_k x F_k / 2) dt`` with
       ``F_k = 1.5 f_k - 0.5 C_{b_k b_{k-1}} f_{k-1}`` (first order in the
-      step's rotation, which is below 1e-2 rad at 120 Hz),
+      step's rotation, which is below 1e-2 rad at 120 Hz; :func:`step_delta_v`),
 
     and the increments of an IMU interval of *substeps* steps are their sums
     (what the instruments integrate; coning and sculling are the strapdown's
-    job).  The integrator carries the previous step across calls.
+    job).  The integrator carries the previous step of every slot across calls
+    (:attr:`state` (N, 4, 3)).
+
+    Shapes: ``reset(slots, omega0 (S, 3), f0 (S, 3))``, ``__call__(omega (N, K, 3),
+    f (N, K, 3)) -> (N, K/substeps, 3)`` twice.  With ``n = 1`` the single forms
+    ``reset(omega0 (3,), f0 (3,))`` and ``__call__((K, 3), (K, 3)) -> (K/substeps, 3)``
+    are the same computation.
     """
 
-    def __init__(self, dt: float, substeps: int = 1) -> None:
+    def __init__(self, dt: float, substeps: int = 1, n: int = 1) -> None:
         if substeps < 1:
             raise ValueError(f"substeps={substeps} must be >= 1")
+        if n < 1:
+            raise ValueError(f"n={n} must be >= 1")
         self.dt = float(dt)
         self.substeps = int(substeps)
-        self._omega_prev = np.zeros(3)
-        self._f_prev = np.zeros(3)
-        self._f_prev2 = np.zeros(3)
-        self._dth_prev = np.zeros(3)
+        self.n = int(n)
+        #: (N, 4, 3) per slot: the rate, the specific forces of the last two states and the
+        #: angle increment of the last step (rows OMEGA_PREV, F_PREV2, F_PREV, DTH_PREV).
+        self.state = np.zeros((self.n, 4, 3))
 
-    def reset(self, omega0: Array, f0: Array) -> None:
-        """Start after a reset: *omega0*, *f0* are the truth of the first state."""
-        self._omega_prev = np.array(omega0, dtype=float)
-        self._f_prev = np.array(f0, dtype=float)
-        self._f_prev2 = np.array(f0, dtype=float)
-        self._dth_prev = self._omega_prev * self.dt
+    def reset(self, *args: Any) -> None:
+        """Start after a reset: ``reset(slots, omega0 (S, 3), f0 (S, 3))`` with the truth
+        of each reset slot's first state (``reset(omega0 (3,), f0 (3,))`` when N = 1).
+        The other slots are unchanged."""
+        if len(args) == 2:
+            slots, omega0, f0 = [0], np.reshape(args[0], (1, 3)), np.reshape(args[1], (1, 3))
+        else:
+            slots, omega0, f0 = args
+        idx = np.asarray(slots, dtype=np.intp)
+        omega0 = np.asarray(omega0, dtype=np.float64)
+        f0 = np.asarray(f0, dtype=np.float64)
+        self.state[idx] = np.stack([omega0, f0, f0, omega0 * self.dt], axis=-2)
 
-    def set_previous_rate(self, omega: Array) -> None:
-        """Correct the rate of the last state seen (the start of the next step)."""
-        self._omega_prev = np.array(omega, dtype=float)
+    def set_previous_rate(self, omega: Array, slots: Any = None) -> None:
+        """Correct the rate of the last state seen (the start of the next step): *omega*
+        (N, 3) for every slot, (S, 3) for the given *slots*, or (3,) when N = 1."""
+        idx = slice(None) if slots is None else np.asarray(slots, dtype=np.intp)
+        self.state[idx, OMEGA_PREV] = omega
+
+    def _batched(self, omega: Array, f: Array) -> tuple[Array, Array, bool]:
+        omega = np.asarray(omega, dtype=np.float64)
+        f = np.asarray(f, dtype=np.float64)
+        single = omega.ndim == 2
+        if single:
+            if self.n != 1:
+                raise ValueError(f"(K, 3) states need n == 1, not n={self.n}: pass (N, K, 3)")
+            omega, f = omega[None], f[None]
+        if omega.shape[0] != self.n or f.shape != omega.shape:
+            raise ValueError(f"omega {omega.shape} and f {f.shape} must both be "
+                             f"(N={self.n}, K, 3)")
+        return omega, f, single
 
     def step_increments(self, omega: Array, f: Array) -> tuple[Array, Array]:
-        """Per-step increments for the steps that end at the N states *omega*, *f* (N, 3)."""
-        n = omega.shape[0]
-        dt = self.dt
-        w = np.empty((n + 1, 3))
-        w[0] = self._omega_prev
-        w[1:] = omega
-        fa = np.empty((n + 2, 3))
-        fa[0] = self._f_prev2
-        fa[1] = self._f_prev
-        fa[2:] = f
-        dth = w[:-1] * dt  # step j uses the rate at its start
-        dth_before = np.empty_like(dth)
-        dth_before[0] = self._dth_prev
-        dth_before[1:] = dth[:-1]
-        f_start = fa[1:-1]
-        f_before = fa[:-2]
-        dv = step_delta_v(f_start, f_before, dth_before, dth, dt)
-        self._omega_prev = w[-1].copy()
-        self._f_prev2 = fa[-2].copy()
-        self._f_prev = fa[-1].copy()
-        self._dth_prev = dth[-1].copy()
-        return dth, dv
-
-    def _state(self) -> tuple[Array, Array, Array, Array]:
-        return self._omega_prev, self._f_prev2, self._f_prev, self._dth_prev
+        """Per-step increments (N, K, 3) for the steps that end at the K states *omega*,
+        *f* (N, K, 3) of every slot (or (K, 3) when N = 1); advances the state."""
+        omega, f, single = self._batched(omega, f)
+        n, k = omega.shape[:2]
+        w, fa = np.empty((n, k + 1, 3)), np.empty((n, k + 2, 3))
+        _histories(self.state, omega, f, w, fa)
+        dth, dv = discrete_increments(w, fa, self.state[:, DTH_PREV], self.dt)
+        _advance(self.state, w, fa, dth)
+        return (dth[0], dv[0]) if single else (dth, dv)
 
     def __call__(self, omega: Array, f: Array) -> tuple[Array, Array]:
-        """IMU-interval increments (N / substeps, 3) for N new states."""
-        dth, dv = self.step_increments(omega, f)
+        """IMU-interval increments (N, K / substeps, 3) for K new states (N, K, 3)
+        (or (K / substeps, 3) for (K, 3) when N = 1)."""
         m = self.substeps
-        if dth.shape[0] % m:
-            raise ValueError(
-                f"the number of steps ({dth.shape[0]}) must be a multiple of substeps={m}")
-        if m == 1:
-            return dth, dv
-        return dth.reshape(-1, m, 3).sum(axis=1), dv.reshape(-1, m, 3).sum(axis=1)
+        k = np.shape(omega)[-2]
+        if k % m:
+            raise ValueError(f"the number of steps ({k}) must be a multiple of substeps={m}")
+        dth, dv = self.step_increments(omega, f)
+        return _interval_sums(dth, m), _interval_sums(dv, m)
 
 
 def paired_increments(ia: IncrementIntegrator, ib: IncrementIntegrator, omega_a: Array,
@@ -185,41 +219,31 @@ def paired_increments(ia: IncrementIntegrator, ib: IncrementIntegrator, omega_a:
                       f_b: Array) -> tuple[tuple[Array, Array], tuple[Array, Array]]:
     """``(ia(omega_a, f_a), ib(omega_b, f_b))`` computed as one stacked batch.
 
-    Two integrators of the same step and substeps (the master and the slave of
-    the alignment pipeline) fed the same number of states: the arithmetic per
-    element is that of :meth:`IncrementIntegrator.step_increments` (one pass of
-    numpy operations on ``(2, N, 3)`` arrays instead of two on ``(N, 3)``).
+    Two integrators of the same step, substeps and N (the master and the slave of
+    the alignment pipeline) fed the same number of states (N, K, 3) (or (K, 3) when
+    N = 1): their histories are stacked to (2, N, ...) and go through
+    :func:`discrete_increments` once.  Anything else falls back to two calls.
     """
-    if (ia.dt != ib.dt or ia.substeps != ib.substeps or omega_a.shape != omega_b.shape
-            or f_a.shape != omega_a.shape or f_b.shape != omega_b.shape):
+    same = (ia.dt == ib.dt and ia.substeps == ib.substeps and ia.n == ib.n
+            and np.shape(omega_a) == np.shape(omega_b) == np.shape(f_a) == np.shape(f_b))
+    if not same:
         return ia(omega_a, f_a), ib(omega_b, f_b)
-    n = omega_a.shape[0]
     m = ia.substeps
-    if n % m:
-        raise ValueError(f"the number of steps ({n}) must be a multiple of substeps={m}")
-    dt = ia.dt
-    w = np.empty((2, n + 1, 3))
-    fa = np.empty((2, n + 2, 3))
-    dth_before = np.empty((2, n, 3))
-    for i, (integ, om, f) in enumerate(((ia, omega_a, f_a), (ib, omega_b, f_b))):
-        omega_prev, f_prev2, f_prev, dth_prev = integ._state()
-        w[i, 0] = omega_prev
-        w[i, 1:] = om
-        fa[i, 0] = f_prev2
-        fa[i, 1] = f_prev
-        fa[i, 2:] = f
-        dth_before[i, 0] = dth_prev
-    dth = w[:, :-1] * dt  # step j uses the rate at its start
-    dth_before[:, 1:] = dth[:, :-1]
-    f_start = fa[:, 1:-1]
-    f_before = fa[:, :-2]
-    dv = step_delta_v(f_start, f_before, dth_before, dth, dt)
-    for i, integ in enumerate((ia, ib)):
-        integ._omega_prev = w[i, -1].copy()
-        integ._f_prev2 = fa[i, -2].copy()
-        integ._f_prev = fa[i, -1].copy()
-        integ._dth_prev = dth[i, -1].copy()
-    if m != 1:
-        dth = dth.reshape(2, -1, m, 3).sum(axis=2)
-        dv = dv.reshape(2, -1, m, 3).sum(axis=2)
+    k = np.shape(omega_a)[-2]
+    if k % m:
+        raise ValueError(f"the number of steps ({k}) must be a multiple of substeps={m}")
+    wa, fa, single = ia._batched(omega_a, f_a)
+    wb, fb, _ = ib._batched(omega_b, f_b)
+    n = ia.n
+    w, f = np.empty((2, n, k + 1, 3)), np.empty((2, n, k + 2, 3))
+    _histories(ia.state, wa, fa, w[0], f[0])
+    _histories(ib.state, wb, fb, w[1], f[1])
+    dth_prev = np.empty((2, n, 3))
+    dth_prev[0], dth_prev[1] = ia.state[:, DTH_PREV], ib.state[:, DTH_PREV]
+    dth, dv = discrete_increments(w, f, dth_prev, ia.dt)
+    _advance(ia.state, w[0], f[0], dth[0])
+    _advance(ib.state, w[1], f[1], dth[1])
+    dth, dv = _interval_sums(dth, m), _interval_sums(dv, m)
+    if single:
+        dth, dv = dth[:, 0], dv[:, 0]
     return (dth[0], dv[0]), (dth[1], dv[1])
