@@ -1,0 +1,237 @@
+"""N transfer alignments at once: the batched composition root (no gymnasium).
+
+:class:`AlignmentBatch` is the batched form of :class:`~alignenv.scenario.run.AlignmentRun`:
+N slots (aircraft / episodes) of one :class:`~alignenv.scenario.config.ScenarioConfig`,
+each with its own flight, sensors, filter and (optionally) Lipton reference.  Per-slot
+values have a leading axis of length N.  What :class:`~alignenv.envs.vector.TransferAlignVectorEnv`
+drives.
+
+Slots are independent:
+
+* ``reset(slots, rngs, ics, misalignments)`` resets only the given slots; slot i's
+  results depend on the Generator handed to it only (not on N, its index or the other
+  slots): each Generator is consumed exactly as :meth:`AlignmentRun.reset` consumes it.
+* A slot that fails numerically (the flight's ``SimulationDiverged`` -- crash or
+  envelope -- or the filter's ``FilterDiverged``) is recorded in :attr:`failed` and not
+  advanced again until it is reset; the other slots carry on.  Its rows repeat its last
+  good row; its values are undefined until the reset.
+
+``failed[i]`` is None or the reason: the flight's ``SimulationDiverged.reason``, or
+``"filter_" + FilterDiverged.reason`` (the strings of the single env's
+``info["termination_reason"]``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from alignenv.estimation.filter import FilterBatch
+from alignenv.estimation.lipton_reference import LiptonReferenceBatch
+from alignenv.nav.kinematics import IncrementIntegrator, paired_increments
+from alignenv.nav.rotations import dcm_from_rotvec_batch, rotvec_from_dcm_batch, whole_angle
+from alignenv.scenario.config import ScenarioConfig
+from alignenv.scenario.run import _streams
+from alignenv.sensors.flexure import FlexureBatch
+from alignenv.sensors.imu import ImuBatch
+from alignenv.sensors.master import MasterInsBatch
+from alignenv.sensors.mounting import MountingBatch
+from alignenv.sensors.station import SlaveStation
+from alignenv.sim.aircraft import InitialConditions
+from alignenv.sim.autopilot import CommandBatch
+from alignenv.sim.flight import FlightBatch
+from alignenv.sim.truth import TruthBatch
+
+Array = NDArray[np.float64]
+
+
+class AlignmentBatch:
+    """N alignments of one scenario: flights, sensors, filters and Lipton references.
+
+    Parameters
+    ----------
+    config:
+        The scenario of every slot.
+    n:
+        Number of slots.
+    reference:
+        Track the Lipton reference (:class:`LiptonReferenceBatch` with the scenario's
+        master and slave models and the filter's prior) in every slot.
+
+    Layers (each batched over the N slots): :class:`~alignenv.sim.flight.FlightBatch`
+    (one JSBSim aircraft per slot, one batched autopilot), :class:`MountingBatch`,
+    :class:`FlexureBatch` and :class:`SlaveStation` (the slave truth),
+    :class:`IncrementIntegrator` (both IMUs' ideal increments in one stacked pass),
+    :class:`MasterInsBatch` and :class:`ImuBatch` (the instruments' errors),
+    :class:`FilterBatch` and :class:`LiptonReferenceBatch`.  The only per-slot Python
+    loops are the RNG draws at reset and the per-aircraft JSBSim calls.
+
+    Attributes (N leading)
+    ----------------------
+    ``truth`` the truth of the last advance (a :class:`TruthBatch`, fields (N, K, ...));
+    ``last_rows`` (N, N_RAW) each slot's last raw JSBSim row; ``failed`` per slot None
+    or the reason; ``time`` (N,) [s]; and the properties ``misalignment_error`` (N,),
+    ``misalignment_error_axes`` (N, 3), ``misalignment_estimate`` (N, 3), ``sigma`` (N,),
+    ``sigma_axes`` (N, 3), ``total_misalignment`` (N,), ``lipton`` (N,).
+    """
+
+    def __init__(self, config: ScenarioConfig, n: int, reference: bool = True) -> None:
+        if not (isinstance(n, (int, np.integer)) and n >= 1):
+            raise ValueError(f"n={n!r} is invalid; allowed: an integer >= 1")
+        self.config = cfg = config
+        self.n = n = int(n)
+        self.flight = FlightBatch(cfg.aircraft, cfg.autopilot, n)
+        self.substeps = self.flight.substeps
+        self.dt = dt = self.flight.dt
+        imu_sub = int(round(cfg.aircraft.sim_rate_hz / cfg.imu_rate_hz))
+        self.mounting = MountingBatch(cfg.mounting, n)
+        self.flexure = FlexureBatch(cfg.flexure, n, dt)
+        self.station = SlaveStation(self.mounting, self.flexure, dt)
+        self.master = MasterInsBatch(cfg.master, n)
+        self.slave_imu = ImuBatch(cfg.slave, n, cfg.imu_rate_hz)
+        self._m_integ = IncrementIntegrator(dt, imu_sub, n)
+        self._s_integ = IncrementIntegrator(dt, imu_sub, n)
+        self.filter = FilterBatch(cfg.filter, np.asarray(cfg.mounting.C_ms_nominal), n)
+        self.reference = (LiptonReferenceBatch(cfg.master.imu, cfg.slave, n,
+                                               prior_sigma=cfg.filter.prior_misalignment_sigma)
+                          if reference else None)
+        self.last_rows = self.flight.last.copy()
+        self.truth = TruthBatch.from_rows(self.last_rows[:, None, :])
+        self.time = np.zeros(n)
+        self.updates: list[Any] = []
+
+    @property
+    def failed(self) -> list[str | None]:
+        """Per slot None or why it failed: the flight's ``SimulationDiverged`` reason, or
+        ``"filter_" +`` the filter's ``FilterDiverged`` reason."""
+        return [f if f is not None else (None if g is None else f"filter_{g}")
+                for f, g in zip(self.flight.failed, self.filter.failed, strict=True)]
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, slots: Sequence[int], rngs: Sequence[np.random.Generator],
+              ics: Sequence[InitialConditions | None],
+              misalignments: Sequence[Array | None]) -> Array:
+        """New episodes in *slots*: slot ``slots[j]`` draws everything from ``rngs[j]``
+        (as :meth:`AlignmentRun.reset`: six child streams, for the mounting, the slave
+        IMU, the master INS, the flexure and the aircraft), starts at ``ics[j]`` (None:
+        the scenario's) with the misalignment ``misalignments[j]`` (None: drawn).
+        Returns the first rows (len(slots), N_RAW).  The other slots are untouched."""
+        idx = np.asarray([int(i) for i in slots], dtype=np.intp)
+        if not (len(rngs) == len(ics) == len(misalignments) == idx.size):
+            raise ValueError("reset: slots, rngs, ics and misalignments must have one "
+                             "entry per slot")
+        streams = [_streams(rng) for rng in rngs]  # per-slot draws
+        rows = self.flight.reset(idx, [s[4] for s in streams], ics)
+        self.mounting.reset(idx, [s[0] for s in streams], misalignments)
+        self.slave_imu.reset(idx, [s[1] for s in streams])
+        self.master.reset(idx, [s[2] for s in streams])
+        self.flexure.reset(idx, [s[3] for s in streams])
+        tb = TruthBatch.from_rows(rows[:, None, :])
+        w_s, f_s = self.station.reset(idx, tb, tb.load_factor)
+        self._m_integ.reset(idx, tb.omega_ib_b[:, 0], tb.f_b[:, 0])
+        self._s_integ.reset(idx, w_s, f_s)
+        self.filter.reset(idx)
+        if self.reference is not None:
+            self.reference.reset(idx)
+        self.time[idx] = 0.0
+        self.last_rows[idx] = rows
+        return rows.copy()
+
+    # ---------------------------------------------------------------- advance
+    def advance(self, cmd: CommandBatch, n_intervals: int) -> TruthBatch:
+        """Fly *n_intervals* autopilot intervals holding the per-slot commands *cmd*
+        (failed slots are not flown: their rows repeat their last good row) and process
+        the rows; returns :attr:`truth` (N, n_intervals * substeps, ...)."""
+        return self.process_rows(self.flight.step(cmd, n_intervals))
+
+    def advance_controls(self, controls: Array, n_steps: int) -> TruthBatch:
+        """Hold absolute controls (N, 4) (aileron, elevator, rudder, throttle) for
+        *n_steps* simulation steps (stick mode; trim offsets are the caller's business,
+        see :meth:`trim_controls`) and process the rows."""
+        return self.process_rows(self.flight.step_controls(controls, n_steps))
+
+    def process_rows(self, rows: Array) -> TruthBatch:
+        """Run the slave station, both IMUs, the filters and the references over raw
+        rows (N, K, N_RAW) (flown or recorded); returns :attr:`truth`."""
+        rows = np.asarray(rows, dtype=float)
+        if rows.ndim != 3 or rows.shape[0] != self.n:
+            raise ValueError(f"rows has shape {rows.shape}; expected ({self.n}, K, N_RAW)")
+        live = np.array([f is None for f in self.failed])
+        tb = TruthBatch.from_rows(rows)
+        w_s, f_s = self.station.samples(tb, tb.load_factor)
+        self.station.correct(self._s_integ)
+        (dth_mt, dv_mt), (dth_st, dv_st) = paired_increments(
+            self._m_integ, self._s_integ, tb.omega_ib_b, tb.f_b, w_s, f_s)
+        dth_m, dv_m = self.master.measure(dth_mt, dv_mt)
+        dth_s, dv_s = self.slave_imu.measure(dth_st, dv_st)
+        self.updates = self.filter.add_samples(dth_m, dv_m, dth_s, dv_s)
+        if self.reference is not None:
+            for u in self.updates:
+                self.reference.update(u.slots, u.f_m, u.omega_m)
+        self.truth = tb
+        self.last_rows = rows[:, -1].copy()
+        self.time[live] += rows.shape[1] * self.dt
+        return tb
+
+    # -------------------------------------------------------------- per slot
+    def trim_controls(self, slot: int) -> dict[str, float]:
+        """The trim of slot *slot*'s aircraft (after its reset)."""
+        return self.flight.trim_controls(slot)
+
+    def _error_dcm(self) -> Array:
+        """``C_ms_est^T C_ms_true`` per slot (N, 3, 3)."""
+        return np.swapaxes(self.filter.C_ms_est, 1, 2) @ self.mounting.C_ms_true
+
+    @property
+    def misalignment_error(self) -> Array:
+        """Whole angle of each estimate's error against its true mounting (N,) [rad]
+        (Lipton eq. 2.4-15)."""
+        return np.asarray(whole_angle(self._error_dcm()), dtype=float)
+
+    @property
+    def misalignment_error_axes(self) -> Array:
+        """Error rotation vectors (slave axes) (N, 3) [rad]."""
+        return rotvec_from_dcm_batch(self._error_dcm())
+
+    @property
+    def misalignment_estimate(self) -> Array:
+        """The filters' misalignment estimates (N, 3) [rad]."""
+        return self.filter.misalignment_estimate
+
+    @property
+    def sigma(self) -> Array:
+        """The filters' whole-angle 1-sigma (N,) [rad]."""
+        return self.filter.sigma
+
+    @property
+    def sigma_axes(self) -> Array:
+        """The filters' per-axis 1-sigma (N, 3) [rad]."""
+        return self.filter.sigma_axes
+
+    @property
+    def C_ms_true_now(self) -> Array:
+        """True mountings including the current flexure angle (N, 3, 3)."""
+        C = self.mounting.C_ms_true
+        return C if self.station.rigid else dcm_from_rotvec_batch(self.station.flex_angle) @ C
+
+    @property
+    def total_misalignment(self) -> Array:
+        """Slave attitude (master's indicated attitude x mounting estimate) against the true
+        slave attitude in the navigation frame, master memory error included (N,) [rad]."""
+        C_nm = TruthBatch.from_rows(self.last_rows[:, None]).C_nb[:, 0]  # the last row's C_nb
+        C_ns_est = self.master.indicated_attitude(C_nm) @ self.filter.C_ms_est
+        C_ns_true = C_nm @ self.C_ms_true_now
+        return np.asarray(whole_angle(np.swapaxes(C_ns_est, 1, 2) @ C_ns_true), dtype=float)
+
+    @property
+    def lipton(self) -> Array:
+        """The Lipton reference's whole angle (N,) [rad] (NaN without the reference)."""
+        if self.reference is None:
+            return np.full(self.n, np.nan)
+        return np.asarray(self.reference.whole_angle, dtype=float).copy()
+
+
+__all__ = ["AlignmentBatch", "CommandBatch"]
