@@ -185,8 +185,9 @@ def run_episode(env: Any, policy: Any, seed: int,
 
 
 # ------------------------------------------------------------------ batched flights
-#: How :func:`make_vector_env` builds its vector env: gymnasium's ``vectorization_mode``.
-VECTORIZATION_MODE = "sync"
+#: How :func:`make_vector_env` builds its vector env: gymnasium's ``vectorization_mode``
+#: (the native :class:`~alignenv.envs.vector.TransferAlignVectorEnv`).
+VECTORIZATION_MODE = "vector_entry_point"
 
 
 def make_vector_env(env_id: str, n: int, env_kwargs: dict[str, Any] | None = None,
@@ -210,11 +211,11 @@ def make_vector_env(env_id: str, n: int, env_kwargs: dict[str, Any] | None = Non
 
 def sb3_vec_env(vector_env: Any) -> Any:
     """The stable-baselines3 ``VecEnv`` of a gymnasium vector env (from
-    :func:`make_vector_env`): slot ``i`` is SB3's env ``i``, so ``seed(s)`` before the
-    first reset seeds slot ``i`` with ``s + i``."""
-    from stable_baselines3.common.vec_env import DummyVecEnv
+    :func:`make_vector_env`; :class:`alignenv.envs.sb3.Sb3VecEnv`): slot ``i`` is SB3's
+    env ``i``, so ``seed(s)`` before the first reset seeds slot ``i`` with ``s + i``."""
+    from alignenv.envs.sb3 import Sb3VecEnv
 
-    return DummyVecEnv([(lambda e=e: e) for e in vector_env.envs])
+    return Sb3VecEnv(vector_env)
 
 
 def autoreset_mode(venv: Any) -> str:
@@ -268,10 +269,7 @@ def mounting_estimate(venv: Any, i: int) -> np.ndarray:
     batch = getattr(base, "batch", None)
     if batch is None:
         return np.asarray(base.envs[i].unwrapped.run.filter.C_ms_est)
-    for holder in (batch, getattr(batch, "filter", None)):
-        if holder is not None and hasattr(holder, "C_ms_est"):
-            return np.asarray(holder.C_ms_est)[i]
-    return np.asarray(batch._slot[i].filter.C_ms_est)  # INTERIM: per-slot filters
+    return np.asarray(batch.filter.C_ms_est[i])  # the FilterBatch's (N, 3, 3)
 
 
 @dataclass
