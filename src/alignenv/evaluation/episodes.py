@@ -241,35 +241,46 @@ def settings_env(venv: Any) -> Any:
 _LAST_TRUTH = ("lat", "lon", "alt", "euler", "load_factor", "airspeed", "C_nb")
 
 
-def slot_states(venv: Any) -> list[Any]:
-    """Every slot's state after the last reset or step, as the single env's run shows it
-    to :class:`~alignenv.telemetry.Telemetry`: ``time`` and ``truth`` (whose ``[-1]`` is
-    the last sample).  The native vector env's from its batch (one read of each truth
-    field for all slots), gymnasium's sync vector env's the slot envs' runs."""
+def _cores(venv: Any) -> list[tuple[Any, int]]:
+    """``(episode core, index)`` of every slot (:class:`~alignenv.envs.core.EpisodeBatch`):
+    the native vector env's one core, or each sync slot env's N = 1 core."""
+    base = _base(venv)
+    core = getattr(base, "core", None)
+    if core is not None:
+        return [(core, i) for i in range(int(venv.num_envs))]
+    return [(e.unwrapped.core, 0) for e in base.envs]
+
+
+def _last_samples(rows: np.ndarray, time: np.ndarray) -> list[Any]:
     from types import SimpleNamespace
 
-    base = _base(venv)
-    batch = getattr(base, "batch", None)
-    if batch is None:
-        return [e.unwrapped.run for e in base.envs]
     from alignenv.sim.truth import TruthBatch
 
-    # each slot's last raw row (its reset row after a reset): the last truth sample
-    tb = TruthBatch.from_rows(np.asarray(batch.last_rows)[:, None, :])
+    tb = TruthBatch.from_rows(np.asarray(rows)[:, None, :])
     last = {k: np.asarray(getattr(tb, k)) for k in _LAST_TRUTH}
-    time = np.asarray(batch.time, dtype=float)
     return [SimpleNamespace(time=float(time[i]),
                             truth=SimpleNamespace(**{k: v[i] for k, v in last.items()}))
-            for i in range(int(venv.num_envs))]
+            for i in range(len(time))]
 
 
-def mounting_estimate(venv: Any, i: int) -> np.ndarray:
-    """Slot *i*'s mounting estimate ``C_ms_est`` (3, 3), for the final tilt/heading."""
-    base = _base(venv)
-    batch = getattr(base, "batch", None)
-    if batch is None:
-        return np.asarray(base.envs[i].unwrapped.run.filter.C_ms_est)
-    return np.asarray(batch.filter.C_ms_est[i])  # the FilterBatch's (N, 3, 3)
+def slot_states(venv: Any) -> list[Any]:
+    """Every slot's reported state after the last reset or step, as the single env hands
+    it to :class:`~alignenv.telemetry.Telemetry`: ``time`` and ``truth`` (its ``[-1]`` the
+    last sample) of the episode core's readout (a failed step reports the last good
+    one), read for all slots at once."""
+    cores = _cores(venv)
+    rows = np.stack([c.readout.end[i] for c, i in cores])
+    time = np.array([c.readout.time[i] for c, i in cores], dtype=float)
+    return _last_samples(rows, time)
+
+
+def final_attitudes(venv: Any, i: int) -> tuple[np.ndarray, np.ndarray]:
+    """Slot *i*'s master attitude ``C_nb`` (its aircraft's last row) and mounting estimate
+    ``C_ms_est`` (its filter's), for the final tilt/heading."""
+    core, j = _cores(venv)[i]
+    batch = core.batch
+    state = _last_samples(np.asarray(batch.last_rows)[j:j + 1], np.zeros(1))[0]
+    return state.truth.C_nb[-1], np.asarray(batch.filter.C_ms_est[j])
 
 
 @dataclass
@@ -445,8 +456,6 @@ def run_episodes(venv: Any, policy: Any, seeds: Sequence[int],
                 np.asarray(info["misalignment_sigma"], dtype=float),
                 np.asarray(info["lipton_reference"], dtype=float))
 
-    states: list[Any] = []  # the slots' states after the current step
-
     def on_reset(info: dict[str, Any]) -> None:
         err, sigma, lipton = values(info)
         for i, (t, state) in enumerate(zip(tel, slot_states(venv), strict=True)):
@@ -455,14 +464,15 @@ def run_episodes(venv: Any, policy: Any, seeds: Sequence[int],
     def on_step(_obs: Any, _a: Any, _r: Any, running: np.ndarray,
                 info: dict[str, Any]) -> None:
         err, sigma, lipton = values(info)
-        states[:] = slot_states(venv)
+        states = slot_states(venv)
         for i in np.flatnonzero(running):
-            tel[i].record(states[i], float(err[i]), float(sigma[i]), float(lipton[i]))
+            st = states[i]
+            tel[i].record(st, float(err[i]), float(sigma[i]), float(lipton[i]),
+                          truth=st.truth, time=st.time)
 
     def at_end(_venv: Any, i: int, info: dict[str, Any]) -> tuple[Any, float, float]:
-        C_nb = states[i].truth.C_nb[-1]
-        return (tel[i].series(),
-                *_tilt_heading(C_nb, mounting_estimate(venv, i), info["misalignment_axes"]))
+        return (tel[i].series(), *_tilt_heading(*final_attitudes(venv, i),
+                                                info["misalignment_axes"]))
 
     eps = fly_batch(venv, batch_actions(policy, n_act), seeds, at_end=at_end,
                     on_step=on_step, on_reset=on_reset)
