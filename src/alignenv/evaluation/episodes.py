@@ -23,6 +23,14 @@ Metrics of an episode (:class:`EpisodeResult`; angles in radians):
   steps with a negative ``load_factor``, ``altitude`` or ``airspeed`` reward
   term; ``termination_reason`` -- ``info["termination_reason"]``, or
   ``"time_limit"`` when truncated.
+
+Batched flights (issue 14): :func:`run_episodes` flies a chunk of seeds of one policy as
+one batch on a gymnasium vector env (:func:`make_vector_env`, one slot per seed) and
+gives every seed the same :class:`EpisodeResult` as :func:`run_episode` on the single env
+(to floating-point tolerance: a seed's episode does not depend on its slot or on N).
+:func:`fly_batch` is the loop underneath (also the policy search's, ``agents/search.py``):
+both gymnasium autoreset modes (``metadata["autoreset_mode"]``) are handled, and a slot's
+outputs after its episode ended are ignored.
 """
 
 from __future__ import annotations
@@ -94,10 +102,10 @@ class EpisodeResult:
         return d
 
 
-def _tilt_heading(base: Any, axes: np.ndarray) -> tuple[float, float]:
-    run = base.run
-    C_nb = np.asarray(run.truth.C_nb[-1])
-    phi_n = C_nb @ np.asarray(run.filter.C_ms_est) @ np.asarray(axes, dtype=float)
+def _tilt_heading(C_nb: Any, C_ms_est: Any, axes: np.ndarray) -> tuple[float, float]:
+    """Tilt and heading of the error rotation vector *axes* (estimated-slave axes):
+    ``phi_n = C_nb C_ms_est phi_s`` (see the module docs)."""
+    phi_n = np.asarray(C_nb) @ np.asarray(C_ms_est) @ np.asarray(axes, dtype=float)
     return float(math.hypot(phi_n[0], phi_n[1])), float(abs(phi_n[2]))
 
 
@@ -161,7 +169,8 @@ def run_episode(env: Any, policy: Any, seed: int,
     # every step (alignenv.telemetry; the same values as each step's info).
     series = base.telemetry.series()
     final = float(info["misalignment"])
-    tilt, heading = _tilt_heading(base, info["misalignment_axes"])
+    tilt, heading = _tilt_heading(base.run.truth.C_nb[-1], base.run.filter.C_ms_est,
+                                  info["misalignment_axes"])
     ref = float(info["lipton_reference"])
     return EpisodeResult(
         seed=int(seed), final_misalignment=final, final_tilt=tilt, final_heading=heading,
@@ -173,6 +182,301 @@ def run_episode(env: Any, policy: Any, seed: int,
                            for th in thresholds},
         episode_return=ret, envelope_violations=violations, termination_reason=reason,
         steps=steps, duration=float(info["time"]), series=series)
+
+
+# ------------------------------------------------------------------ batched flights
+#: How :func:`make_vector_env` builds its vector env: gymnasium's ``vectorization_mode``
+#: (the native :class:`~alignenv.envs.vector.TransferAlignVectorEnv`).
+VECTORIZATION_MODE = "vector_entry_point"
+
+
+def make_vector_env(env_id: str, n: int, env_kwargs: dict[str, Any] | None = None,
+                    wrappers: Sequence[Callable[[Any], Any]] | None = None) -> Any:
+    """A gymnasium vector env of *n* slots of *env_id* (``gym.make_vec``) with *env_kwargs*.
+
+    The one place where the training, the search and the evaluation build their batched
+    env.  *wrappers* (per-slot ``gymnasium.Wrapper`` factories, e.g. the training's
+    ``PairedBaselineReward``) need per-slot envs: with them the vector env is gymnasium's
+    ``sync`` one whatever :data:`VECTORIZATION_MODE` says.
+    """
+    import gymnasium as gym
+
+    import alignenv  # noqa: F401 - registers the ids
+
+    mode = VECTORIZATION_MODE if not wrappers else "sync"
+    kw: dict[str, Any] = {"wrappers": list(wrappers)} if wrappers else {}
+    return gym.make_vec(env_id, num_envs=int(n), vectorization_mode=mode,
+                        **kw, **dict(env_kwargs or {}))
+
+
+def sb3_vec_env(vector_env: Any) -> Any:
+    """The stable-baselines3 ``VecEnv`` of a gymnasium vector env (from
+    :func:`make_vector_env`; :class:`alignenv.envs.sb3.Sb3VecEnv`): slot ``i`` is SB3's
+    env ``i``, so ``seed(s)`` before the first reset seeds slot ``i`` with ``s + i``."""
+    from alignenv.envs.sb3 import Sb3VecEnv
+
+    return Sb3VecEnv(vector_env)
+
+
+def autoreset_mode(venv: Any) -> str:
+    """``"NextStep"``, ``"SameStep"`` or ``"Disabled"``: the vector env's autoreset mode
+    (``metadata["autoreset_mode"]``, gymnasium's default NEXT_STEP when absent)."""
+    mode = (getattr(venv, "metadata", None) or {}).get("autoreset_mode", "NextStep")
+    return str(getattr(mode, "value", mode))
+
+
+def _base(venv: Any) -> Any:
+    return getattr(venv, "unwrapped", venv)
+
+
+def settings_env(venv: Any) -> Any:
+    """What ``make_baseline(name, env=...)`` reads the episode length and the action
+    scaling from: the native vector env itself (it has the single env's ``options``), or
+    the first slot of gymnasium's sync vector env."""
+    base = _base(venv)
+    return base if hasattr(base, "options") else base.envs[0]
+
+
+#: The truth fields the telemetry and the final tilt/heading read (their last sample).
+_LAST_TRUTH = ("lat", "lon", "alt", "euler", "load_factor", "airspeed", "C_nb")
+
+
+def _cores(venv: Any) -> list[tuple[Any, int]]:
+    """``(episode core, index)`` of every slot (:class:`~alignenv.envs.core.EpisodeBatch`):
+    the native vector env's one core, or each sync slot env's N = 1 core."""
+    base = _base(venv)
+    core = getattr(base, "core", None)
+    if core is not None:
+        return [(core, i) for i in range(int(venv.num_envs))]
+    return [(e.unwrapped.core, 0) for e in base.envs]
+
+
+def _last_samples(rows: np.ndarray, time: np.ndarray) -> list[Any]:
+    from types import SimpleNamespace
+
+    from alignenv.sim.truth import TruthBatch
+
+    tb = TruthBatch.from_rows(np.asarray(rows)[:, None, :])
+    last = {k: np.asarray(getattr(tb, k)) for k in _LAST_TRUTH}
+    return [SimpleNamespace(time=float(time[i]),
+                            truth=SimpleNamespace(**{k: v[i] for k, v in last.items()}))
+            for i in range(len(time))]
+
+
+def slot_states(venv: Any) -> list[Any]:
+    """Every slot's reported state after the last reset or step, as the single env hands
+    it to :class:`~alignenv.telemetry.Telemetry`: ``time`` and ``truth`` (its ``[-1]`` the
+    last sample) of the episode core's readout (a failed step reports the last good
+    one), read for all slots at once."""
+    cores = _cores(venv)
+    rows = np.stack([c.readout.end[i] for c, i in cores])
+    time = np.array([c.readout.time[i] for c, i in cores], dtype=float)
+    return _last_samples(rows, time)
+
+
+def final_attitudes(venv: Any, i: int) -> tuple[np.ndarray, np.ndarray]:
+    """Slot *i*'s master attitude ``C_nb`` (its aircraft's last row) and mounting estimate
+    ``C_ms_est`` (its filter's), for the final tilt/heading."""
+    core, j = _cores(venv)[i]
+    batch = core.batch
+    state = _last_samples(np.asarray(batch.last_rows)[j:j + 1], np.zeros(1))[0]
+    return state.truth.C_nb[-1], np.asarray(batch.filter.C_ms_est[j])
+
+
+@dataclass
+class BatchEpisode:
+    """What :func:`fly_batch` measured of one slot's episode."""
+
+    seed: int
+    episode_return: float
+    steps: int
+    terminated: bool
+    initial_info: dict[str, Any]
+    final_info: dict[str, Any]
+    envelope_violations: int
+    end: Any = None  #: what ``at_end(venv, slot, info)`` returned at the episode's end
+
+
+def _slot_info(info: dict[str, Any], i: int) -> dict[str, Any]:
+    """Slot *i*'s entries of a vector info dict (gymnasium's arrays + ``_key`` masks)."""
+    out: dict[str, Any] = {}
+    for k, v in info.items():
+        if k.startswith("_") or k in ("final_info", "final_obs"):
+            continue
+        mask = info.get("_" + k)
+        if mask is not None and not bool(np.asarray(mask)[i]):
+            continue
+        if isinstance(v, dict):
+            out[k] = _slot_info(v, i)
+        else:
+            x = v[i]
+            out[k] = x.item() if isinstance(x, np.generic) else x
+    return out
+
+
+def _envelope_flags(info: dict[str, Any], n: int) -> np.ndarray:
+    """(n,) bool: the slots whose step had a negative envelope reward term."""
+    terms = info.get("reward_terms") or {}
+    bad = np.zeros(n, dtype=bool)
+    for k in ENVELOPE_TERMS:
+        if k in terms:
+            bad |= np.asarray(terms[k], dtype=float) < 0.0
+    return bad
+
+
+def _merge_final(info: dict[str, Any], final: dict[str, Any], mask: np.ndarray
+                 ) -> dict[str, Any]:
+    """*info* with the slots of *mask* taken from *final* (a SAME_STEP ``final_info``:
+    the values of the step that ended those slots' episodes), in the vector convention."""
+    out = dict(info)
+    for k, v in final.items():
+        if k.startswith("_"):
+            continue
+        m = mask & np.asarray(final.get("_" + k, np.ones_like(mask)), dtype=bool)
+        if isinstance(v, dict):
+            out[k] = _merge_final(info.get(k) or {}, v, m)
+            continue
+        had = np.asarray(info.get("_" + k, np.full_like(mask, k in info)), dtype=bool)
+        if k in info:
+            arr = np.array(info[k], copy=True)
+            arr[m] = np.asarray(v)[m]
+        else:
+            arr = np.array(v, copy=True)
+        out[k] = arr
+        out["_" + k] = had & ~mask | m
+    return out
+
+
+def fly_batch(venv: Any, act: Callable[[np.ndarray], np.ndarray], seeds: Sequence[int],
+              at_end: Callable[[Any, int, dict[str, Any]], Any] | None = None,
+              on_step: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                 dict[str, Any]], None] | None = None,
+              on_reset: Callable[[dict[str, Any]], None] | None = None
+              ) -> list[BatchEpisode]:
+    """Fly one episode per slot of *venv* (``len(seeds) == venv.num_envs``) from
+    ``venv.reset(seed=seeds)``, every slot's actions from ``act(obs (N, obs_dim))``, until
+    every slot's episode has ended; one :class:`BatchEpisode` per slot, in slot order.
+
+    A slot whose episode has ended keeps being stepped with the others (its autoreset
+    episode is ignored).  A step's values for a slot whose episode it ended are that
+    step's info under NEXT_STEP autoreset and its ``final_info`` under SAME_STEP
+    (``metadata["autoreset_mode"]``).  ``on_step(obs, actions, reward, running, info)``
+    sees every step (*running*: the slots whose episode the step belongs to; *info* with
+    the ended slots' own values); ``on_reset(info)`` the reset; ``at_end(venv, slot,
+    final_info)`` is called when a slot's episode ends (before the next step).
+    """
+    n = int(venv.num_envs)
+    if len(seeds) != n:
+        raise ValueError(f"fly_batch: {len(seeds)} seeds for a vector env of {n} slots")
+    same_step = autoreset_mode(venv) == "SameStep"
+    obs, info = venv.reset(seed=[int(s) for s in seeds])
+    if on_reset is not None:
+        on_reset(info)
+    initial = [_slot_info(info, i) for i in range(n)]
+    running = np.ones(n, dtype=bool)
+    ret = np.zeros(n)
+    steps = np.zeros(n, dtype=int)
+    violations = np.zeros(n, dtype=int)
+    out: list[BatchEpisode | None] = [None] * n
+    while running.any():
+        actions = act(obs)
+        nxt, reward, term, trunc, info = venv.step(actions)
+        if same_step and "final_info" in info:
+            info = _merge_final(info, info["final_info"],
+                                np.asarray(info.get("_final_info", term | trunc), dtype=bool))
+        reward = np.asarray(reward, dtype=float)
+        if on_step is not None:
+            on_step(obs, actions, reward, running.copy(), info)
+        obs = nxt
+        done = running & (np.asarray(term) | np.asarray(trunc))
+        ret[running] += reward[running]
+        steps[running] += 1
+        violations[running & _envelope_flags(info, n)] += 1
+        for i in np.flatnonzero(done):
+            fin = _slot_info(info, int(i))
+            out[i] = BatchEpisode(int(seeds[i]), float(ret[i]), int(steps[i]), bool(term[i]),
+                                  initial[i], fin, int(violations[i]),
+                                  at_end(venv, int(i), fin) if at_end is not None else None)
+        running &= ~done
+    return [o for o in out if o is not None]
+
+
+def _result(ep: BatchEpisode, thresholds: Sequence[float]) -> EpisodeResult:
+    """The :class:`EpisodeResult` of a batched episode (the same fields as
+    :func:`run_episode`'s, from the slot's infos and its end state)."""
+    info = ep.final_info
+    series, tilt, heading = ep.end
+    final = float(info["misalignment"])
+    ref = float(info["lipton_reference"])
+    reason = (str(info.get("termination_reason", "terminated")) if ep.terminated
+              else "time_limit")
+    return EpisodeResult(
+        seed=ep.seed, final_misalignment=final, final_tilt=tilt, final_heading=heading,
+        final_sigma=float(info["misalignment_sigma"]), lipton_reference=ref,
+        ratio_to_reference=final / ref if ref > 0 else float("nan"),
+        initial_misalignment=float(ep.initial_info["misalignment"]),
+        time_to_threshold={threshold_key(th): time_to_threshold(series["t"],
+                                                               series["misalignment"], th)
+                           for th in thresholds},
+        episode_return=ep.episode_return, envelope_violations=ep.envelope_violations,
+        termination_reason=reason, steps=ep.steps, duration=float(info["time"]),
+        series=series)
+
+
+def batch_actions(policy: Any, n_act: int) -> Callable[[np.ndarray], np.ndarray]:
+    """``act(obs (N, obs_dim)) -> (N, n_act) float32``: the deterministic actions of
+    *policy* (``predict`` interface, batched: an SB3 model or a scripted baseline)."""
+    def act(obs: np.ndarray) -> np.ndarray:
+        a, _ = policy.predict(obs, deterministic=True)
+        return np.asarray(a, dtype=np.float32).reshape(len(obs), n_act)
+
+    return act
+
+
+def run_episodes(venv: Any, policy: Any, seeds: Sequence[int],
+                 thresholds: Sequence[float] = DEFAULT_THRESHOLDS) -> list[EpisodeResult]:
+    """:func:`run_episode` of every seed of *seeds* as one batch on *venv* (a vector env
+    of ``len(seeds)`` slots, :func:`make_vector_env`, NEXT_STEP autoreset), the policy's
+    ``predict`` called once per agent step on all slots; results in the order of *seeds*.
+
+    Each slot's series is recorded by its own :class:`~alignenv.telemetry.Telemetry`
+    from the slot's state (:func:`slot_states`) and the step's info, as the single env's.
+    """
+    if autoreset_mode(venv) != "NextStep":
+        raise ValueError(f"run_episodes reads each slot's run after its last step; the "
+                         f"vector env's autoreset mode is {autoreset_mode(venv)!r}, allowed: "
+                         f"'NextStep'")
+    from alignenv.telemetry import Telemetry
+
+    n_act = int(np.prod(venv.single_action_space.shape))
+    tel = [Telemetry() for _ in seeds]
+
+    def values(info: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return (np.asarray(info["misalignment"], dtype=float),
+                np.asarray(info["misalignment_sigma"], dtype=float),
+                np.asarray(info["lipton_reference"], dtype=float))
+
+    def on_reset(info: dict[str, Any]) -> None:
+        err, sigma, lipton = values(info)
+        for i, (t, state) in enumerate(zip(tel, slot_states(venv), strict=True)):
+            t.start(state, float(err[i]), float(sigma[i]), float(lipton[i]))
+
+    def on_step(_obs: Any, _a: Any, _r: Any, running: np.ndarray,
+                info: dict[str, Any]) -> None:
+        err, sigma, lipton = values(info)
+        states = slot_states(venv)
+        for i in np.flatnonzero(running):
+            st = states[i]
+            tel[i].record(st, float(err[i]), float(sigma[i]), float(lipton[i]),
+                          truth=st.truth, time=st.time)
+
+    def at_end(_venv: Any, i: int, info: dict[str, Any]) -> tuple[Any, float, float]:
+        return (tel[i].series(), *_tilt_heading(*final_attitudes(venv, i),
+                                                info["misalignment_axes"]))
+
+    eps = fly_batch(venv, batch_actions(policy, n_act), seeds, at_end=at_end,
+                    on_step=on_step, on_reset=on_reset)
+    return [_result(ep, thresholds) for ep in eps]
 
 
 def evaluate(env: Any, policy: Any, seeds: Sequence[int],
