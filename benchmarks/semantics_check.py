@@ -196,6 +196,7 @@ def compare(ref: dict[str, list[Any]], new: dict[str, list[Any]]) -> int:
     return bad
 
 
+_NP_SCALAR = re.compile(r"np\.float(?:64|32)\(([^()]*)\)")
 _NUMBER = re.compile(r"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?|nan|inf")
 
 
@@ -211,6 +212,7 @@ def _numbers(x: Any, dtype: str, out: list[float], skeleton: list[Any]) -> str:
     elif isinstance(x, str):
         if x in ("<f4", "<f8", "<i8", "<i4", "|b1", "<u4", "<u8"):
             dtype = x
+        x = _NP_SCALAR.sub(r"\1", x)  # np.float64(0.5) and 0.5 are the same number
         out.extend(float(t) for t in _NUMBER.findall(x))
         skeleton.append(_NUMBER.sub("#", x))
     elif isinstance(x, (int, float)) and not isinstance(x, bool):
