@@ -250,37 +250,49 @@ def test_killed_ray_worker_is_retried_every_seed_once(ray_be: Backend, tmp_path:
 
 # ------------------------------------------------------------------ Ctrl-C
 def _interrupt_after(monkeypatch, k: int) -> None:
-    real = wk.run_episode
+    """Ctrl-C once *k* episodes are finished: a single-env episode is interrupted when it
+    would be episode k + 1, a vector-env batch when it would take the count past k (a batch
+    finishes as a whole, so its episodes are lost together)."""
+    real_one, real_batch = wk.run_episode, wk.run_episodes
     calls = {"n": 0}
 
-    def flaky(*a: Any, **kw: Any) -> EpisodeResult:
-        if calls["n"] == k:
+    def one(*a: Any, **kw: Any) -> EpisodeResult:
+        if calls["n"] >= k:
             raise KeyboardInterrupt
         calls["n"] += 1
-        return real(*a, **kw)
+        return real_one(*a, **kw)
 
-    monkeypatch.setattr(wk, "run_episode", flaky)
+    def batch(env: Any, policy: Any, seeds: Any, *a: Any, **kw: Any) -> list[EpisodeResult]:
+        if calls["n"] + len(seeds) > k:
+            raise KeyboardInterrupt
+        calls["n"] += len(seeds)
+        return real_batch(env, policy, seeds, *a, **kw)
+
+    monkeypatch.setattr(wk, "run_episode", one)
+    monkeypatch.setattr(wk, "run_episodes", batch)
 
 
 def test_ctrl_c_writes_partial_report(monkeypatch, tmp_path: Path, capsys,
                                       reference: dict[str, Any]) -> None:
-    _interrupt_after(monkeypatch, 3)  # mid-chunk: chunks of 2, the 2nd one half done
+    # Chunks of 2 fly as batches of 2: interrupted during the 2nd batch, the first's 2
+    # episodes are reported.
+    _interrupt_after(monkeypatch, 3)
     out = tmp_path / "cmp"
     rc = main(["compare", "--policies", *POLICIES, "--episodes", str(EPISODES),
                "--env-kwargs", json.dumps(KW), "--backend", "serial", "--chunk-size", "2",
                "--out", str(out), "--no-progress"])
     err = capsys.readouterr().err
     assert rc == 130, err
-    assert err.count("\n") == 1 and "interrupted: 3 of 12 episodes finished" in err
+    assert err.count("\n") == 1 and "interrupted: 2 of 12 episodes finished" in err
     assert str(out / "report.json") in err and '"partial": true' in err
     rep = json.loads((out / "report.json").read_text())
     assert rep["partial"] is True
-    assert rep["seeds_done"] == {"s_turn": [100000, 100001, 100002], "wing_rock": []}
+    assert rep["seeds_done"] == {"s_turn": [100000, 100001], "wing_rock": []}
     assert rep["seeds"] == list(range(100000, 100000 + EPISODES))
     (entry, empty) = rep["policies"]
-    ref_eps = reference["data"]["policies"][0]["episodes"][:3]
+    ref_eps = reference["data"]["policies"][0]["episodes"][:2]
     assert json.dumps(entry["episodes"]) == json.dumps(ref_eps)
-    assert entry["summary"]["n_episodes"] == 3 and empty["episodes"] == []
+    assert entry["summary"]["n_episodes"] == 2 and empty["episodes"] == []
     assert not (out / "report.md").exists()
 
 
@@ -288,7 +300,7 @@ def test_ctrl_c_without_output_goes_to_fallback(monkeypatch, tmp_path: Path, cap
     _interrupt_after(monkeypatch, 1)
     monkeypatch.setenv("ALIGNENV_FALLBACK_DIR", str(tmp_path / "fb"))
     rc = main(["evaluate", "--policy", POLICIES[0], "--episodes", "3", "--env-kwargs",
-               json.dumps(KW), "--backend", "serial", "--no-progress"])
+               json.dumps(KW), "--backend", "serial", "--chunk-size", "1", "--no-progress"])
     err = capsys.readouterr().err
     assert rc == 130 and err.count("\n") == 1, err
     (path,) = (tmp_path / "fb").iterdir()
