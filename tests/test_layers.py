@@ -112,7 +112,8 @@ def test_the_checker_sees_relative_and_lazy_imports() -> None:
     assert "alignenv.nav.kinematics" in _imports(PKG / "estimation" / "filter.py")
     master = _imports(PKG / "sensors" / "master.py")  # from .imu import Imu
     assert {"alignenv.sensors.imu", "alignenv.sensors.model"} <= master
-    assert "alignenv.evaluation.runner" in _imports(PKG / "evaluation" / "fly.py")  # lazy, in main()
+    # lazy, in main()
+    assert "alignenv.evaluation.runner" in _imports(PKG / "evaluation" / "fly.py")
 
 
 def test_import_alignenv_estimation_loads_no_simulation_and_no_gymnasium() -> None:
