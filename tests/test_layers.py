@@ -34,7 +34,7 @@ BELOW = {
 }
 LOWER = tuple(BELOW)
 #: Shared modules at the top of the package that every layer may use.
-BASE = {"alignenv", "alignenv.errors", "alignenv.units", "alignenv.outputs"}
+BASE = {"alignenv", "alignenv.errors", "alignenv.units", "alignenv.outputs", "alignenv.batching"}
 #: Third-party packages no lower layer imports (jsbsim: only sim talks to JSBSim).
 FORBIDDEN_THIRD_PARTY = {"gymnasium", "stable_baselines3", "torch"}
 #: Modules exempt from the rules (none: ``alignenv fly`` drives a whole episode, so it lives

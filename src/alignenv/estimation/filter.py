@@ -71,6 +71,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from alignenv.batching import SingleView
 from alignenv.errors import FilterDiverged, require
 from alignenv.estimation.kalman import update_batch
 from alignenv.nav.kinematics import lever_arm_acceleration, step_delta_v
@@ -620,7 +621,7 @@ def single_updates(ups: list[BatchUpdate]) -> list[FilterUpdate]:
             for u in ups]
 
 
-class TransferAlignmentFilter:
+class TransferAlignmentFilter(SingleView):
     """Vector-matching transfer-alignment filter: the N = 1 :class:`FilterBatch`.
 
     Feed IMU increments of both units with :meth:`add_samples`; the filter runs an
@@ -628,20 +629,12 @@ class TransferAlignmentFilter:
     :class:`~alignenv.errors.FilterDiverged` when one goes bad numerically.
     """
 
+    _BATCH = FilterBatch
+
     def __init__(self, config: FilterConfig | None = None,
                  C_ms_nominal: Array | None = None) -> None:
         self._attach(FilterBatch(config, C_ms_nominal, 1))
         self.reset()
-
-    @classmethod
-    def of_batch(cls, batch: FilterBatch) -> TransferAlignmentFilter:
-        """The single-filter view of a one-slot *batch* (shares its state; no reset)."""
-        require(isinstance(batch, FilterBatch) and batch.n_slots == 1, "batch", batch,
-                "a FilterBatch with n = 1")
-        filt = cls.__new__(cls)
-        filt._attach(batch)
-        filt.last, filt.sigma0 = None, filt.sigma
-        return filt
 
     def _attach(self, batch: FilterBatch) -> None:
         self.batch = batch
@@ -651,6 +644,8 @@ class TransferAlignmentFilter:
         self.M, self.dt, self.T, self.r = batch.M, batch.dt, batch.T, batch.r
         self.Phi, self.Qd, self.P0, self.R0 = batch.Phi, batch.Qd, batch.P0, batch.R0
         self.n_z = batch.n_z
+        self.last: FilterUpdate | None = None
+        self.sigma0 = self.sigma
 
     def reset(self, C_ms_nominal: Array | None = None) -> None:
         """Start a new alignment from the nominal mounting and the prior (*C_ms_nominal*,

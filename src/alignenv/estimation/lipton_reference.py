@@ -136,6 +136,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from alignenv.batching import SingleView
 from alignenv.errors import ConfigError, require
 from alignenv.sensors.model import ImuErrorModel, TriadErrors
 from alignenv.theory import composite_misalignment_ms, direction_error_ms
@@ -623,7 +624,7 @@ def _composite_screen(model: str, g_old: Array, g_new: Array, c: Array
     return comp, np.zeros(comp.shape, dtype=bool)
 
 
-class LiptonReference:
+class LiptonReference(SingleView):
     """Lipton's analytic vector-match misalignment along one flight: a
     :class:`LiptonReferenceBatch` of one slot (same options, see there and the module
     docstring).  ``batch`` is the underlying batch."""
@@ -633,18 +634,11 @@ class LiptonReference:
                 "prior_sigma", "P0", "beta_ms", "use_rates", "use_specific_force", "min_rate",
                 "min_specific_force", "C_sm")
 
+    _BATCH = LiptonReferenceBatch
+
     def __init__(self, master_model: ImuErrorModel, slave_model: ImuErrorModel,
                  **options: Any) -> None:
         self.batch = LiptonReferenceBatch(master_model, slave_model, 1, **options)
-
-    @classmethod
-    def of_batch(cls, batch: LiptonReferenceBatch) -> LiptonReference:
-        """The single-flight view of a one-slot *batch* (shares its state)."""
-        require(isinstance(batch, LiptonReferenceBatch) and batch.n == 1, "batch", batch,
-                "a LiptonReferenceBatch with n = 1")
-        ref = cls.__new__(cls)
-        ref.batch = batch
-        return ref
 
     def __getattr__(self, name: str) -> Any:
         if name in LiptonReference._OPTIONS:

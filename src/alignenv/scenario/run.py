@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from alignenv.batching import SingleView
 from alignenv.errors import FilterDiverged
 from alignenv.estimation.filter import FilterUpdate, TransferAlignmentFilter, single_updates
 from alignenv.estimation.lipton_reference import LiptonReference
@@ -56,7 +57,7 @@ class _RecorderHook:
         self.recorder.add(tb, master, slave)
 
 
-class AlignmentRun:
+class AlignmentRun(SingleView):
     """A flight with a master INS, a misaligned slave IMU and the alignment filter: the
     N = 1 :class:`~alignenv.scenario.batch.AlignmentBatch` (:attr:`batch`).
 
@@ -64,19 +65,12 @@ class AlignmentRun:
     becomes the run's (``run.reference`` is then a view of it).
     """
 
+    _BATCH = AlignmentBatch
+
     def __init__(self, config: ScenarioConfig | None = None,
                  reference: LiptonReference | None = None) -> None:
         ref = False if reference is None else reference.batch
         self._attach(AlignmentBatch(config or ScenarioConfig(), 1, reference=ref))
-
-    @classmethod
-    def of_batch(cls, batch: AlignmentBatch) -> AlignmentRun:
-        """The single-run view of a one-slot :class:`AlignmentBatch` (shares its state)."""
-        if not (isinstance(batch, AlignmentBatch) and batch.n == 1):
-            raise ValueError(f"batch={batch!r} is invalid; allowed: an AlignmentBatch with n = 1")
-        run = cls.__new__(cls)
-        run._attach(batch)
-        return run
 
     def _attach(self, batch: AlignmentBatch) -> None:
         self.batch = b = batch

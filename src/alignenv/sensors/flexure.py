@@ -51,6 +51,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import expm
 
+from alignenv.batching import SingleView
 from alignenv.errors import require
 
 Array = NDArray[np.float64]
@@ -257,7 +258,7 @@ class FlexureBatch:
         return x.reshape(n, 3, m, 2).transpose(0, 2, 1, 3)
 
 
-class Flexure:
+class Flexure(SingleView):
     """Flexure state of one slave station; ``Flexure(config, rng, dt)``: one slot of
     :class:`FlexureBatch` (``self.batch``).
 
@@ -266,18 +267,11 @@ class Flexure:
     state.
     """
 
+    _BATCH = FlexureBatch
+
     def __init__(self, config: FlexureConfig, rng: np.random.Generator, dt: float) -> None:
         self._attach(FlexureBatch(config, 1, dt))
         self.reset(rng)
-
-    @classmethod
-    def of_batch(cls, batch: FlexureBatch) -> Flexure:
-        """The single-station view of a one-slot *batch* (shares its state)."""
-        require(isinstance(batch, FlexureBatch) and batch.n == 1, "batch", batch,
-                "a FlexureBatch with n = 1")
-        flex = cls.__new__(cls)
-        flex._attach(batch)
-        return flex
 
     def _attach(self, batch: FlexureBatch) -> None:
         self.batch = batch

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from alignenv.batching import SingleView
 from alignenv.errors import require
 
 from .model import ImuErrorModel, TriadErrors
@@ -443,7 +444,7 @@ class ImuBatch:
         return ImuErrors(gyro=gyro, accel=accel)
 
 
-class Imu:
+class Imu(SingleView):
     """One strapdown IMU (gyro triad + accelerometer triad) with drawn truth errors: the
     N = 1 case of :class:`ImuBatch`.
 
@@ -459,19 +460,12 @@ class Imu:
     batch: the :class:`ImuBatch` of one slot that holds the state.
     """
 
+    _BATCH = ImuBatch
+
     def __init__(self, model: ImuErrorModel, rng: np.random.Generator,
                  rate_hz: float = 120.0) -> None:
         self.batch = ImuBatch(model, 1, rate_hz)
         self.reset(rng)
-
-    @classmethod
-    def of_batch(cls, batch: ImuBatch) -> Imu:
-        """The single-IMU view of a one-slot *batch* (shares its state)."""
-        require(isinstance(batch, ImuBatch) and batch.n == 1, "batch", batch,
-                "an ImuBatch with n = 1")
-        imu = cls.__new__(cls)
-        imu.batch = batch
-        return imu
 
     @property
     def model(self) -> ImuErrorModel:

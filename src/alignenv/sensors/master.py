@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from alignenv.batching import SingleView
 from alignenv.errors import ConfigError, require
 from alignenv.nav.earth import radii
 from alignenv.nav.rotations import dcm_from_rotvec_batch, whole_angle
@@ -151,7 +152,7 @@ class MasterInsBatch:
         return self.imu.measure(dtheta_true_m, dv_true_m)
 
 
-class MasterIns:
+class MasterIns(SingleView):
     """The master INS of one episode: ``MasterIns(config, rng)``; :meth:`reset` redraws.
     The N = 1 case of :class:`MasterInsBatch`.
 
@@ -163,21 +164,14 @@ class MasterIns:
     batch: the :class:`MasterInsBatch` of one slot that holds the state.
     """
 
+    _BATCH = MasterInsBatch
+
     def __init__(self, config: MasterInsConfig | None = None,
                  rng: np.random.Generator | None = None) -> None:
         if not isinstance(rng, np.random.Generator):
             raise ConfigError(f"rng={rng!r} is invalid; allowed: a numpy.random.Generator")
         self._attach(MasterInsBatch(config, 1))
         self.reset(rng)
-
-    @classmethod
-    def of_batch(cls, batch: MasterInsBatch) -> MasterIns:
-        """The single-INS view of a one-slot *batch* (shares its state)."""
-        require(isinstance(batch, MasterInsBatch) and batch.n == 1, "batch", batch,
-                "a MasterInsBatch with n = 1")
-        ins = cls.__new__(cls)
-        ins._attach(batch)
-        return ins
 
     def _attach(self, batch: MasterInsBatch) -> None:
         self.batch = batch

@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from alignenv.batching import SingleView
 from alignenv.errors import require
 from alignenv.nav.kinematics import cross, lever_arm_specific_force
 from alignenv.nav.rotations import dcm_from_rotvec_batch, rodrigues_coefficients
@@ -144,7 +145,7 @@ class MountingBatch:
         self.C_ms_true[idx] = self.C_ms_nominal @ dcm_from_rotvec_batch(mu)
 
 
-class Mounting:
+class Mounting(SingleView):
     """An episode's slave mounting: ``Mounting(config, rng)``; :meth:`reset` redraws.
 
     One slot of :class:`MountingBatch` (``self.batch``).
@@ -156,19 +157,14 @@ class Mounting:
     lever_arm_m: (3,) slave position relative to the CG, master axes [m].
     """
 
+    _BATCH = MountingBatch
+
     def __init__(self, config: MountingConfig, rng: np.random.Generator) -> None:
-        self.config = config
-        self.batch = MountingBatch(config, 1)
+        self._attach(MountingBatch(config, 1))
         self.reset(rng)
 
-    @classmethod
-    def of_batch(cls, batch: MountingBatch) -> Mounting:
-        """The single-mounting view of a one-slot *batch* (reads its current draw)."""
-        require(isinstance(batch, MountingBatch) and batch.n == 1, "batch", batch,
-                "a MountingBatch with n = 1")
-        m = cls.__new__(cls)
-        m.config, m.batch = batch.config, batch
-        return m
+    def _attach(self, batch: MountingBatch) -> None:
+        self.config, self.batch = batch.config, batch
 
     def reset(self, rng: np.random.Generator) -> None:
         """Draw the episode's true misalignment (3 normals, always consumed)."""

@@ -8,6 +8,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from alignenv.batching import SingleView
 from alignenv.errors import SimulationDiverged, require
 from alignenv.sim.aircraft import (
     COL,
@@ -169,7 +170,7 @@ class FlightBatch:
         return out
 
 
-class Flight:
+class Flight(SingleView):
     """Aircraft + autopilot, advanced in autopilot intervals (:class:`FlightBatch` with
     N = 1, which :attr:`batch` holds).
 
@@ -178,18 +179,11 @@ class Flight:
     (``n_intervals * substeps`` rows).  A divergence raises :class:`SimulationDiverged`.
     """
 
+    _BATCH = FlightBatch
+
     def __init__(self, config: AircraftConfig | None = None,
                  autopilot: AutopilotConfig | None = None) -> None:
         self._attach(FlightBatch(config, autopilot, 1))
-
-    @classmethod
-    def of_batch(cls, batch: FlightBatch) -> Flight:
-        """The single-flight view of a one-slot *batch* (shares its aircraft and state)."""
-        require(isinstance(batch, FlightBatch) and batch.n == 1, "batch", batch,
-                "a FlightBatch with n = 1")
-        flight = cls.__new__(cls)
-        flight._attach(batch)
-        return flight
 
     def _attach(self, batch: FlightBatch) -> None:
         self.batch = batch
