@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from alignenv.errors import ConfigError, FilterDiverged
-from alignenv.estimation.kalman import floor_covariance, update, update_diag
+from alignenv.estimation.kalman import floor_covariance, update
 from alignenv.nav import rotations
 from alignenv.nav.kinematics import IncrementIntegrator, cross, paired_increments
 from alignenv.sensors import TERMS, Imu, preset
@@ -129,20 +129,18 @@ def test_rotate_back_pair_equals_one_batch_at_a_time() -> None:
         assert np.array_equal(r2, _rotate_back(th, a, b, t2, v2) @ C)
 
 
-def test_update_diag_is_update_with_a_diagonal_R() -> None:
+def test_update_with_a_diagonal_R_as_a_vector_is_the_full_R_update() -> None:
     rng = np.random.default_rng(6)
     n, m = 12, 6
     A = rng.standard_normal((n, n))
     P = A @ A.T + n * np.eye(n)
     x, z, H = rng.standard_normal(n), rng.standard_normal(m), rng.standard_normal((m, n))
     Rd = rng.uniform(0.1, 1.0, m)
-    x1, P1, y1, S1, nis1 = update_diag(x, P, z, H, Rd)
-    res = update(x, P, z, H, Rd)
-    assert np.array_equal(res.x, x1) and np.array_equal(res.P, P1) and res.nis == nis1
+    diag = update(x, P, z, H, Rd)
     full = update(x, P, z, H, np.diag(Rd))
-    np.testing.assert_allclose(full.P, P1, rtol=1e-12, atol=1e-14)
-    np.testing.assert_allclose(full.x, x1, rtol=1e-12, atol=1e-14)
-    assert np.array_equal(y1, z - H @ x) and np.array_equal(S1, S1.T)
+    np.testing.assert_allclose(full.P, diag.P, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(full.x, diag.x, rtol=1e-12, atol=1e-14)
+    assert np.array_equal(diag.innovation, z - H @ x) and np.array_equal(diag.S, diag.S.T)
 
 
 @pytest.mark.parametrize("bad", [np.full((2, 2), np.nan), np.array([[1.0, np.nan], [np.nan, 1.0]]),

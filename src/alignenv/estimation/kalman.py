@@ -40,7 +40,7 @@ Batches
 :func:`update_batch` and :func:`floor_covariance_batch` hold the arithmetic for N
 independent filters stacked on a leading axis; a slot that goes bad numerically is
 marked in their ``failed`` status (None or the :class:`~alignenv.errors.FilterDiverged`
-reason) and the others go on.  :func:`update`, :func:`update_diag` and
+reason) and the others go on.  :func:`update` and
 :func:`floor_covariance` are their N = 1 cases and raise
 :class:`alignenv.errors.FilterDiverged` on a non-finite result.
 
@@ -55,7 +55,6 @@ from typing import Any, NamedTuple
 import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
-from scipy.linalg import lapack
 from scipy.stats import chi2
 
 from alignenv.errors import ConfigError, FilterDiverged
@@ -67,7 +66,6 @@ __all__ = [
     "van_loan",
     "predict",
     "update",
-    "update_diag",
     "update_batch",
     "BatchUpdateResult",
     "floor_covariance_batch",
@@ -97,28 +95,25 @@ class UpdateResult(NamedTuple):
     nis: float
 
 
-try:  # numpy's batched LAPACK gufuncs without the np.linalg wrappers (~10 us each per call)
-    from numpy.linalg import _umath_linalg as _gufuncs
-except ImportError:  # pragma: no cover - a numpy without the private module
-    _gufuncs = None
-
-
 def _cholesky(A: Array) -> Array:
     """Which matrices of a stack (N, m, m) are numerically positive definite (N,) bool:
-    one batched Cholesky factorisation (LAPACK potrf per matrix, a failed one comes
-    back as NaN)."""
-    if _gufuncs is None:  # pragma: no cover
-        return np.array([lapack.dpotrf(a, lower=1, clean=1)[1] == 0 for a in A], dtype=bool)
-    with np.errstate(invalid="ignore"):
-        L = _gufuncs.cholesky_lo(A, signature="d->d")
-    return ~np.isnan(L[:, -1, -1])
+    one batched Cholesky factorisation; only when one of them fails (numpy then raises
+    for the whole stack) is each matrix factorised alone to find which."""
+    try:
+        return ~np.isnan(np.linalg.cholesky(A)[:, -1, -1])  # NaN input gives NaN factors
+    except np.linalg.LinAlgError:
+        ok = np.zeros(A.shape[0], dtype=bool)
+        for i, a in enumerate(A):
+            try:
+                ok[i] = not np.isnan(np.linalg.cholesky(a)[-1, -1])
+            except np.linalg.LinAlgError:
+                pass
+        return ok
 
 
 def _solve(A: Array, B: Array) -> Array:
     """``A^-1 B`` for stacks A (N, m, m), B (N, m, k) (LAPACK gesv per matrix)."""
-    if _gufuncs is None:  # pragma: no cover
-        return np.linalg.solve(A, B)
-    return _gufuncs.solve(A, B, signature="dd->d")
+    return np.linalg.solve(A, B)
 
 
 def _fail(failed: Array, mask: Array, reason: str) -> None:
@@ -352,16 +347,6 @@ def _update_one(x: Array, P: Array, z: Array, H: Array, R: Array,
     res = update_batch(x[None], P[None], z[None], H[None], R[None], min_rel_eig)
     _raise(res.failed[0])
     return UpdateResult(res.x[0], res.P[0], res.innovation[0], res.S[0], float(res.nis[0]))
-
-
-def update_diag(x: Array, P: Array, z: Array, H: Array, Rd: Array,
-                min_rel_eig: float = DEFAULT_MIN_REL_EIG
-                ) -> tuple[Array, Array, Array, Array, float]:
-    """:func:`update` for a diagonal R given as its diagonal *Rd* (m,), without the
-    argument conversion: x (n,), P (n, n), z (m,), H (m, n), Rd float64 arrays.
-    Returns ``(x, P, innovation, S, nis)``; raises :class:`FilterDiverged`.
-    """
-    return tuple(_update_one(x, P, z, H, Rd, min_rel_eig))  # type: ignore[return-value]
 
 
 def nees(err: ArrayLike, P: ArrayLike) -> Any:
