@@ -26,9 +26,12 @@ Two paths, chosen by the scenario's link (:attr:`ScenarioConfig.link`):
   increments of every sample go to the vector-matching :class:`FilterBatch`; unchanged
   from before issue 16, bit for bit.
 * **v1** (payload ``"navigation"``, issue 16): per call, the truth rows -> the master
-  INS's indicated navigation solution at each IMU sample time (its error model,
-  :meth:`MasterInsBatch.indicated_velocity` / ``indicated_attitude`` with the sample
-  times, at the master's reference point, the CG) -> the data link
+  INS's indicated navigation solution at each IMU sample time (its errors integrated
+  along the true attitude and specific force at the sample times,
+  :meth:`MasterInsBatch.propagate`, then :meth:`MasterInsBatch.indicated_velocity` /
+  ``indicated_attitude`` with them, at the master's reference point, the CG) and its body
+  rate and specific force from its IMU's measured increments
+  (:meth:`MasterInsBatch.body_motion`) -> the data link
   (:class:`~alignenv.sensors.link.LinkBatch`: rate, latency, time tags) -> the slave's
   strapdown navigation and its velocity / attitude matching filter
   (:class:`~alignenv.estimation.nav_filter.NavFilterBatch`), fed the slave IMU's
@@ -346,13 +349,12 @@ class AlignmentBatch:
         assert self.link is not None and self.nav is not None
         self.link.reset(idx.tolist(), [s[LINK_STREAM] for s in streams])
         self._clock[idx] = 0.0
-        # the master's error dynamics referred to the reset attitude and specific force
-        # (the trimmed flight's: (0, 0, -g) in level flight); no draws
+        # the master's error dynamics start from the reset's true attitude and NED
+        # specific force (the trimmed flight's: (0, 0, -g) in level flight); no draws
         C_nm = tb.C_nb[:, 0]
-        self.master.set_reference(idx, C_nm, np.einsum("kij,kj->ki", C_nm, tb.f_b[:, 0]))
-        t0 = np.zeros(self.n)
-        psi = self.master.attitude_error(t0)[idx]  # C_true = exp([psi x]) C_ind
-        dv = self.master.velocity_error(t0)[idx]  # v_ind - v_true
+        self.master.set_start(idx, C_nm, np.einsum("kij,kj->ki", C_nm, tb.f_b[:, 0]))
+        psi = self.master.psi_m[idx]  # = psi_m0; C_true = exp([psi x]) C_ind
+        dv = self.master.dv_m[idx]  # = dv_m0; v_ind - v_true
         C_nm0 = dcm_from_rotvec_batch(-psi) @ C_nm
         v_m0 = tb.v_n[:, 0] + dv
         lat, lon, h = self._indicated_position(tb.lat[:, 0], tb.lon[:, 0], tb.alt[:, 0], idx)
@@ -437,12 +439,10 @@ class AlignmentBatch:
         # (SlaveStation._lever_increments; the filter's default rate_lag_samples fits them)
         w_s, f_s = self.station.samples(tb, tb.load_factor, exact_lever=True)
         self.station.correct(self._s_integ)
-        if any(r is not None for r in self.recorders):
-            (dth_mt, dv_mt), (dth_st, dv_st) = paired_increments(
-                self._m_integ, self._s_integ, tb.omega_ib_b, tb.f_b, w_s, f_s)
-            dth_m, dv_m = self.master.measure(dth_mt, dv_mt)
-        else:
-            dth_st, dv_st = self._s_integ(w_s, f_s)
+        # both IMUs' ideal increments; the master's measured ones give its body motion
+        (dth_mt, dv_mt), (dth_st, dv_st) = paired_increments(
+            self._m_integ, self._s_integ, tb.omega_ib_b, tb.f_b, w_s, f_s)
+        dth_m, dv_m = self.master.measure(dth_mt, dv_mt)
         assert self.station.lever_dv is not None
         dv_st = dv_st + _interval_sums(self.station.lever_dv, m)
         dth_s, dv_s = self.slave_imu.measure(dth_st, dv_st)
@@ -453,16 +453,21 @@ class AlignmentBatch:
         # the master's indicated solution at each IMU sample's end time t = (j + 1) / rate
         j = np.arange(m - 1, k, m)
         t = self._clock[:, None] + (np.arange(j.size) + 1.0) / self.config.imu_rate_hz
-        # (the master's indicated solution is its error model at these times)
+        # (the master's errors integrated along the truth at these times, master = body
+        # axes at the CG: f_n = C_nm f_b)
         C_nm, v_n = tb.C_nb[:, j], tb.v_n[:, j]
-        C_ind = self.master.indicated_attitude(C_nm, t)
-        v_ind = self.master.indicated_velocity(v_n, t)
+        f_n = np.einsum("nkij,nkj->nki", C_nm, tb.f_b[:, j])
+        psi, dv = self.master.propagate(t, C_nm, f_n)
+        C_ind = self.master.indicated_attitude(C_nm, psi)
+        v_ind = self.master.indicated_velocity(v_n, dv)
+        rate, f_m = self.master.body_motion(dth_m, dv_m)
         lat, lon, h = tb.lat[:, j], tb.lon[:, j], tb.alt[:, j]
         ind = self.master.indicated_position(lat[:, -1], lon[:, -1], h[:, -1])
         pos = np.stack([lat + (ind[0] - lat[:, -1])[:, None],
                         lon + (ind[1] - lon[:, -1])[:, None],
                         h + (ind[2] - h[:, -1])[:, None]], axis=-1)
-        messages = self.link.send(t[:, 0], velocity=v_ind, attitude=C_ind, position=pos)
+        messages = self.link.send(t[:, 0], velocity=v_ind, attitude=C_ind, position=pos,
+                                  rate=rate, specific_force=f_m)
         self.updates = self.nav.step(t, dth_s, dv_s, messages)
         self._clock += k * self.dt
         if self.reference is not None:

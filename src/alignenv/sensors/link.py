@@ -2,9 +2,10 @@
 
 In ``TransferAlign-v0`` the filter reads the master's raw IMU increments at every IMU
 sample, perfectly synchronised with the slave's.  An operational transfer alignment reads
-the master's *navigation solution* (NED velocity, attitude, position) over an aircraft data
-bus at tens of Hz, a few milliseconds late, with a time tag of finite accuracy (issue 16).
-This module models that path; what the slave does with the messages is the filter's
+the master's *navigation solution* (NED velocity, attitude, position, and the body rate
+and specific force that aircraft buses carry beside them) over an aircraft data bus at
+tens of Hz, a few milliseconds late, with a time tag of finite accuracy (issue 16).  This
+module models that path; what the slave does with the messages is the filter's
 business.
 
 The model, per slot (episode):
@@ -13,10 +14,10 @@ The model, per slot (episode):
   message k is sent at ``s_k = t0 + k / rate_hz`` (payload ``"navigation"``).  The link
   rate need not divide the IMU rate (50 Hz against 120 Hz does not): the master's
   solution at ``s_k`` is then *interpolated* between the two simulation samples around it
-  -- linearly for velocity and position, by :func:`~alignenv.nav.rotations.slerp_dcm_batch`
-  (constant body rate) for the attitude -- with an error of at most ``|x''| dt^2 / 8``
-  (dt the sample interval).  When it divides, every send time is a sample and the values
-  are the samples, exactly.
+  -- linearly for velocity, position, body rate and specific force, by
+  :func:`~alignenv.nav.rotations.slerp_dcm_batch` (constant body rate) for the attitude --
+  with an error of at most ``|x''| dt^2 / 8`` (dt the sample interval).  When it divides,
+  every send time is a sample and the values are the samples, exactly.
 * **Increments** (payload ``"increments"``, v0's "ideal link"): message k carries the sum
   of the ``m = imu_rate_hz / rate_hz`` IMU increments ending at sample ``k m + m - 1``
   and is sent at that sample's time; ``m`` must be an integer.  The :meth:`LinkConfig.ideal`
@@ -63,10 +64,14 @@ __all__ = ["FIELDS", "PAYLOADS", "TIME_TAGS", "Link", "LinkBatch", "LinkConfig",
 PAYLOADS = ("navigation", "increments")
 #: The arrays of each payload and the shape of one sample of each.  "navigation":
 #: ``velocity`` NED [m/s], ``attitude`` C_nm (master body to NED), ``position`` (any
-#: 3-vector: geodetic lat, lon [rad], alt [m] or NED [m], interpolated linearly);
-#: "increments": ``dtheta`` [rad] and ``dv`` [m/s] in master axes.
+#: 3-vector: geodetic lat, lon [rad], alt [m] or NED [m], interpolated linearly), ``rate``
+#: the master's body rate omega_ib in master axes [rad/s] and ``specific_force`` its
+#: specific force in master axes [m/s^2] (an IRS's body rates and accelerations on the
+#: bus; both interpolated linearly); "increments": ``dtheta`` [rad] and ``dv`` [m/s] in
+#: master axes.
 FIELDS: dict[str, dict[str, tuple[int, ...]]] = {
-    "navigation": {"velocity": (3,), "attitude": (3, 3), "position": (3,)},
+    "navigation": {"velocity": (3,), "attitude": (3, 3), "position": (3,), "rate": (3,),
+                   "specific_force": (3,)},
     "increments": {"dtheta": (3,), "dv": (3,)},
 }
 #: How the slave time-tags a message: the master's send time or its own arrival time.
@@ -84,8 +89,8 @@ class LinkConfig:
 
     Attributes
     ----------
-    payload: ``"navigation"`` (velocity, attitude, position) or ``"increments"`` (v0's
-        raw IMU increments).
+    payload: ``"navigation"`` (velocity, attitude, position, body rate, specific force) or
+        ``"increments"`` (v0's raw IMU increments).
     rate_hz: message rate [Hz] (default 50); ``None`` = one message per IMU sample.  At
         most the IMU rate; for ``"increments"`` a divisor of it; for ``"navigation"`` any
         rate (off the sample grid the solution is interpolated, see the module docstring).

@@ -15,50 +15,64 @@ heading with ``heading_sigma``) and a constant position error (NED, sigma
 
 i.e. ``C_nm = exp([psi x]) C_nm_ind``, ``psi = rotvec(C_nm C_nm_ind^T)``: the
 psi-angle convention of the slave INS (v1 spec), with ``psi`` the rotation from
-the indicated to the true attitude.  Called without a time, the indicated
+the indicated to the true attitude.  Called without the errors, the indicated
 attitude and velocity are exactly v0's (constant ``psi_m0``, no velocity error
 besides the white noise).
 
-**The navigation error dynamics (v1).**  Called with the time ``t`` since the
-slot's reset, the indicated states carry the master's free-inertial error over
-the episode (tens of seconds to minutes), to first order in t from the memory
-error at t = 0 (the psi-angle error equations of Titterton & Weston ch. 12 and Groves
-2nd ed. ch. 14 in the local-navigation frame, with the Earth-rate, transport-rate,
-Coriolis and gravity-error couplings dropped).  The master IMU's errors are its
-biases as drawn for the slot, held constant over the episode:
-``b_g = a0_g + b_g,GM(0)``, ``b_a = a0_a + b_a,GM(0)`` [rad/s, m/s^2] (turn-on bias
-plus the Gauss-Markov state at reset; measured minus true), in master axes.  With
-the psi convention above the measured rate ``w + b_g`` gives
-``d psi / dt = -C_nm b_g`` and the specific force ``f + b_a`` gives
-``d dv / dt = C_nm_ind (f_b + b_a) - C_nm f_b = f_n x psi + C_nm b_a``.  Resolving
-the biases with the slot's reference attitude ``C_nm0`` and taking the slot's
-mean specific force ``f_0`` (NED) over the episode (both set at :meth:`reset`;
-defaults the identity and level flight, ``(0, 0, -G0)``):
+**The navigation error dynamics (v1).**  Along the flight, the indicated states carry
+the master's free-inertial error over the episode (tens of seconds to minutes), integrated
+from the memory error at t = 0 along the *actual* attitude and specific force (the
+psi-angle error equations of Titterton & Weston ch. 12 and Groves 2nd ed. ch. 14 in the
+local-navigation frame, short term: the Earth-rate, transport-rate, Coriolis and
+gravity-error couplings dropped).  The master IMU's errors are its biases as drawn for the
+slot, held constant over the episode: ``b_g = a0_g + b_g,GM(0)``, ``b_a = a0_a +
+b_a,GM(0)`` [rad/s, m/s^2] (turn-on bias plus the Gauss-Markov state at reset; measured
+minus true), in master axes.  With the psi convention above the measured rate ``w + b_g``
+gives ``d psi / dt = -C_nm b_g`` and the specific force ``f + b_a`` gives ``d dv / dt =
+C_nm_ind (f_b + b_a) - C_nm f_b = f_n x psi + C_nm b_a`` (to first order in the errors),
+with ``C_nm`` and ``f_n = C_nm f_b`` the true attitude and NED specific force at each
+instant::
 
-    eps_n  = C_nm0 b_g,   beta_n = C_nm0 b_a
-    psi_m(t) = psi_m0 - eps_n t
-    dv_m(t)  = dv_m0 + (f_0 x psi_m0 + beta_n) t - 1/2 (f_0 x eps_n) t^2
+    d psi_m / dt = -C_nm(t) b_g,                      psi_m(0) = psi_m0
+    d dv_m / dt  = f_n(t) x psi_m + C_nm(t) b_a,      dv_m(0)  = dv_m0
 
 with ``dv_m0 ~ N(0, initial_velocity_sigma^2)`` per NED axis and ``dv := v_ind -
-v_true``.  (Issue 16's ``psi_m0 + C_nm eps_g t`` is this with ``eps_g = -b_g``: a gyro
-reading ``+b_g`` turns the indicated frame ahead of the true one, so psi, the rotation
-from indicated to true, drifts by ``-C_nm b_g``; the tests check the sign against a
-strapdown integration.)  The indicated velocity is ``v + dv_m(t) + white noise``.
+v_true``.  :meth:`MasterInsBatch.propagate` integrates them by the trapezoidal rule over
+each interval between the samples it is given (the first interval after a reset starts at
+t = 0 with the reset's ``C_nm`` and ``f_n``), which is exact for constant ``C_nm`` and
+``f_n`` (``psi`` is then linear in t and ``f x psi`` with it); in a turn its error per
+interval h is ``h^3 / 12`` times the second derivative of the integrand (h = 1/120 s:
+nil).
+(Issue 16's ``psi_m0 + C_nm eps_g t`` is this with ``eps_g = -b_g``: a gyro reading
+``+b_g`` turns the indicated frame ahead of the true one, so psi, the rotation from
+indicated to true, drifts by ``-C_nm b_g``; the tests check the sign against a strapdown
+integration.)  The indicated velocity is ``v + dv_m(t) + white noise``.  In a 60 deg
+turn the heading error now matters: the horizontal specific force ``g tan 60 deg`` = 17
+m/s^2 times psi_D = 0.5 mrad grows the velocity error by ~9 mm/s per second, turning with
+the aircraft.
 
-What the closed form leaves out, for a navigation-grade master (0.0035 deg/h,
-25 micro-g, psi_m0 ~ 0.05 / 0.5 mrad) over 60 s at 200 m/s: the Earth- and
-transport-rate coupling ``-w_in x psi`` (at most ~1e-4 rad/s x 0.5 mrad x 60 s =
-3 micro-rad, against the 50 micro-rad level sigma); Coriolis on dv
-(~1.5e-4 /s x 0.02 m/s x 60 s = 0.2 mm/s) and the vertical-channel gravity error
-(2 g / R dh, ~0.3 mm/s after 100 s); the oscillating part of f_n in a maneuver
-(a 20 deg, 0.5 Hz wing rock:
-``|int (f - f_0) dt| <= g tan 20 deg / (2 pi 0.5 Hz)`` = 1.1 m/s, times psi_m0:
-0.06 mm/s); the change of ``C_nm`` from ``C_nm0`` in a turn (the NED bias
-then rotates; its size is bounded by ``|b_a| t`` = 15 mm/s in 60 s: a stand-in of
-the right size, not the exact strapdown error); the Schuler loop (84 min).  The
-position error stays constant.  ``psi_m0`` and the biases are drawn independently:
-a master aligned in level flight would have a tilt near ``-b_a / g`` that cancels
-the level velocity growth, so the independent draw is the conservative case.
+What the error model leaves out, for a navigation-grade master (0.0035 deg/h, 25
+micro-g, psi_m0 ~ 0.05 / 0.5 mrad) over 60 s at 200 m/s: the Earth- and transport-rate
+coupling ``-w_in x psi`` (at most ~1e-4 rad/s x 0.5 mrad x 60 s = 3 micro-rad, against
+the 50 micro-rad level sigma); Coriolis on dv (~1.5e-4 /s x 0.02 m/s x 60 s = 0.2 mm/s)
+and the vertical-channel gravity error (2 g / R dh, ~0.3 mm/s after 100 s); the second
+order in the errors (``|psi| |b_a| t`` and ``|f| |psi|^2 t``: below 1 micro-m/s); the
+bias's Gauss-Markov wander after reset and the IMU's noise (the increments the master
+measures carry them; its navigation errors use the biases at reset); the Schuler loop
+(84 min).  The position error stays constant.  ``psi_m0`` and the biases are drawn
+independently: a master aligned in level flight would have a tilt near ``-b_a / g`` that
+cancels the level velocity growth, so the independent draw is the conservative case.
+
+**Body motion (v1).**  Real aircraft buses carry an IRS's body rates and body
+accelerations beside its velocity and attitude.  :meth:`MasterInsBatch.body_motion` gives
+them from the master IMU's *measured* increments (master axes): at the end time of each
+IMU interval j, from the interval means ``x_j = d_j / dt`` extrapolated half an interval,
+``x(t_j) ~ 1.5 x_j - 0.5 x_{j-1}`` (``x_{-1} := x_0`` right after a reset; the last
+interval's mean is kept per slot across calls).  For a smooth signal the interval mean is
+``x(t_j) - x' dt / 2 + x'' dt^2 / 6``, so the extrapolation's error is ``-x'' dt^2 / 3``
+(``-3/8 x'' dt^2`` would be that of point samples at the interval midpoints): 2.5e-4
+rad/s for the roll rate of a 20 deg, 0.5 Hz wing rock at 120 Hz; the IMU's white noise
+is amplified by ``sqrt(1.5^2 + 0.5^2)`` = 1.58.
 
 The master IMU (at the CG, in master axes) is an :class:`~alignenv.sensors.imu.Imu`
 with its own error model (navigation grade by default).  :class:`MasterInsBatch`
@@ -85,7 +99,7 @@ from numpy.typing import NDArray
 from alignenv.batching import SingleView
 from alignenv.errors import ConfigError, require
 from alignenv.nav.earth import radii
-from alignenv.nav.rotations import dcm_from_rotvec_batch, skew_batch, whole_angle
+from alignenv.nav.rotations import dcm_from_rotvec_batch, whole_angle
 from alignenv.units import G0
 
 from .imu import Imu, ImuBatch, slot_indices
@@ -156,11 +170,10 @@ class MasterInsBatch:
     position_error_n: (N, 3) constant position error (NED) [m].
     gyro_bias_m, accel_bias_m: (N, 3) the master IMU's biases at reset (turn-on +
         Gauss-Markov state; master axes) that drive the error dynamics [rad/s, m/s^2].
-    gyro_bias_n, accel_bias_n: (N, 3) the same resolved in NED with the reference
-        attitude, ``eps_n = C_nm0 b_g``, ``beta_n = C_nm0 b_a``.
-    reference_attitude: (N, 3, 3) ``C_nm0`` of each slot (default identity).
-    reference_specific_force: (N, 3) the mean NED specific force ``f_0`` over the
-        episode [m/s^2] (default level flight, ``(0, 0, -G0)``).
+    psi_m, dv_m: (N, 3) the attitude and velocity errors (NED) [rad, m/s] at
+        ``error_time``, the last sample :meth:`propagate` reached (psi_m0 and dv_m0 at
+        reset).
+    error_time: (N,) the time of that sample [s since the slot's reset].
     imu: the masters' :class:`~alignenv.sensors.imu.ImuBatch`.
     """
 
@@ -175,10 +188,15 @@ class MasterInsBatch:
         self.position_error_n = np.zeros((self.n, 3))
         self.gyro_bias_m = np.zeros((self.n, 3))
         self.accel_bias_m = np.zeros((self.n, 3))
-        self.gyro_bias_n = np.zeros((self.n, 3))
-        self.accel_bias_n = np.zeros((self.n, 3))
-        self.reference_attitude = np.tile(np.eye(3), (self.n, 1, 1))
-        self.reference_specific_force = np.tile([0.0, 0.0, -G0], (self.n, 1))
+        self.psi_m = np.zeros((self.n, 3))
+        self.dv_m = np.zeros((self.n, 3))
+        self.error_time = np.zeros(self.n)
+        # the last sample's true C_nm and f_n (the trapezoid's left node)
+        self._C_last = np.tile(np.eye(3), (self.n, 1, 1))
+        self._f_last = np.tile([0.0, 0.0, -G0], (self.n, 1))
+        # the last IMU interval's mean rate and specific force (body_motion), per slot
+        self._motion_last = np.zeros((self.n, 2, 3))
+        self._motion_started = np.zeros(self.n, dtype=bool)
         self._C_ind_n = np.tile(np.eye(3), (self.n, 1, 1))  # C_{n_ind n} per slot
         self._vel_rngs: list[np.random.Generator | None] = [None] * self.n
 
@@ -188,16 +206,17 @@ class MasterInsBatch:
         return self.attitude_error_n
 
     def reset(self, slots: Sequence[int], rngs: Sequence[np.random.Generator],
-              C_nm0: Array | None = None, f_n: Array | None = None) -> None:
+              C_nm0: Array | None = None, f_n0: Array | None = None) -> None:
         """New episodes in *slots*: each slot's IMU errors, then its memory and position
         errors and its velocity-noise stream (v0's draws, in v0's order), then its initial
-        velocity error dv_m0 (three normals), from its Generator in *rngs* only.
+        velocity error dv_m0 (three normals), from its Generator in *rngs* only.  The
+        errors restart at t = 0 (``psi_m = psi_m0``, ``dv_m = dv_m0``).
 
-        *C_nm0* (k, 3, 3) and *f_n* (k, 3) set the slots' reference attitude and mean NED
-        specific force of the error dynamics (:meth:`set_reference`; None = identity and
-        ``(0, 0, -G0)``)."""
+        *C_nm0* (k, 3, 3) and *f_n0* (k, 3) are the true attitude and NED specific force
+        at t = 0, where :meth:`propagate`'s first interval starts (:meth:`set_start`; None
+        = the identity and level flight, ``(0, 0, -G0)``)."""
         idx = slot_indices(slots, self.n)
-        C_nm0, f_n = self._reference_inputs(idx, C_nm0, f_n)  # checked before any draw
+        C_nm0, f_n0 = self._start_inputs(idx, C_nm0, f_n0)  # checked before any draw
         rngs = list(rngs)
         self.imu.reset(idx, rngs)  # checks the Generators; consumes each one's IMU draws first
         c = self.config
@@ -215,145 +234,149 @@ class MasterInsBatch:
         self.gyro_bias_m[idx] = self.imu.gyro_bias[idx] + self.imu.gyro_bias_instability[idx]
         self.accel_bias_m[idx] = (self.imu.accel_bias[idx]
                                   + self.imu.accel_bias_instability[idx])
-        self.reference_attitude[idx] = np.eye(3)
-        self.reference_specific_force[idx] = (0.0, 0.0, -G0)
-        self.set_reference(idx, C_nm0, f_n)
+        self.psi_m[idx] = self.attitude_error_n[idx]
+        self.dv_m[idx] = self.velocity_error_0[idx]
+        self.error_time[idx] = 0.0
+        self._C_last[idx] = np.eye(3)
+        self._f_last[idx] = (0.0, 0.0, -G0)
+        self._motion_started[idx] = False
+        self.set_start(idx, C_nm0, f_n0)
 
-    def set_reference(self, slots: Sequence[int] | NDArray[np.intp], C_nm0: Array | None = None,
-                      f_n: Array | None = None) -> None:
-        """Set the reference attitude ``C_nm0`` (k, 3, 3) (resolves the biases in NED) and
-        the mean NED specific force ``f_0`` (k, 3) [m/s^2] of *slots*; None keeps it.  No
-        draws: the errors at t = 0 are unchanged."""
+    def set_start(self, slots: Sequence[int] | NDArray[np.intp], C_nm0: Array | None = None,
+                  f_n0: Array | None = None) -> None:
+        """Set the true attitude ``C_nm`` (k, 3, 3) and NED specific force ``f_n`` (k, 3)
+        [m/s^2] at t = 0 of *slots* (reset, not yet propagated), the left node of
+        :meth:`propagate`'s first interval; None keeps it.  No draws."""
         idx = slot_indices(slots, self.n)
-        C_nm0, f_n = self._reference_inputs(idx, C_nm0, f_n)
+        C_nm0, f_n0 = self._start_inputs(idx, C_nm0, f_n0)
+        moved = self.error_time[idx] != 0.0
+        if moved.any():
+            i = int(idx[np.flatnonzero(moved)[0]])
+            require(False, "slots", i, "slots reset and not yet propagated (error_time 0)")
         if C_nm0 is not None:
-            self.reference_attitude[idx] = C_nm0
-        if f_n is not None:
-            self.reference_specific_force[idx] = f_n
-        C = self.reference_attitude[idx]
-        # eps_n = C_nm0 b_g, beta_n = C_nm0 b_a (per-slot matvec, no 2-D BLAS)
-        self.gyro_bias_n[idx] = np.einsum("kij,kj->ki", C, self.gyro_bias_m[idx])
-        self.accel_bias_n[idx] = np.einsum("kij,kj->ki", C, self.accel_bias_m[idx])
+            self._C_last[idx] = C_nm0
+        if f_n0 is not None:
+            self._f_last[idx] = f_n0
 
-    @staticmethod
-    def _reference_inputs(idx: NDArray[np.intp], C_nm0: Array | None,
-                          f_n: Array | None) -> tuple[Array | None, Array | None]:
-        """*C_nm0* (k, 3, 3) and *f_n* (k, 3) as float arrays, shapes checked (None kept)."""
+    def _start_inputs(self, idx: NDArray[np.intp], C_nm0: Array | None,
+                      f_n0: Array | None) -> tuple[Array | None, Array | None]:
+        """*C_nm0* (k, 3, 3) and *f_n0* (k, 3) as float arrays, shapes checked (None kept)."""
         C = None if C_nm0 is None else np.asarray(C_nm0, dtype=float)
-        f = None if f_n is None else np.asarray(f_n, dtype=float)
+        f = None if f_n0 is None else np.asarray(f_n0, dtype=float)
         if C is not None:
             require(C.shape == (idx.size, 3, 3), "C_nm0.shape", C.shape,
                     f"({idx.size}, 3, 3), one per slot")
         if f is not None:
-            require(f.shape == (idx.size, 3), "f_n.shape", f.shape,
+            require(f.shape == (idx.size, 3), "f_n0.shape", f.shape,
                     f"({idx.size}, 3), one per slot")
         return C, f
 
     # ---------------------------------------------------------- error dynamics
-    def _time(self, t: Array | float, lead: tuple[int, ...] | None = None) -> Array:
-        """*t* as an (N,) or (N, K) float array, broadcast to *lead* (N[, K]) when given
-        (a per-slot t then holds for all K samples)."""
+    def propagate(self, t: Array, C_nm: Array, f_n: Array) -> tuple[Array, Array]:
+        """Advance each slot's errors to its K sample times; returns ``psi_m`` and
+        ``dv_m`` (N, K, 3) [rad, m/s] (NED) at them.
+
+        *t* (N, K) [s since the slot's reset, non-decreasing, after ``error_time``],
+        *C_nm* (N, K, 3, 3) and *f_n* (N, K, 3) [m/s^2] the true attitude and NED specific
+        force at those times.  Per interval ``h = t_k - t_{k-1}`` from the stored last
+        sample (t = 0 and the reset's ``C_nm``, ``f_n`` after a reset), the trapezoidal
+        rule on the module docstring's equations::
+
+            psi_k = psi_{k-1} - h/2 (C_{k-1} + C_k) b_g
+            dv_k  = dv_{k-1} + h/2 (g_{k-1} + g_k),   g = f_n x psi + C_nm b_a
+
+        (exact for constant ``C_nm`` and ``f_n``).  The last sample becomes the next call's
+        start.  A non-finite time or truth stays in its slot (which stays non-finite until
+        its reset)."""
         tt = np.asarray(t, dtype=float)
-        shapes = [(self.n,)] if lead is None or lead == (self.n,) else [(self.n,), lead]
-        if lead is None:
-            ok = tt.ndim in (1, 2) and tt.shape[0] == self.n
-        else:
-            ok = tt.shape in shapes
-        require(ok, "t.shape", tt.shape,
-                f"({self.n},) or ({self.n}, K) [s since the slot's reset]" if lead is None
-                else " or ".join(str(s) for s in shapes) + " [s since the slot's reset]")
-        if lead is not None and tt.shape != lead:
-            tt = np.broadcast_to(tt.reshape((self.n,) + (1,) * (len(lead) - 1)), lead)
-        return tt
+        C = np.asarray(C_nm, dtype=float)
+        f = np.asarray(f_n, dtype=float)
+        require(tt.ndim == 2 and tt.shape[0] == self.n, "t.shape", tt.shape,
+                f"({self.n}, K) [s since the slot's reset]")
+        lead = tt.shape
+        require(C.shape == lead + (3, 3), "C_nm.shape", C.shape, f"{lead + (3, 3)}")
+        require(f.shape == lead + (3,), "f_n.shape", f.shape, f"{lead + (3,)}")
+        h = np.diff(np.concatenate([self.error_time[:, None], tt], axis=1), axis=1)
+        back = h < 0.0  # NaN compares False: a non-finite time stays in its slot
+        if back.any():
+            i = int(np.flatnonzero(back.any(axis=1))[0])
+            require(False, f"t[{i}]", tt[i].tolist(), f"non-decreasing times from slot {i}'s "
+                    f"last sample, {float(self.error_time[i])!r} s")
+        if lead[1] == 0:
+            return np.zeros(lead + (3,)), np.zeros(lead + (3,))
+        # the nodes: the stored last sample, then the K samples (N, K + 1, ...)
+        C_all = np.concatenate([self._C_last[:, None], C], axis=1)
+        f_all = np.concatenate([self._f_last[:, None], f], axis=1)
+        half_h = 0.5 * h[..., None]
+        # d psi / dt = -C_nm b_g (per-slot matvec, no 2-D BLAS)
+        psi_dot = -np.einsum("nkij,nj->nki", C_all, self.gyro_bias_m)
+        psi = self.psi_m[:, None] + np.cumsum(half_h * (psi_dot[:, :-1] + psi_dot[:, 1:]),
+                                              axis=1)
+        # d dv / dt = f_n x psi + C_nm b_a
+        psi_all = np.concatenate([self.psi_m[:, None], psi], axis=1)
+        dv_dot = (np.cross(f_all, psi_all)
+                  + np.einsum("nkij,nj->nki", C_all, self.accel_bias_m))
+        dv = self.dv_m[:, None] + np.cumsum(half_h * (dv_dot[:, :-1] + dv_dot[:, 1:]), axis=1)
+        self.psi_m = psi[:, -1].copy()
+        self.dv_m = dv[:, -1].copy()
+        self.error_time = tt[:, -1].copy()
+        self._C_last = C[:, -1].copy()
+        self._f_last = f[:, -1].copy()
+        return psi, dv
 
-    def _per_slot(self, a: Array, ndim: int) -> Array:
-        """(N, 3) per-slot vectors shaped to broadcast against (N, [K,] 3)."""
-        return a.reshape((self.n,) + (1,) * (ndim - 1) + (3,))
-
-    def attitude_error(self, t: Array | float) -> Array:
-        """The master's attitude error ``psi_m(t) = psi_m0 - eps_n t`` (N, [K,] 3) [rad]
-        (NED; ``C_nm = exp([psi x]) C_nm_ind``) at *t* (N,) or (N, K) [s since reset]."""
-        tt = self._time(t)
-        psi0 = self._per_slot(self.attitude_error_n, tt.ndim)
-        eps = self._per_slot(self.gyro_bias_n, tt.ndim)
-        return psi0 - eps * tt[..., None]
-
-    def velocity_error(self, t: Array | float) -> Array:
-        """The master's velocity error (N, [K,] 3) [m/s] (NED, ``v_ind - v_true``, without
-        the white noise) at *t* (N,) or (N, K) [s since reset]::
-
-            dv_m(t) = dv_m0 + (f_0 x psi_m0 + beta_n) t - 1/2 (f_0 x eps_n) t^2
-
-        (the integral of ``f_0 x psi_m + beta_n``: the psi-angle velocity-error equation
-        with the mean specific force)."""
-        tt = self._time(t)
-        nd = tt.ndim
-        f = self.reference_specific_force
-        rate = np.cross(f, self.attitude_error_n) + self.accel_bias_n  # d dv/dt at t = 0
-        curv = -np.cross(f, self.gyro_bias_n)  # d^2 dv/dt^2
-        t1 = tt[..., None]
-        return (self._per_slot(self.velocity_error_0, nd) + self._per_slot(rate, nd) * t1
-                + 0.5 * self._per_slot(curv, nd) * t1 * t1)
-
-    def error_covariance(self, t: Array | float) -> Array:
-        """Covariance (N, [K,] 6, 6) of ``[psi_m(t), dv_m(t)]`` over the draws (the model
-        above with the config's sigmas and each slot's ``f_0``): with the independent
-        ``x = [psi_m0, dv_m0, b_g, b_a]`` of covariance ``P_0``, ``[psi; dv] = A(t) x`` and
-
-            A(t) = [[I,      0, -t C_nm0,          0      ],
-                     [t F_0, I, -t^2/2 F_0 C_nm0,  t C_nm0]],   F_0 = [f_0 x]
-
-        so the covariance is ``A P_0 A^T`` (the bias sigmas are the same on every axis, so
-        ``C_nm0`` drops out).  For the filter's priors and master-error consider states."""
-        tt = self._time(t)
-        c = self.config
-        sig_g2 = c.imu.gyro.bias_sigma ** 2 + c.imu.gyro.bias_instability_sigma ** 2
-        sig_a2 = c.imu.accel.bias_sigma ** 2 + c.imu.accel.bias_instability_sigma ** 2
-        p_psi = np.array([c.level_sigma, c.level_sigma, c.heading_sigma]) ** 2
-        F = skew_batch(self.reference_specific_force).reshape(
-            (self.n,) + (1,) * (tt.ndim - 1) + (3, 3))
-        t1 = tt[..., None, None]
-        I3 = np.eye(3)
-        # blocks of A P_0 A^T, written out (P_0 diagonal by blocks)
-        FP = F * p_psi  # F diag(p_psi)
-        P_pp = np.diag(p_psi) + sig_g2 * t1**2 * I3
-        P_pv = t1 * np.swapaxes(FP, -1, -2) + 0.5 * sig_g2 * t1**3 * np.swapaxes(F, -1, -2)
-        FFt = F @ np.swapaxes(F, -1, -2)
-        P_vv = (t1**2 * (FP @ np.swapaxes(F, -1, -2)) + c.initial_velocity_sigma**2 * I3
-                + 0.25 * sig_g2 * t1**4 * FFt + sig_a2 * t1**2 * I3)
-        out = np.empty(tt.shape + (6, 6))
-        out[..., :3, :3] = P_pp
-        out[..., :3, 3:] = P_pv
-        out[..., 3:, :3] = np.swapaxes(P_pv, -1, -2)
-        out[..., 3:, 3:] = P_vv
-        return out
+    def body_motion(self, dth_m: Array, dv_m: Array) -> tuple[Array, Array]:
+        """The master's body rate ``omega_ib`` [rad/s] and specific force [m/s^2] (N, K,
+        3) (master axes) at the end time of each of the K IMU intervals, from its measured
+        increments *dth_m*, *dv_m* (N, K, 3) over them: the interval means ``x_j = d_j /
+        dt`` extrapolated half an interval, ``1.5 x_j - 0.5 x_{j-1}`` (``x_{-1} := x_0``
+        right after a reset; the last interval's mean is kept per slot across calls).
+        Error ``-x'' dt^2 / 3`` for a smooth signal (module docstring)."""
+        dth = np.asarray(dth_m, dtype=float)
+        dv = np.asarray(dv_m, dtype=float)
+        require(dth.ndim == 3 and dth.shape[0] == self.n and dth.shape[2] == 3,
+                "dth_m.shape", dth.shape, f"({self.n}, K, 3)")
+        require(dv.shape == dth.shape, "dv_m.shape", dv.shape, f"{dth.shape}")
+        k = dth.shape[1]
+        if k == 0:
+            return np.zeros(dth.shape), np.zeros(dth.shape)
+        x = np.stack([dth, dv], axis=2) / self.imu.dt  # (N, K, 2, 3) interval means
+        last = np.where(self._motion_started[:, None, None], self._motion_last, x[:, 0])
+        prev = np.concatenate([last[:, None], x[:, :-1]], axis=1)
+        out = 1.5 * x - 0.5 * prev
+        self._motion_last = x[:, -1].copy()
+        self._motion_started[:] = True
+        return out[:, :, 0], out[:, :, 1]
 
     # --------------------------------------------------------- indicated states
-    def indicated_attitude(self, C_nm: Array, t: Array | None = None) -> Array:
+    def indicated_attitude(self, C_nm: Array, psi: Array | None = None) -> Array:
         """Indicated ``C_nm`` (N, 3, 3) or (N, K, 3, 3) from the true one:
-        ``exp(-[psi x]) @ C_nm`` with the memory error psi_m0 (*t* None: v0) or
-        ``psi_m(t)`` (*t* (N,) per slot or (N, K) per sample [s since reset])."""
+        ``exp(-[psi x]) @ C_nm`` with the memory error psi_m0 (*psi* None: v0) or the
+        attitude errors *psi* (N, 3) or (N, K, 3) [rad] (:meth:`propagate`'s)."""
         C = np.asarray(C_nm, dtype=float)
         require(C.ndim >= 3 and C.shape[0] == self.n and C.shape[-2:] == (3, 3),
                 "C_nm.shape", C.shape, f"({self.n}, 3, 3) or ({self.n}, K, 3, 3)")
-        if t is None:
+        if psi is None:
             return self._C_ind_n.reshape((self.n,) + (1,) * (C.ndim - 3) + (3, 3)) @ C
-        tt = self._time(t, C.shape[:-2])
-        return dcm_from_rotvec_batch(-self.attitude_error(tt)) @ C
+        p = np.asarray(psi, dtype=float)
+        require(p.shape == C.shape[:-2] + (3,), "psi.shape", p.shape,
+                f"{C.shape[:-2] + (3,)}, one per attitude")
+        return dcm_from_rotvec_batch(-p) @ C
 
-    def indicated_velocity(self, v_n: Array, t: Array | None = None) -> Array:
+    def indicated_velocity(self, v_n: Array, dv: Array | None = None) -> Array:
         """Indicated NED velocity (N, 3) or (N, K, 3): truth + white noise (fresh draws per
-        call, each slot's from its own stream), plus ``dv_m(t)`` when *t* is given ((N,)
-        per slot or (N, K) per sample [s since reset]; the noise draws are the same)."""
+        call, each slot's from its own stream), plus the velocity errors *dv* of the same
+        shape [m/s] (:meth:`propagate`'s) when given (the noise draws are the same)."""
         v = np.asarray(v_n, dtype=float)
         require(v.ndim >= 2 and v.shape[0] == self.n and v.shape[-1] == 3, "v_n.shape",
                 v.shape, f"({self.n}, 3) or ({self.n}, K, 3)")
-        tt = None if t is None else self._time(t, v.shape[:-1])
+        d = None if dv is None else np.asarray(dv, dtype=float)
+        if d is not None:
+            require(d.shape == v.shape, "dv.shape", d.shape, f"{v.shape}, one per velocity")
         e = np.empty(v.shape)
         for i, g in enumerate(self._vel_rngs):
             g.standard_normal(out=e[i])  # type: ignore[union-attr]
         out = v + self.config.velocity_noise_sigma * e
-        return out if tt is None else out + self.velocity_error(tt)
+        return out if d is None else out + d
 
     def indicated_position(self, lat: Array, lon: Array, alt: Array) -> tuple[Array, Array, Array]:
         """Indicated geodetic positions (N,) [rad, rad, m]: truth + the constant NED offset."""
@@ -368,7 +391,7 @@ class MasterInsBatch:
 
 
 class MasterIns(SingleView):
-    """The master INS of one episode: ``MasterIns(config, rng[, C_nm0, f_n])``;
+    """The master INS of one episode: ``MasterIns(config, rng[, C_nm0, f_n0])``;
     :meth:`reset` redraws.
     The N = 1 case of :class:`MasterInsBatch`.
 
@@ -377,6 +400,7 @@ class MasterIns(SingleView):
     attitude_error_n: (3,) memory error psi_m0 (NED rotation vector) [rad].
     velocity_error_0: (3,) velocity error dv_m0 at t = 0 (NED) [m/s].
     position_error_n: (3,) constant position error (NED) [m].
+    psi_m, dv_m: (3,) the errors at ``error_time``, the last propagated sample.
     imu: the master's :class:`~alignenv.sensors.imu.Imu`.
     batch: the :class:`MasterInsBatch` of one slot that holds the state.
     """
@@ -385,30 +409,31 @@ class MasterIns(SingleView):
 
     def __init__(self, config: MasterInsConfig | None = None,
                  rng: np.random.Generator | None = None, C_nm0: Array | None = None,
-                 f_n: Array | None = None) -> None:
+                 f_n0: Array | None = None) -> None:
         if not isinstance(rng, np.random.Generator):
             raise ConfigError(f"rng={rng!r} is invalid; allowed: a numpy.random.Generator")
         self._attach(MasterInsBatch(config, 1))
-        self.reset(rng, C_nm0, f_n)
+        self.reset(rng, C_nm0, f_n0)
 
     def _attach(self, batch: MasterInsBatch) -> None:
         self.batch = batch
         self.config = batch.config
         self.imu = Imu.of_batch(batch.imu)
 
-    def reset(self, rng: np.random.Generator, C_nm0: Array | None = None,
-              f_n: Array | None = None) -> None:
-        """Draw a new episode's errors (IMU, memory, position, dv_m0); *C_nm0* (3, 3) and
-        *f_n* (3,) the reference attitude and mean NED specific force
-        (:meth:`MasterInsBatch.reset`)."""
-        self.batch.reset([0], [rng], None if C_nm0 is None else np.asarray(C_nm0)[None],
-                         None if f_n is None else np.asarray(f_n)[None])
+    @staticmethod
+    def _one(a: Array | None) -> Array | None:
+        return None if a is None else np.asarray(a, dtype=float)[None]
 
-    def set_reference(self, C_nm0: Array | None = None, f_n: Array | None = None) -> None:
-        """Set the reference attitude (3, 3) and mean NED specific force (3,) of the error
-        dynamics; no draws."""
-        self.batch.set_reference([0], None if C_nm0 is None else np.asarray(C_nm0)[None],
-                                 None if f_n is None else np.asarray(f_n)[None])
+    def reset(self, rng: np.random.Generator, C_nm0: Array | None = None,
+              f_n0: Array | None = None) -> None:
+        """Draw a new episode's errors (IMU, memory, position, dv_m0); *C_nm0* (3, 3) and
+        *f_n0* (3,) the true attitude and NED specific force at t = 0
+        (:meth:`MasterInsBatch.reset`)."""
+        self.batch.reset([0], [rng], self._one(C_nm0), self._one(f_n0))
+
+    def set_start(self, C_nm0: Array | None = None, f_n0: Array | None = None) -> None:
+        """Set the true attitude (3, 3) and NED specific force (3,) at t = 0; no draws."""
+        self.batch.set_start([0], self._one(C_nm0), self._one(f_n0))
 
     @property
     def attitude_error_n(self) -> Array:
@@ -422,40 +447,44 @@ class MasterIns(SingleView):
     def velocity_error_0(self) -> Array:
         return self.batch.velocity_error_0[0].copy()
 
-    @staticmethod
-    def _t(t: Array | float | None) -> Array | None:
-        return None if t is None else np.asarray(t, dtype=float).reshape(1, -1)
+    @property
+    def psi_m(self) -> Array:
+        return self.batch.psi_m[0].copy()
 
-    def attitude_error(self, t: Array | float) -> Array:
-        """``psi_m(t)`` (3,) for a scalar *t* or (K, 3) for *t* (K,) [rad]."""
-        out = self.batch.attitude_error(self._t(t))[0]
-        return out[0] if np.ndim(t) == 0 else out
+    @property
+    def dv_m(self) -> Array:
+        return self.batch.dv_m[0].copy()
 
-    def velocity_error(self, t: Array | float) -> Array:
-        """``dv_m(t)`` (3,) for a scalar *t* or (K, 3) for *t* (K,) [m/s]."""
-        out = self.batch.velocity_error(self._t(t))[0]
-        return out[0] if np.ndim(t) == 0 else out
+    @property
+    def error_time(self) -> float:
+        return float(self.batch.error_time[0])
 
-    def error_covariance(self, t: Array | float) -> Array:
-        """Covariance of ``[psi_m(t), dv_m(t)]``: (6, 6) for a scalar *t*, (K, 6, 6)."""
-        out = self.batch.error_covariance(self._t(t))[0]
-        return out[0] if np.ndim(t) == 0 else out
+    def propagate(self, t: Array, C_nm: Array, f_n: Array) -> tuple[Array, Array]:
+        """``psi_m``, ``dv_m`` (K, 3) at the times *t* (K,) along the true attitude (K, 3, 3)
+        and NED specific force (K, 3) (:meth:`MasterInsBatch.propagate`)."""
+        psi, dv = self.batch.propagate(np.asarray(t, dtype=float)[None],
+                                       np.asarray(C_nm, dtype=float)[None],
+                                       np.asarray(f_n, dtype=float)[None])
+        return psi[0], dv[0]
 
-    def indicated_attitude(self, C_nm: Array, t: Array | float | None = None) -> Array:
-        """Indicated ``C_nm`` (3, 3) or (K, 3, 3) from the true one; *t* a scalar or (K,)
-        [s since reset] (None: the constant memory error, v0)."""
-        C = np.asarray(C_nm, dtype=float)[None]
-        tt = None if t is None else np.broadcast_to(np.asarray(t, dtype=float),
-                                                    C.shape[1:-2])[None]
-        return self.batch.indicated_attitude(C, tt)[0]
+    def body_motion(self, dth_m: Array, dv_m: Array) -> tuple[Array, Array]:
+        """Body rate and specific force (K, 3) from the measured increments (K, 3)
+        (:meth:`MasterInsBatch.body_motion`)."""
+        w, f = self.batch.body_motion(np.asarray(dth_m, dtype=float)[None],
+                                      np.asarray(dv_m, dtype=float)[None])
+        return w[0], f[0]
 
-    def indicated_velocity(self, v_n: Array, t: Array | float | None = None) -> Array:
+    def indicated_attitude(self, C_nm: Array, psi: Array | None = None) -> Array:
+        """Indicated ``C_nm`` (3, 3) or (K, 3, 3) from the true one; *psi* (3,) or (K, 3)
+        the attitude errors (None: the constant memory error, v0)."""
+        return self.batch.indicated_attitude(np.asarray(C_nm, dtype=float)[None],
+                                             self._one(psi))[0]
+
+    def indicated_velocity(self, v_n: Array, dv: Array | None = None) -> Array:
         """Indicated NED velocity (3,) or (K, 3): truth + white noise (fresh draws per call)
-        + ``dv_m(t)`` when *t* (a scalar or (K,) [s since reset]) is given."""
-        v = np.asarray(v_n, dtype=float)[None]
-        tt = None if t is None else np.broadcast_to(np.asarray(t, dtype=float),
-                                                    v.shape[1:-1])[None]
-        return self.batch.indicated_velocity(v, tt)[0]
+        + the velocity errors *dv* (same shape) when given."""
+        return self.batch.indicated_velocity(np.asarray(v_n, dtype=float)[None],
+                                             self._one(dv))[0]
 
     def indicated_position(self, lat: float, lon: float, alt: float) -> tuple[float, float, float]:
         """Indicated geodetic position [rad, rad, m]: truth + the constant NED offset."""
