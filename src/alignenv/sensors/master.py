@@ -69,10 +69,10 @@ them from the master IMU's *measured* increments (master axes): at the end time 
 IMU interval j, from the interval means ``x_j = d_j / dt`` extrapolated half an interval,
 ``x(t_j) ~ 1.5 x_j - 0.5 x_{j-1}`` (``x_{-1} := x_0`` right after a reset; the last
 interval's mean is kept per slot across calls).  For a smooth signal the interval mean is
-``x(t_j) - x' dt / 2 + x'' dt^2 / 6``, so the extrapolation's error is ``-x'' dt^2 / 3``
-(``-3/8 x'' dt^2`` would be that of point samples at the interval midpoints): 2.5e-4
-rad/s for the roll rate of a 20 deg, 0.5 Hz wing rock at 120 Hz; the IMU's white noise
-is amplified by ``sqrt(1.5^2 + 0.5^2)`` = 1.58.
+``x(t_j) - x' dt / 2 + x'' dt^2 / 6 - x''' dt^3 / 24``, so the extrapolation's error is
+``-x'' dt^2 / 3 + x''' dt^3 / 4`` (``-3/8 x'' dt^2`` would be that of point samples at the
+interval midpoints): 2.5e-4 rad/s for the roll rate of a 20 deg, 0.5 Hz wing rock at
+120 Hz.  The IMU's white noise is amplified by ``sqrt(1.5^2 + 0.5^2)`` = 1.58.
 
 The master IMU (at the CG, in master axes) is an :class:`~alignenv.sensors.imu.Imu`
 with its own error model (navigation grade by default).  :class:`MasterInsBatch`
@@ -330,7 +330,7 @@ class MasterInsBatch:
         increments *dth_m*, *dv_m* (N, K, 3) over them: the interval means ``x_j = d_j /
         dt`` extrapolated half an interval, ``1.5 x_j - 0.5 x_{j-1}`` (``x_{-1} := x_0``
         right after a reset; the last interval's mean is kept per slot across calls).
-        Error ``-x'' dt^2 / 3`` for a smooth signal (module docstring)."""
+        Error ``-x'' dt^2 / 3 + x''' dt^3 / 4`` for a smooth signal (module docstring)."""
         dth = np.asarray(dth_m, dtype=float)
         dv = np.asarray(dv_m, dtype=float)
         require(dth.ndim == 3 and dth.shape[0] == self.n and dth.shape[2] == 3,
