@@ -1,10 +1,11 @@
 """LinkBatch / Link: the master's data path (issue 16, Deliver 1).
 
 A slot's messages depend on its seed only (N = 1, 3, shuffled slots; resets of other slots);
-the ideal preset is v0's path; a known latency delays the master's solution by exactly that
-latency; messages come at the configured rate; the time-tag jitter has the configured sigma;
-how the samples are split into calls does not matter; bad configurations raise one-line
-errors.
+the ideal preset is v0's path; a navigation message carries the master's body rate and
+specific force beside its velocity, attitude and position; a known latency delays the
+master's solution by exactly that latency; messages come at the configured rate; the
+time-tag jitter has the configured sigma; how the samples are split into calls does not
+matter; bad configurations raise one-line errors.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import pytest
 from alignenv.errors import ConfigError
 from alignenv.nav.rotations import dcm_from_rotvec_batch, rotvec_from_dcm_batch
 from alignenv.sensors import Link, LinkBatch, LinkConfig, LinkMessages, Messages
+from alignenv.sensors.link import FIELDS
 
 IMU_HZ = 120.0
 DT = 1.0 / IMU_HZ
@@ -27,12 +29,15 @@ OMEGA, AMP = 2.0 * math.pi * 0.5, 0.35  # a 20 deg, 0.5 Hz wing rock
 
 
 def _signal(t: np.ndarray) -> dict[str, np.ndarray]:
-    """Master solution at times *t* (...): velocity/position ramps and sines, a roll sine."""
+    """Master solution at times *t* (...): velocity/position ramps and sines, a roll sine,
+    its roll rate and a specific force of the rock (a ramp and a sine)."""
     v = np.stack([200.0 + 0.5 * t, 3.0 * np.sin(OMEGA * t), -1.0 + 0.1 * t], axis=-1)
     p = np.stack([0.7 + 1e-5 * t, -1.2 + 2e-5 * t, 3000.0 + 5.0 * np.sin(OMEGA * t)], axis=-1)
     roll = AMP * np.sin(OMEGA * t)
     C = dcm_from_rotvec_batch(np.stack([roll, 0.0 * t, 0.0 * t], axis=-1))
-    return {"velocity": v, "attitude": C, "position": p}
+    w = np.stack([AMP * OMEGA * np.cos(OMEGA * t), 0.01 + 0.0 * t, 0.002 * t], axis=-1)
+    f = np.stack([0.3 + 0.05 * t, 2.0 * np.sin(OMEGA * t), -9.8 + 0.0 * t], axis=-1)
+    return {"velocity": v, "attitude": C, "position": p, "rate": w, "specific_force": f}
 
 
 def _nav_stream(n: int, k_total: int, t0: np.ndarray) -> dict[str, np.ndarray]:
@@ -124,6 +129,22 @@ def test_resetting_one_slot_leaves_the_others_alone() -> None:
     _same(mb.slot(1), fresh.send(0.0, **{k: v[1, half:] for k, v in data.items()}))
 
 
+def test_navigation_fields() -> None:
+    """A navigation message carries the master's velocity, attitude, position, body rate
+    and specific force (master axes); an increments message its increments."""
+    assert FIELDS["navigation"] == {"velocity": (3,), "attitude": (3, 3), "position": (3,),
+                                    "rate": (3,), "specific_force": (3,)}
+    assert FIELDS["increments"] == {"dtheta": (3,), "dv": (3,)}
+    batch = LinkBatch(LinkConfig(rate_hz=None, latency_range_s=(0.0, 0.0),
+                                 time_tag_jitter_s=0.0), 2, IMU_HZ)
+    batch.reset([0, 1], [np.random.default_rng(s) for s in (1, 2)])
+    data = _nav_stream(2, 24, np.zeros(2))
+    msgs = batch.send(np.zeros(2), **data)  # on the grid: the samples, exactly
+    for name in ("rate", "specific_force"):
+        assert msgs[name].shape == (2, 24, 3)
+        assert np.array_equal(msgs[name], data[name])
+
+
 # ------------------------------------------------------------ ideal preset
 def test_ideal_preset_passes_every_increment_through_unchanged() -> None:
     n, k_total = 3, sum(SPLITS)
@@ -182,6 +203,12 @@ def test_a_known_latency_delays_the_solution_by_exactly_that(latency: float) -> 
     tol_p = 5.0 * OMEGA**2 * DT**2 / 8 + 1e-9
     np.testing.assert_allclose(got["velocity"], want["velocity"], rtol=0, atol=tol_v)
     np.testing.assert_allclose(got["position"], want["position"], rtol=0, atol=tol_p)
+    # the body rate and specific force: linear, like the velocity
+    tol_w = AMP * OMEGA**3 * DT**2 / 8 + 1e-9
+    tol_f = 2.0 * OMEGA**2 * DT**2 / 8 + 1e-9
+    np.testing.assert_allclose(got["rate"], want["rate"], rtol=0, atol=tol_w)
+    np.testing.assert_allclose(got["specific_force"], want["specific_force"], rtol=0,
+                               atol=tol_f)
     # slerp about a fixed axis interpolates the angle linearly: same bound on the roll
     err = rotvec_from_dcm_batch(np.swapaxes(want["attitude"], -1, -2) @ got["attitude"])
     assert np.abs(err).max() <= AMP * OMEGA**2 * DT**2 / 8 + 1e-12
@@ -373,6 +400,10 @@ def test_bad_link_batches_and_inputs_raise_one_line_errors() -> None:
     link.reset([0, 1], [np.random.default_rng(0), np.random.default_rng(1)])
     bad = [
         (lambda: link.send(np.zeros(2), velocity=data["velocity"]), "arrays="),
+        (lambda: link.send(np.zeros(2), **{k: v for k, v in data.items() if k != "rate"}),
+         "arrays="),
+        (lambda: link.send(np.zeros(2), **{**data, "rate": data["rate"][..., :2]}),
+         "rate.shape="),
         (lambda: link.send(np.zeros(2), **{**data, "attitude": data["attitude"][:, :3]}),
          "attitude.shape="),
     ]
