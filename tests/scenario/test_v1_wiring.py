@@ -157,9 +157,10 @@ def test_reset_starts_the_slave_ins_from_the_master(stub):
     kind, slots, C_nm0, v_m0, lat, lon, h = b.nav.calls[-1]
     assert kind == "reset" and slots.tolist() == [0, 1]
     tb = b.truth
-    psi = b.master.attitude_error(np.zeros(2))
+    psi = b.master.psi_m
     np.testing.assert_array_equal(psi, b.master.attitude_error_n)  # psi_m(0) = psi_m0
-    np.testing.assert_array_equal(b.master.reference_attitude, tb.C_nb[:, 0])
+    np.testing.assert_array_equal(b.master.dv_m, b.master.velocity_error_0)
+    assert b.master.error_time.tolist() == [0.0, 0.0]
     np.testing.assert_allclose(C_nm0, dcm_from_rotvec_batch(-psi) @ tb.C_nb[:, 0], atol=1e-15)
     assert v_m0.shape == (2, 3) and lat.shape == lon.shape == h.shape == (2,)
     np.testing.assert_allclose(h, tb.alt[:, 0], atol=5.0)  # the master's position error
@@ -206,6 +207,104 @@ def test_errors_are_the_slave_ins_errors_in_slave_axes(stub):
     np.testing.assert_allclose(b.latency_estimate, 0.01)
     assert b.failed == [None, None]
     assert b.misalignment_estimate.shape == (2, 3)
+
+
+class _Recorder:
+    """What the batch's recorder hook is handed per call (the export's recorder records
+    the same)."""
+
+    def __init__(self):
+        self.master: list = []
+        self.truth: list = []
+
+    def start(self):
+        self.master, self.truth = [], []
+
+    def add(self, tb, master, slave):
+        self.truth.append(tb)
+        self.master.append(tuple(np.array(a) for a in master))
+
+
+def _fly_recorded(cfg, seeds, steps=3, record=True):
+    """Fly *seeds* with a recorder on every slot (or none); returns the batch, the
+    recorders and the first truth rows."""
+    b = AlignmentBatch(cfg, len(seeds))
+    recs = [_Recorder() for _ in seeds]
+    if record:
+        b.recorders = list(recs)
+    b.reset(list(range(b.n)), [np.random.default_rng(s) for s in seeds], [None] * b.n,
+            [None] * b.n)
+    first = b.truth
+    cmd = CommandBatch(bank=np.full(b.n, 0.5), load_factor_offset=np.zeros(b.n),
+                       airspeed_offset=np.zeros(b.n))
+    for _ in range(steps):
+        b.advance(cmd, 8)
+    return b, recs, first
+
+
+def test_the_master_errors_are_integrated_along_the_truth(stub):
+    """The master's errors: its error model reset from the slot's master stream at the
+    first row's attitude and specific force, propagated at every IMU sample time along
+    the truth's C_nm and f_n = C_nm f_b (what the scenario must feed it)."""
+    from alignenv.sensors import MasterInsBatch
+
+    cfg = v1_config()
+    seeds = [4, 5]
+    b, recs, first = _fly_recorded(cfg, seeds)
+    ref = MasterInsBatch(cfg.master, 2)
+    C0, f0 = first.C_nb[:, 0], np.einsum("nij,nj->ni", first.C_nb[:, 0], first.f_b[:, 0])
+    ref.reset([0, 1], [_streams(np.random.default_rng(s), 7)[2] for s in seeds], C0, f0)
+    clock = 0.0
+    for q in range(len(recs[0].truth)):
+        C = np.stack([r.truth[q].C_nb for r in recs])
+        f = np.einsum("nkij,nkj->nki", C, np.stack([r.truth[q].f_b for r in recs]))
+        k = C.shape[1]
+        t = clock + np.tile(np.arange(1, k + 1) / 120.0, (2, 1))
+        ref.propagate(t, C, f)
+        clock += k / 120.0
+    np.testing.assert_array_equal(b.master.psi_m, ref.psi_m)
+    np.testing.assert_array_equal(b.master.dv_m, ref.dv_m)
+    np.testing.assert_allclose(b.master.error_time, b.time, atol=1e-9)
+    # in a 0.5 rad bank the heading error moves the velocity error off the level-flight
+    # closed form's (f_0 = -g, psi_m0 fixed): the horizontal specific force acts on it
+    assert np.all(np.abs(b.master.dv_m - b.master.velocity_error_0).max(axis=1) > 0)
+
+
+def test_messages_carry_the_master_body_motion_and_a_recorder_changes_nothing(stub):
+    """On the sample grid (one message per IMU sample, no latency) a message's rate and
+    specific force are the master's measured increments (the recorded ones) extrapolated
+    to the sample time, 1.5 x_j - 0.5 x_{j-1}, near the truth; with or without a
+    recorder the messages are the same (one code path)."""
+    link = LinkConfig(rate_hz=None, latency_range_s=(0.0, 0.0), time_tag_jitter_s=0.0)
+    cfg = v1_config(link=link)
+    b, recs, _ = _fly_recorded(cfg, [6, 7])
+    nb, _, _ = _fly_recorded(cfg, [6, 7], record=False)
+    steps = [c for c in b.nav.calls if c[0] == "step"]
+    n_steps = [c for c in nb.nav.calls if c[0] == "step"]
+    for c, d in zip(steps, n_steps, strict=True):
+        for name in ("velocity", "attitude", "rate", "specific_force"):
+            np.testing.assert_array_equal(c[4][name], d[4][name])
+    dt = 1.0 / 120.0
+    for i, rec in enumerate(recs):
+        for name, col in (("rate", 0), ("specific_force", 1)):
+            x = np.concatenate([m[col] for m in rec.master]) / dt  # the interval means
+            want = 1.5 * x - 0.5 * np.concatenate([x[:1], x[:-1]])
+            got = np.concatenate([c[4][name][i, :c[4].count[i]] for c in steps])
+            np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+        truth_w = np.concatenate([tb.omega_ib_b for tb in rec.truth])
+        truth_f = np.concatenate([tb.f_b for tb in rec.truth])
+        got_w = np.concatenate([c[4]["rate"][i, :c[4].count[i]] for c in steps])
+        got_f = np.concatenate([c[4]["specific_force"][i, :c[4].count[i]] for c in steps])
+        # JSBSim's discrete flight: the body turns at the rate of the step's start row
+        # over each step, so the gyro sees row j-1's rate over interval j and the
+        # extrapolation is near the mean of rows j-1 and j (half a step behind row j:
+        # 0.02 rad/s at this roll entry's 5 rad/s^2); the specific force is AB2's
+        # (1.5 f_{j-1} - 0.5 f_{j-2} over interval j), extrapolated to row j to first
+        # order, with the rows' sample-to-sample roughness (~1 m/s^2 steps in this entry)
+        mid = 0.5 * (truth_w[1:] + truth_w[:-1])
+        assert np.median(np.abs(got_w[1:] - mid)) < 1e-3
+        assert np.abs(got_w[1:] - mid).max() < 0.05
+        assert np.median(np.abs(got_f[2:] - truth_f[2:])) < 0.5
 
 
 def test_a_slot_depends_on_its_seed_only(stub):
