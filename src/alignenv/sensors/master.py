@@ -36,32 +36,32 @@ instant::
     d psi_m / dt = -C_nm(t) b_g,                      psi_m(0) = psi_m0
     d dv_m / dt  = f_n(t) x psi_m + C_nm(t) b_a,      dv_m(0)  = dv_m0
 
-with ``dv_m0 ~ N(0, initial_velocity_sigma^2)`` per NED axis and ``dv := v_ind -
-v_true``.  :meth:`MasterInsBatch.propagate` integrates them by the trapezoidal rule over
-each interval between the samples it is given (the first interval after a reset starts at
-t = 0 with the reset's ``C_nm`` and ``f_n``), which is exact for constant ``C_nm`` and
-``f_n`` (``psi`` is then linear in t and ``f x psi`` with it); in a turn its error per
-interval h is ``h^3 / 12`` times the second derivative of the integrand (h = 1/120 s:
-nil).
-(Issue 16's ``psi_m0 + C_nm eps_g t`` is this with ``eps_g = -b_g``: a gyro reading
-``+b_g`` turns the indicated frame ahead of the true one, so psi, the rotation from
-indicated to true, drifts by ``-C_nm b_g``; the tests check the sign against a strapdown
-integration.)  The indicated velocity is ``v + dv_m(t) + white noise``.  In a 60 deg
-turn the heading error now matters: the horizontal specific force ``g tan 60 deg`` = 17
-m/s^2 times psi_D = 0.5 mrad grows the velocity error by ~9 mm/s per second, turning with
-the aircraft.
+with ``dv_m0 ~ N(0, initial_velocity_sigma^2)`` per NED axis and ``dv := v_ind - v_true``.
+:meth:`MasterInsBatch.propagate` integrates them by the trapezoidal rule over each
+interval between the samples it is given (the first interval after a reset starts at t = 0
+with the reset's ``C_nm`` and ``f_n``), which is exact for constant ``C_nm`` and ``f_n``
+(``psi`` is then linear in t and ``f x psi`` with it); in a turn its error per interval h
+is ``h^3 / 12`` times the second derivative of the integrand (h = 1/120 s: about 5e-8 m/s
+over 30 s of a 60 deg turn).  (Issue 16's ``psi_m0 + C_nm eps_g t`` is this with ``eps_g =
+-b_g``: a gyro reading ``+b_g`` turns the indicated frame ahead of the true one, so psi,
+the rotation from indicated to true, drifts by ``-C_nm b_g``; the tests check the sign
+against a strapdown integration.) The indicated velocity is ``v + dv_m(t) + white noise``.
+In a 60 deg turn the heading error now matters: the horizontal specific force ``g tan 60
+deg`` = 17 m/s^2 times psi_D = 0.5 mrad grows the velocity error by ~9 mm/s per second,
+turning with the aircraft.
 
-What the error model leaves out, for a navigation-grade master (0.0035 deg/h, 25
-micro-g, psi_m0 ~ 0.05 / 0.5 mrad) over 60 s at 200 m/s: the Earth- and transport-rate
-coupling ``-w_in x psi`` (at most ~1e-4 rad/s x 0.5 mrad x 60 s = 3 micro-rad, against
-the 50 micro-rad level sigma); Coriolis on dv (~1.5e-4 /s x 0.02 m/s x 60 s = 0.2 mm/s)
-and the vertical-channel gravity error (2 g / R dh, ~0.3 mm/s after 100 s); the second
-order in the errors (``|psi| |b_a| t`` and ``|f| |psi|^2 t``: below 1 micro-m/s); the
-bias's Gauss-Markov wander after reset and the IMU's noise (the increments the master
-measures carry them; its navigation errors use the biases at reset); the Schuler loop
-(84 min).  The position error stays constant.  ``psi_m0`` and the biases are drawn
-independently: a master aligned in level flight would have a tilt near ``-b_a / g`` that
-cancels the level velocity growth, so the independent draw is the conservative case.
+What the error model leaves out, for a navigation-grade master (0.0035 deg/h, 25 micro-g,
+psi_m0 ~ 0.05 / 0.5 mrad) over 60 s at 200 m/s: the Earth- and transport-rate coupling
+``-w_in x psi`` (at most ~1e-4 rad/s x 0.5 mrad x 60 s = 3 micro-rad, against the 50
+micro-rad level sigma); Coriolis on dv (~1.5e-4 /s x 0.02 m/s x 60 s = 0.2 mm/s) and the
+vertical-channel gravity error (2 g / R dh, ~0.3 mm/s after 100 s); the second order in
+the errors (``|psi| |b_a| t`` = 7 micro-m/s and ``|f| |psi|^2 t / 2`` = 0.07 mm/s in level
+flight, 0.15 mm/s in a 60 deg turn); the bias's Gauss-Markov wander after reset and the
+IMU's noise (the increments the master measures carry them; its navigation errors use the
+biases at reset); the Schuler loop (84 min).  The position error stays constant.
+``psi_m0`` and the biases are drawn independently: a master aligned in level flight would
+have a tilt near ``-b_a / g`` that cancels the level velocity growth, so the independent
+draw is the conservative case.
 
 **Body motion (v1).**  Real aircraft buses carry an IRS's body rates and body
 accelerations beside its velocity and attitude.  :meth:`MasterInsBatch.body_motion` gives
