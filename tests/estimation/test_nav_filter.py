@@ -15,6 +15,7 @@ import pytest
 
 from alignenv.errors import ConfigError
 from alignenv.estimation.nav_filter import (
+    MASTER_MOTION,
     NAV_STATE_BLOCKS,
     NavFilter,
     NavFilterBatch,
@@ -206,8 +207,12 @@ def _truth_messages(ctx: VelocityContext, X: np.ndarray, b: dict[str, slice]):
     C_ms_now = Eth @ C_ms_true
     C_nm_true = C_true @ np.swapaxes(C_ms_now, 1, 2)
     C_mn = np.swapaxes(C_nm_true, 1, 2)
-    w_im = np.einsum("sij,sj->si", C_ms_now, w_true) - th_dot
-    w_em = w_im - np.einsum("sij,sj->si", C_mn, ctx.w_ie_n)
+    if ctx.w_em is None:  # the master's rate is the slave gyro's (master_motion "slave")
+        w_im = np.einsum("sij,sj->si", C_ms_now, w_true) - th_dot
+        w_em = w_im - np.einsum("sij,sj->si", C_mn, ctx.w_ie_n)
+    else:  # the message's rate is the master's true rate ("message")
+        w_em = ctx.w_em
+        w_im = w_em + np.einsum("sij,sj->si", C_mn, ctx.w_ie_n)
     v_m = v_true - np.einsum("sij,sj->si", C_nm_true, np.cross(w_em, r))
     dL = blk("latency")[:, 0]
     v_msg = v_m - ctx.a_m * dL[:, None] + blk("master_velocity")
@@ -234,16 +239,25 @@ def _fd_rows(ctx, blocks, n, kind: str, h: float = 1e-6) -> np.ndarray:
     return J
 
 
-def test_every_velocity_and_attitude_H_block_matches_a_finite_difference():
+@pytest.mark.parametrize("motion", MASTER_MOTION)
+def test_every_velocity_and_attitude_H_block_matches_a_finite_difference(motion: str):
     """Each block of H_v and H_a against the central difference of the filter's own
     residual with messages generated from the truth's definitions (block by block, so a
-    wrong sign or factor names its block)."""
+    wrong sign or factor names its block); the master's rate from the slave's gyro or
+    from the message (then the slave gyro's errors, the flexure rate and the rotation of
+    the rate by the mounting drop out of H_v: their columns must be zero)."""
     rng = np.random.default_rng(11)
     cfg = NavFilterConfig(states=("attitude", "velocity") + ALL_BLOCKS[2:13],
                           consider=("master_attitude", "master_velocity"),
-                          measurements=("velocity", "attitude"))
+                          measurements=("velocity", "attitude"), master_motion=motion)
     b, n, _ = state_blocks(cfg)
     ctx = _random_context(rng)
+    if motion == "message":
+        ctx.w_em = rng.normal(0, 0.8, (4, 3))
+        Hv = velocity_rows(ctx, b, n)
+        for name in ("gyro_bias", "gyro_scale", "gyro_cross"):
+            assert np.all(Hv[:, :, b[name]] == 0.0), name
+        assert np.all(Hv[:, :, b["flexure"].start + 3:b["flexure"].stop] == 0.0)
     # the messages at X = 0 (the linearisation point: the INS exactly right)
     v0, C0 = _truth_messages(ctx, np.zeros((4, n)), b)
     for kind, rows, res in (("velocity", velocity_rows(ctx, b, n), velocity_residual(ctx, v0)),

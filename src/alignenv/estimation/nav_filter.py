@@ -65,9 +65,11 @@ interpolated from a short history of the INS (linear in velocity, slerp in attit
 closed-loop corrections are applied to the history too).
 
 * velocity: ``z_v = v_hat(t') - (v_msg + C_nm_p (w_em x r))`` with the predicted master
-  attitude ``C_nm_p = C_ns_hat C_sm_est exp(-[th_hat x])``, the master's rate from the
-  slave's gyro ``w_em = exp([th_hat x]) C_ms_est (w - C_sn w_ie) - th_dot_hat`` and the
-  lever arm ``r = r_nominal + dr_hat`` (master axes), ``R = velocity_noise^2 I``;
+  attitude ``C_nm_p = C_ns_hat C_sm_est exp(-[th_hat x])``, the master's rate relative to
+  the Earth ``w_em`` (master axes) and the lever arm ``r = r_nominal + dr_hat`` (master
+  axes), ``R = velocity_noise^2 I``.  ``w_em`` is the message's body rate less the Earth
+  rate, ``w_msg - C_mn w_ie`` (``master_motion="message"``, v1), or the slave gyro's
+  ``exp([th_hat x]) C_ms_est (w - C_sn w_ie) - th_dot_hat`` (``"slave"``);
 * attitude: ``z_a = rotvec(C_ns_hat(t') (C_nm_msg exp([th_hat x]) C_ms_est)^T)``,
   ``R = attitude_noise^2 I`` (H's rotations from the INS, not the noisy message).
 
@@ -114,6 +116,7 @@ __all__ = ["NAV_STATE_BLOCKS", "NAV_MEASUREMENTS", "FRAMES", "NavFilterConfig",
            "process_noise_density", "integrated_dynamics", "discretize", "discretize_rows",
            "propagate_covariance",
            "velocity_residual", "velocity_rows", "attitude_residual", "attitude_rows",
+           "master_rate_n", "MASTER_MOTION",
            "VelocityContext"]
 
 NAV_STATE_BLOCKS: dict[str, int] = {
@@ -134,6 +137,11 @@ NAV_STATE_BLOCKS: dict[str, int] = {
     "master_velocity": 3,
 }
 NAV_MEASUREMENTS = ("velocity", "attitude")
+#: Where the master's body rate, acceleration and load factor come from
+#: (:attr:`NavFilterConfig.master_motion`).
+MASTER_MOTION = ("message", "slave")
+#: The message fields of ``master_motion="message"`` (sensors/link.py FIELDS).
+_MOTION_FIELDS = {"rate": (3,), "specific_force": (3,)}
 #: The frames whose alignment error the filter reports (v1 spec): the slave's case and
 #: its accelerometer triad's instrument frame ``C_ni = C_ns exp([phi(E_a) x])``.
 FRAMES = ("case", "instrument")
@@ -234,16 +242,22 @@ class NavFilterConfig:
         exactly integrating IMU (and for :mod:`alignenv.estimation.profiles`, and the
         scenario's station truth since b/timing: ``SlaveStation._lever_increments``).
         1.5 reproduced the scenario's earlier AB2 station truth (docs/estimation.md).
-    message_span: the master's own motion -- its NED acceleration ``a_m`` and rate
-        ``w_nm`` -- is taken from the master's messages *before* the one being applied:
-        ``a_m = (v_{k-1} - v_{k-1-p}) / (tag_{k-1} - tag_{k-1-p})`` and ``w_nm =
-        rotvec(C_{k-1} C_{k-1-p}^T) / (tag_{k-1} - tag_{k-1-p})`` with ``p =
-        message_span`` (fewer while fewer messages have been applied).  ``a_m`` gives
-        the droop's load factor (the INS's ``a_m`` before two messages and in
-        covariance-only mode); not the current message (its noise would correlate H
-        with z).  The latency rows still use the slave INS's ``a_m`` and rate: the
-        message differences' noise in H broke the latency NEES tests
-        (docs/estimation.md, "Measured on the JSBSim scenario").
+    master_motion: where the master's own motion at a message's validity time comes from
+        -- its body rate (the lever-arm velocity ``w_em x r``, the attitude rows' latency
+        column ``w_nm``), its NED acceleration ``a_m`` (the velocity rows' latency column)
+        and its load factor (the droop):
+
+        * ``"message"`` (v1): the message's ``rate`` and ``specific_force`` fields, the
+          master IMU's body rate and specific force at the validity time (an IRS sends
+          body rates and accelerations on the bus beside its velocity and attitude;
+          sensors/link.py).  No lag and none of the pylon's vibration.  In
+          covariance-only mode (predictions without values) the ``"slave"`` estimate.
+        * ``"slave"``: estimated from the slave's own INS (its gyro less the flexure-rate
+          estimate; ``a_m`` the rate of ``v_hat - lever`` over the history interval).
+          Right for a rigid, quiet mount (anchors.md's table); on a vibrating pylon the
+          slave's gyro carries the vibration's rate into the lever arm and the latency
+          column, and the filter takes information that is not there
+          (docs/estimation.md, "The master's motion").
     """
 
     states: tuple[str, ...] = ("attitude", "velocity", "accel_bias", "gyro_bias")
@@ -268,7 +282,7 @@ class NavFilterConfig:
     history_s: float = 0.1
     coning: str = "none"
     rate_lag_samples: float = 0.5
-    message_span: int = 4
+    master_motion: str = "slave"
 
     def __post_init__(self) -> None:
         names = tuple(NAV_STATE_BLOCKS)
@@ -318,8 +332,8 @@ class NavFilterConfig:
                 f"{need:.4g}, 2] s")
         require(self.coning in ("none", "two_sample"), "coning", self.coning,
                 "'none' or 'two_sample'")
-        require(isinstance(self.message_span, (int, np.integer)) and 1 <= self.message_span
-                <= 50, "message_span", self.message_span, "an integer in [1, 50] messages")
+        require(self.master_motion in MASTER_MOTION, "master_motion", self.master_motion,
+                " | ".join(map(repr, MASTER_MOTION)))
 
     @classmethod
     def anchors(cls, **overrides) -> NavFilterConfig:
@@ -342,13 +356,14 @@ class NavFilterConfig:
         """v1's default estimator: velocity + attitude matching with every slave error a
         state (biases, mounting, latency, flexure, droop, lever arm, scale, cross) and the
         master's attitude and velocity errors as consider states; nominal latency at the
-        middle of the v1 link's 3-20 ms with a 5 ms prior."""
+        middle of the v1 link's 3-20 ms with a 5 ms prior; the master's motion from the
+        messages' rate and specific force (``master_motion="message"``)."""
         kw: dict = dict(states=("attitude", "velocity", "accel_bias", "gyro_bias", "mounting",
                                 "latency", "flexure", "lever_arm", "accel_scale", "gyro_scale",
                                 "accel_cross", "gyro_cross", "droop"),
                         consider=("master_attitude", "master_velocity"),
                         measurements=("velocity", "attitude"), nominal_latency_s=0.0115,
-                        latency_sigma=0.005)
+                        latency_sigma=0.005, master_motion="message")
         kw.update(overrides)
         return cls(**kw)
 
@@ -616,10 +631,14 @@ class VelocityContext:
     r_m: Array  # (S, 3) lever arm estimate (master axes) [m]
     theta: Array  # (S, 3) flexure angle estimate (master axes) [rad]
     theta_dot: Array  # (S, 3) flexure rate estimate [rad/s]
-    a_m: Array  # (S, 3) the master's NED acceleration at t' (d/dt of v_hat - lever) [m/s^2]
+    a_m: Array  # (S, 3) the master's NED acceleration at t' [m/s^2]
     #: (S,) ``n - 1``, the master's load factor less one (the droop's factor); None: 0.
     #: *theta* is then the total flexure angle estimate, GM2 plus ``d_hat (n - 1)``.
     droop_load: Array | None = None
+    #: (S, 3) the master's body rate relative to the Earth, ``w_em = w_im - C_mn w_ie``
+    #: (master axes) at t', from the message (``master_motion="message"``); None: from
+    #: the slave's gyro, ``exp([th x]) C_ms (w_s - C_sn w_ie) - th_dot``.
+    w_em: Array | None = None
 
 
 def _left_jacobian(theta: Array) -> Array:
@@ -630,13 +649,25 @@ def _left_jacobian(theta: Array) -> Array:
 
 def _lever(ctx: VelocityContext) -> tuple[Array, Array, Array]:
     """The lever-arm velocity ``C_nm_p (w_em x r)`` (S, 3), the predicted master attitude
-    ``C_nm_p = C_ns C_sm exp(-[th x])`` and the master rate ``w_em`` (master axes)."""
+    ``C_nm_p = C_ns C_sm exp(-[th x])`` and the master rate ``w_em`` (master axes: the
+    message's, or the slave gyro's rotated to master axes less the flexure rate)."""
     E = dcm_from_rotvec_batch(ctx.theta)
     C_sm = np.swapaxes(ctx.C_ms, 1, 2)
     C_nm = ctx.C_ns @ C_sm @ np.swapaxes(E, 1, 2)
-    w_es = ctx.w_s - _matvec(np.swapaxes(ctx.C_ns, 1, 2), ctx.w_ie_n)
-    w_m = _matvec(E @ ctx.C_ms, w_es) - ctx.theta_dot
+    if ctx.w_em is not None:
+        w_m = ctx.w_em
+    else:
+        w_es = ctx.w_s - _matvec(np.swapaxes(ctx.C_ns, 1, 2), ctx.w_ie_n)
+        w_m = _matvec(E @ ctx.C_ms, w_es) - ctx.theta_dot
     return _matvec(C_nm, np.cross(w_m, ctx.r_m)), C_nm, w_m
+
+
+def master_rate_n(ctx: VelocityContext) -> Array:
+    """The master's NED rate relative to the navigation frame, ``w_nm = C_nm_p w_em +
+    w_ie - w_in`` (S, 3) [rad/s] (the attitude rows' latency column; with the slave's
+    rate it is ``C_ns w_s - w_in - C_nm th_dot``)."""
+    _, C_nm, w_m = _lever(ctx)
+    return _matvec(C_nm, w_m) + ctx.w_ie_n - ctx.w_in_n
 
 
 def velocity_residual(ctx: VelocityContext, v_msg: Array) -> Array:
@@ -647,9 +678,12 @@ def velocity_residual(ctx: VelocityContext, v_msg: Array) -> Array:
 
 def velocity_rows(ctx: VelocityContext, blocks: dict[str, slice], n: int) -> Array:
     """``H_v`` (S, 3, n) of :func:`velocity_residual` (first order; docs/estimation.md):
-    ``z_v = dv - [v_l x] psi + C_nm ([w x][r x] (C_ms dmu + dth) + [r x] dth_dot + [w x] dr
-    + [r x] C_ms dw_s) + a_m dL - dv_m`` with ``dw_s = db_g + diag(w_s) ds_g + X(w_s) dc_g``
-    (``v_l`` the lever-arm velocity, ``w``, ``r`` the master rate and lever arm)."""
+    ``z_v = dv - [v_l x] psi + C_nm ([u x] (C_ms dmu + dth) + [w x] dr) + a_m dL - dv_m``
+    with ``u = w x r`` (``v_l`` the lever-arm velocity, ``w``, ``r`` the master rate and
+    lever arm), plus, when the master rate is the slave gyro's (``ctx.w_em`` None), its
+    errors ``C_nm ([r x][w' x] (C_ms dmu + dth) + [r x] dth_dot + [r x] C_ms dw_s)`` with
+    ``dw_s = db_g + diag(w_s) ds_g + X(w_s) dc_g`` and ``w'`` the rate without the
+    flexure rate."""
     b = blocks
     S = ctx.C_ns.shape[0]
     H = np.zeros((S, 3, n))
@@ -658,29 +692,33 @@ def velocity_rows(ctx: VelocityContext, blocks: dict[str, slice], n: int) -> Arr
     C_ms_now = dcm_from_rotvec_batch(ctx.theta) @ ctx.C_ms  # exp([th x]) C_ms_est
     H[:, :, b["attitude"]] = -skew_batch(lev)
     H[:, :, b["velocity"]] = _EYE3
-    # the rotation errors of C_nm (mounting, flexure angle) turn u = w_m x r and the master
-    # rate w' = exp([th x]) C_ms w_es (without the flexure rate): [u x] + [r x][w' x]
-    w_rot = w_m + ctx.theta_dot
-    Cwr = C_nm @ (skew_batch(np.cross(w_m, ctx.r_m)) + rx @ skew_batch(w_rot))
+    # the rotation errors of C_nm (mounting, flexure angle) turn u = w_m x r and, with the
+    # slave's rate, the master rate w' = exp([th x]) C_ms w_es: [u x] (+ [r x][w' x])
+    slave_rate = ctx.w_em is None
+    Cwr = C_nm @ skew_batch(np.cross(w_m, ctx.r_m))
+    if slave_rate:
+        Cwr = Cwr + C_nm @ rx @ skew_batch(w_m + ctx.theta_dot)
     if "mounting" in b:
         H[:, :, b["mounting"]] = Cwr @ C_ms_now
     if "flexure" in b:
         s0 = b["flexure"].start
         H[:, :, s0:s0 + 3] = Cwr @ _left_jacobian(ctx.theta)
-        H[:, :, s0 + 3:s0 + 6] = C_nm @ rx
+        if slave_rate:
+            H[:, :, s0 + 3:s0 + 6] = C_nm @ rx
     if "droop" in b and ctx.droop_load is not None:
         # the angle d (n - 1) rotates the lever arm as the flexure angle does (its rate
         # d dn/dt, ~1e-3 rad/s at 1 g/s, is not modelled: 4 mm/s at 4 m)
         H[:, :, b["droop"]] = (Cwr @ _left_jacobian(ctx.theta)) * ctx.droop_load[:, None, None]
     if "lever_arm" in b:
         H[:, :, b["lever_arm"]] = C_nm @ wx
-    Crg = C_nm @ rx @ C_ms_now
-    if "gyro_bias" in b:
-        H[:, :, b["gyro_bias"]] = Crg
-    if "gyro_scale" in b:
-        H[:, :, b["gyro_scale"]] = Crg * ctx.w_s[:, None, :]
-    if "gyro_cross" in b:
-        H[:, :, b["gyro_cross"]] = Crg @ _cross_rows(ctx.w_s)
+    if slave_rate:
+        Crg = C_nm @ rx @ C_ms_now
+        if "gyro_bias" in b:
+            H[:, :, b["gyro_bias"]] = Crg
+        if "gyro_scale" in b:
+            H[:, :, b["gyro_scale"]] = Crg * ctx.w_s[:, None, :]
+        if "gyro_cross" in b:
+            H[:, :, b["gyro_cross"]] = Crg @ _cross_rows(ctx.w_s)
     if "latency" in b:
         H[:, :, b["latency"]] = ctx.a_m[:, :, None]
     if "master_velocity" in b:
@@ -697,11 +735,11 @@ def attitude_residual(ctx: VelocityContext, C_nm_msg: Array) -> Array:
 def attitude_rows(ctx: VelocityContext, C_nm_msg: Array, blocks: dict[str, slice],
                   n: int) -> Array:
     """``H_a`` (S, 3, n) of :func:`attitude_residual`: ``z_a = -psi + C_nm (C_ms dmu + dth)
-    + w_nm dL + psi_m`` (first order) with ``w_nm = C_ns w_s - w_in - C_nm th_dot_hat`` the
-    master's NED rate (the slave's from its INS less the flexure rate estimate),
-    ``C_nm C_ms = C_ns_hat`` and ``C_nm`` the INS's prediction (*C_nm_msg* is not used
-    in H: see the comment).  The flexure angle enters
-    through the left Jacobian of ``exp([(th + d) x])``."""
+    + w_nm dL + psi_m`` (first order) with ``w_nm`` the master's NED rate
+    (:func:`master_rate_n`: the message's, or the slave's from its INS less the flexure
+    rate estimate), ``C_nm C_ms = C_ns_hat`` and ``C_nm`` the INS's prediction
+    (*C_nm_msg* is not used in H: see the comment).  The flexure angle enters through
+    the left Jacobian of ``exp([(th + d) x])``."""
     b = blocks
     S = ctx.C_ns.shape[0]
     H = np.zeros((S, 3, n))
@@ -720,11 +758,10 @@ def attitude_rows(ctx: VelocityContext, C_nm_msg: Array, blocks: dict[str, slice
         # the droop angle d (n - 1) enters as the flexure angle does (v0's "droop" block)
         H[:, :, b["droop"]] = (C_nm @ _left_jacobian(ctx.theta)) * ctx.droop_load[:, None, None]
     if "latency" in b:
-        # the master's NED rate: the slave's less the flexure rate estimate (the message
-        # is the master's; a slave rate with the flexure in it gives spurious information
-        # on L in level flight)
-        w_nm = _matvec(ctx.C_ns, ctx.w_s) - ctx.w_in_n - _matvec(C_nm, ctx.theta_dot)
-        H[:, :, b["latency"]] = w_nm[:, :, None]
+        # the master's NED rate (the message is the master's: with the slave's rate, its
+        # flexure rate estimate is taken out, else L gets spurious information in level
+        # flight)
+        H[:, :, b["latency"]] = master_rate_n(ctx)[:, :, None]
     if "master_attitude" in b:
         H[:, :, b["master_attitude"]] = _EYE3
     return H
@@ -798,13 +835,6 @@ class NavFilterBatch:
         self._h_C = np.tile(np.eye(3), (N, B, 1, 1))
         self._h_v = np.zeros((N, B, 3))
         self._h_w = np.zeros((N, B, 3))
-        # the applied messages (oldest first, the newest message_span + 1): the master's
-        # own motion (message_span)
-        Pm = int(cfg.message_span) + 1
-        self._m_t = np.zeros((N, Pm))
-        self._m_v = np.zeros((N, Pm, 3))
-        self._m_C = np.tile(np.eye(3), (N, Pm, 1, 1))
-        self._m_n = np.zeros(N, dtype=np.intp)
         # messages that arrived but whose time tag is not reached yet
         self._pend_tag = np.zeros((N, 0))
         self._pend_val: dict[str, Array] = {}
@@ -859,7 +889,6 @@ class NavFilterBatch:
         self._h_v[idx] = v0[:, None]
         self._h_w[idx] = _matvec(np.swapaxes(self.C_ms_nominal, 0, 1)[None], w0)[:, None]
         self._pend_n[idx] = 0
-        self._m_n[idx] = 0
         if rate_n0 is not None or accel_n0 is not None:
             self._reset_from_arrived(
                 idx, np.zeros((k, 3)) if rate_n0 is None else np.asarray(
@@ -1052,25 +1081,28 @@ class NavFilterBatch:
         return out
 
     def _merge(self, messages) -> tuple[Array, dict[str, Array], NDArray[np.bool_]]:
-        """The pending messages followed by the new ones (N, M) (tags, values, valid)."""
-        need = [m for m in self.config.measurements]
+        """The pending messages followed by the new ones (N, M) (tags, values, valid): the
+        values the measurements need, and with ``master_motion="message"`` the master's
+        ``rate`` and ``specific_force`` (zeros in covariance-only mode when absent)."""
+        shape = {"velocity": (3,), "attitude": (3, 3), **_MOTION_FIELDS}
+        need = list(self.config.measurements)
+        if self.config.master_motion == "message":
+            need += list(_MOTION_FIELDS)
         N = self.n
         if messages is None or messages.receive_time.shape[1] == 0:
             new_tag = np.zeros((N, 0))
-            new_vals = {nm: np.zeros((N, 0) + ((3,) if nm == "velocity" else (3, 3)))
-                        for nm in need}
+            new_vals = {nm: np.zeros((N, 0) + shape[nm]) for nm in need}
             new_valid = np.zeros((N, 0), dtype=bool)
         else:
             new_tag = np.asarray(messages.time_tag, dtype=float)
-            shape = {"velocity": (3,), "attitude": (3, 3)}
             for nm in need:
                 require(nm in messages.values or self._cov_only, "messages",
                         sorted(messages.values), f"the values {need} of the configured "
-                        "measurements")
-            fill = {"velocity": np.zeros(3), "attitude": _EYE3}
+                        "measurements and master_motion")
+            fill = {"attitude": _EYE3}
             new_vals = {nm: np.asarray(messages.values[nm], dtype=float)
                         if nm in messages.values else np.broadcast_to(
-                            fill[nm], new_tag.shape + shape[nm]).copy()
+                            fill.get(nm, np.zeros(shape[nm])), new_tag.shape + shape[nm]).copy()
                         for nm in need}
             new_valid = np.asarray(messages.valid)
         if self._pend_tag.shape[1] == 0:
@@ -1168,35 +1200,11 @@ class NavFilterBatch:
             a[rows] = 0.0
         self._acc_m[rows] = 0
 
-    def _master_motion(self, rows: NDArray[np.intp]) -> tuple[Array, Array, NDArray[np.bool_]]:
-        """The master's NED acceleration and rate (S, 3) each from the messages applied
-        before (``message_span``, :class:`NavFilterConfig`) and whether a slot has two."""
-        Pm = self._m_t.shape[1]
-        m = np.minimum(self._m_n[rows], Pm)
-        old = Pm - np.maximum(m, 1)  # the oldest kept entry (the newest is Pm - 1)
-        t1, t0 = self._m_t[rows, -1], self._m_t[rows, old]
-        dt = t1 - t0
-        ok = (m >= 2) & (dt > 0.5 * self.dt) & np.isfinite(dt)
-        dtc = np.where(ok, dt, 1.0)[:, None]
-        a = np.where(ok[:, None], (self._m_v[rows, -1] - self._m_v[rows, old]) / dtc, 0.0)
-        dC = self._m_C[rows, -1] @ np.swapaxes(self._m_C[rows, old], 1, 2)
-        w = np.where(ok[:, None], rotvec_from_dcm_batch(dC) / dtc, 0.0)
-        return a, w, ok
-
-    def _push_message(self, rows: NDArray[np.intp], tag: Array, vals: dict[str, Array]) -> None:
-        """Remember the applied messages of *rows* (for :meth:`_master_motion`)."""
-        for buf in (self._m_t, self._m_v, self._m_C):
-            buf[rows, :-1] = buf[rows, 1:]
-        self._m_t[rows, -1] = tag
-        self._m_v[rows, -1] = vals["velocity"] if "velocity" in vals else 0.0
-        self._m_C[rows, -1] = vals["attitude"] if "attitude" in vals else _EYE3
-        self._m_n[rows] += 1
-
     def _context(self, rows: NDArray[np.intp], t_valid: Array,
-                 motion: tuple[Array, Array, NDArray[np.bool_]] | None = None
-                 ) -> VelocityContext:
-        """The INS at the validity times *t_valid* (S,) from the history and the estimates
-        (*motion*: :meth:`_master_motion`'s, for the droop's load factor)."""
+                 vals: dict[str, Array] | None = None) -> VelocityContext:
+        """The INS at the validity times *t_valid* (S,) from the history, the estimates and
+        the master's motion there (:attr:`NavFilterConfig.master_motion`: from the
+        messages' ``rate`` and ``specific_force`` in *vals* when given, else from the INS)."""
         ht = self._h_t[rows]
         B = self._B
         # j: the last entry at or before t_valid (clamped to [0, B - 2])
@@ -1223,25 +1231,30 @@ class NavFilterBatch:
         r_m = self.lever_arm[rows]
         ctx = VelocityContext(C, v, w_s, w_ie, w_in, self.C_ms_est[rows], r_m, th, thd,
                               np.zeros((S, 3)))
-        # the master's acceleration: the rate of (v_hat - lever) over the history interval
-        c0 = VelocityContext(C0, v0, self._rate_at(rows, t0), w_ie, w_in, ctx.C_ms, r_m, th,
-                             thd, ctx.a_m)
-        c1 = VelocityContext(C1, v1, self._rate_at(rows, t1), w_ie, w_in, ctx.C_ms, r_m, th,
-                             thd, ctx.a_m)
-        l0, l1 = _lever(c0)[0], _lever(c1)[0]
-        dtj = np.maximum(t1 - t0, 1e-12)[:, None]
-        ctx.a_m = np.where(t1[:, None] - t0[:, None] > 0.5 * self.dt,
-                           ((v1 - l1) - (v0 - l0)) / dtj, 0.0)
+        C_nm = _lever(ctx)[1]  # the predicted master attitude (before the droop's share)
+        # the specific force -> acceleration: a = f_n + g_n - (2 w_ie + w_en) x v (Groves
+        # eq. 5.54; v the slave's, 1e-4 m/s^2 from the master's at 4 m/s of lever velocity)
+        g_n = earth.gravity_n(lat, ins.lon[rows], hgt)
+        cor = np.cross(w_ie + w_in, v)
+        if vals is not None and "rate" in vals:
+            # the master's own motion from its message (body rate and specific force)
+            f_m = vals["specific_force"]
+            ctx.w_em = vals["rate"] - _matvec(np.swapaxes(C_nm, 1, 2), w_ie)
+            ctx.a_m = _matvec(C_nm, f_m) + g_n - cor
+        else:
+            # from the INS: the rate of (v_hat - lever) over the history interval
+            c0 = VelocityContext(C0, v0, self._rate_at(rows, t0), w_ie, w_in, ctx.C_ms, r_m,
+                                 th, thd, ctx.a_m)
+            c1 = VelocityContext(C1, v1, self._rate_at(rows, t1), w_ie, w_in, ctx.C_ms, r_m,
+                                 th, thd, ctx.a_m)
+            l0, l1 = _lever(c0)[0], _lever(c1)[0]
+            dtj = np.maximum(t1 - t0, 1e-12)[:, None]
+            ctx.a_m = np.where(t1[:, None] - t0[:, None] > 0.5 * self.dt,
+                               ((v1 - l1) - (v0 - l0)) / dtj, 0.0)
+            f_m = _matvec(np.swapaxes(C_nm, 1, 2), ctx.a_m - g_n + cor)
         if "droop" in b:
-            # the master's load factor n = -f_z / g0 in master axes, f_n = a_m - g_n +
-            # (2 w_ie + w_en) x v (Groves eq. 5.54 rearranged) with a_m from the messages
-            # (the INS's before two messages, and in covariance-only mode)
-            a = ctx.a_m
-            if motion is not None and not self._cov_only:
-                a = np.where(motion[2][:, None], motion[0], a)
-            f_n = a - earth.gravity_n(lat, ins.lon[rows], hgt) + np.cross(w_ie + w_in, v)
-            C_mn = np.swapaxes(_lever(ctx)[1], 1, 2)
-            load = -_matvec(C_mn, f_n)[:, 2] / G0 - 1.0
+            # the master's load factor n = -f_z / g0 (master axes)
+            load = -f_m[:, 2] / G0 - 1.0
             ctx.droop_load = load
             ctx.theta = th + x[:, b["droop"]] * load[:, None]
         return ctx
@@ -1267,9 +1280,8 @@ class NavFilterBatch:
         self._propagate(rows)
         cfg, b, n = self.config, self.blocks, self.n_states
         t_valid = tag - self.latency[rows]
-        motion = self._master_motion(rows)
-        self._push_message(rows, tag, vals)
-        ctx = self._context(rows, t_valid, motion)
+        motion = cfg.master_motion == "message" and not self._cov_only
+        ctx = self._context(rows, t_valid, vals if motion else None)
         zs, Hs, Rs = [], [], []
         if "velocity" in cfg.measurements:
             zs.append(velocity_residual(ctx, vals["velocity"]))
