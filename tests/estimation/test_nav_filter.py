@@ -154,16 +154,28 @@ class SlaveErrors:
 
 
 def messages(tags: np.ndarray, velocity: np.ndarray | None = None,
-             attitude: np.ndarray | None = None) -> LinkMessages:
+             attitude: np.ndarray | None = None, rate: np.ndarray | None = None,
+             specific_force: np.ndarray | None = None) -> LinkMessages:
     """LinkMessages of N slots, M messages each (tags (N, M))."""
     N, M = tags.shape
     vals = {}
-    if velocity is not None:
-        vals["velocity"] = velocity
-    if attitude is not None:
-        vals["attitude"] = attitude
+    for name, v in (("velocity", velocity), ("attitude", attitude), ("rate", rate),
+                    ("specific_force", specific_force)):
+        if v is not None:
+            vals[name] = v
     return LinkMessages(count=np.full(N, M, dtype=np.intp), receive_time=tags.copy(),
                         time_tag=tags.copy(), send_time=tags.copy(), values=vals)
+
+
+def body_motion_at_grid(tr: dict) -> tuple[np.ndarray, np.ndarray]:
+    """The body rate and specific force (K + 1, 3) at the truth's grid points (the mean of
+    the two intervals around each point, the end intervals' own at the ends)."""
+    dt = tr["dt"]
+
+    def grid(x: np.ndarray) -> np.ndarray:
+        return np.concatenate([x[:1], 0.5 * (x[1:] + x[:-1]), x[-1:]], axis=0)
+
+    return grid(tr["dth"] / dt), grid(tr["dv"] / dt)
 
 
 # ----------------------------------------------------------------------------- H blocks

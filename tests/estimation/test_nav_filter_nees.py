@@ -10,7 +10,15 @@ from alignenv.estimation.kalman import chi2_interval, nees
 from alignenv.estimation.nav_filter import NAV_STATE_BLOCKS, NavFilterBatch, NavFilterConfig
 from alignenv.nav.rotations import dcm_from_rotvec_batch, rotvec_from_dcm_batch
 
-from .test_nav_filter import H0, LAT0, LON0, SlaveErrors, make_truth, messages
+from .test_nav_filter import (
+    H0,
+    LAT0,
+    LON0,
+    SlaveErrors,
+    body_motion_at_grid,
+    make_truth,
+    messages,
+)
 
 
 def monte_carlo(cfg: NavFilterConfig, seeds, duration: float, t_turn: float,
@@ -92,8 +100,7 @@ def monte_carlo_matching(cfg: NavFilterConfig, seeds, duration: float, t_turn: f
     r_nom = np.asarray(r_nominal, dtype=float)
     nf = NavFilterBatch(cfg, np.eye(3), N, r_nom)
     # the body rate at each grid point (the mean of the two intervals around it), w.r.t. Earth
-    w_b = tr["dth"] / dt
-    w_grid = np.concatenate([w_b[:1], 0.5 * (w_b[1:] + w_b[:-1]), w_b[-1:]], axis=0)
+    w_grid, _ = body_motion_at_grid(tr)
     w_ie = earth.earth_rate_n(tr["lat"])
     w_eb = w_grid - np.einsum("kji,kj->ki", tr["C"], w_ie)
     send = np.arange(every, K + 1, every)  # grid indices of the send times
@@ -274,6 +281,11 @@ def v1_monte_carlo(seeds, times=(5.0, 12.0), **overrides):
     vel = np.zeros((N, M, 3))
     att = np.zeros((N, M, 3, 3))
     nf = NavFilterBatch(cfg, np.eye(3), N)
+    # the master's body rate and specific force in its messages (the truth's, at the
+    # master's reference point: no lever arm)
+    w_grid, f_grid = body_motion_at_grid(tr)
+    rate = np.tile(w_grid[send], (N, 1, 1))
+    sf = np.tile(f_grid[send], (N, 1, 1))
     for i, rng in enumerate(rngs):
         e = SlaveErrors(rng, cfg.slave_model, scale=True, cross=True)
         dth[i], dv[i] = e.measure(dth_t[i], dv_t[i], dt)
@@ -293,7 +305,8 @@ def v1_monte_carlo(seeds, times=(5.0, 12.0), **overrides):
         k1 = int(round(tc / dt))
         cols = np.flatnonzero((send > k0) & (send <= k1))
         nf.step(np.tile(tr["t"][k0:k1], (N, 1)), dth[:, k0:k1], dv[:, k0:k1],
-                messages(tags[:, cols], velocity=vel[:, cols], attitude=att[:, cols]))
+                messages(tags[:, cols], velocity=vel[:, cols], attitude=att[:, cols],
+                         rate=rate[:, cols], specific_force=sf[:, cols]))
         assert all(f is None for f in nf.failed)
         k0 = k1
         Ct = C_true[:, k1]
