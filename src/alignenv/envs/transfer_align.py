@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -119,34 +119,31 @@ def _names(field: str, value: object, allowed: tuple[str, ...], non_empty: bool)
 # The observation's layout, scalings and encoding: alignenv.observation (OBS_FIELDS).
 
 
-def _flexure(value: str | FlexureConfig) -> FlexureConfig:
-    if isinstance(value, FlexureConfig):
+#: The presets of the configuration keywords ``flexure``, ``link`` and ``vibration``:
+#: (the config class, {preset name: builder}).
+_PRESETS: dict[str, tuple[type, dict[str, Callable[[], Any]]]] = {
+    "flexure": (FlexureConfig, {
+        "rigid": FlexureConfig,
+        "quasi_static": lambda: FlexureConfig(droop_per_g=(-1e-3, 0.0, 0.0)),
+        "flexible": FlexureConfig.flexible}),
+    "link": (LinkConfig, {"ideal": LinkConfig.ideal, "v1": LinkConfig.v1}),
+    "vibration": (VibrationConfig, {"off": VibrationConfig.off,
+                                    "fighter_pylon": VibrationConfig.fighter_pylon}),
+}
+assert tuple(_PRESETS["flexure"][1]) == FLEXURE_PRESETS
+assert tuple(_PRESETS["link"][1]) == LINK_PRESETS
+assert tuple(_PRESETS["vibration"][1]) == VIBRATION_PRESETS
+
+
+def _preset(field: str, value: Any) -> Any:
+    """The config of keyword *field*: *value* itself when it is an instance of the field's
+    config class, else the preset it names (a one-line error naming the presets)."""
+    cls, builders = _PRESETS[field]
+    if isinstance(value, cls):
         return value
-    require(value in FLEXURE_PRESETS, "flexure", value,
-            f"one of {', '.join(map(repr, FLEXURE_PRESETS))} or a FlexureConfig")
-    if value == "rigid":
-        return FlexureConfig()
-    if value == "quasi_static":
-        return FlexureConfig(droop_per_g=(-1e-3, 0.0, 0.0))
-    return FlexureConfig.flexible()
-
-
-def _link(value: str | LinkConfig) -> LinkConfig:
-    if isinstance(value, LinkConfig):
-        return value
-    require(isinstance(value, str) and value in LINK_PRESETS, "link", value,
-            f"one of {', '.join(map(repr, LINK_PRESETS))} or a LinkConfig")
-    if value == "ideal":
-        return LinkConfig.ideal()
-    return LinkConfig.v1()
-
-
-def _vibration(value: str | VibrationConfig) -> VibrationConfig:
-    if isinstance(value, VibrationConfig):
-        return value
-    require(isinstance(value, str) and value in VIBRATION_PRESETS, "vibration", value,
-            f"one of {', '.join(map(repr, VIBRATION_PRESETS))} or a VibrationConfig")
-    return VibrationConfig.off() if value == "off" else VibrationConfig.fighter_pylon()
+    require(isinstance(value, str) and value in builders, field, value,
+            f"one of {', '.join(map(repr, builders))} or a {cls.__name__}")
+    return builders[value]()
 
 
 def _nav_filter(imu_rate_hz: float, slave: ImuErrorModel, master: MasterInsConfig,
@@ -236,7 +233,7 @@ def env_setup(*,
                             heading_jitter=heading_jitter, include_estimate=include_estimate,
                             error_frame=error_frame)
     # the estimators of the link: v0's of raw increments, or v1's of a navigation link
-    link_cfg = _link(link)
+    link_cfg = _preset("link", link)
     nav = link_cfg.payload == "navigation"
     allowed_est = NAV_ESTIMATORS if nav else ESTIMATORS
     hint = ""
@@ -281,7 +278,7 @@ def env_setup(*,
     ac_cfg = AircraftConfig(aircraft, initial_conditions=ic, sim_rate_hz=sim_rate_hz)
     slave_m = _model(slave, "slave")
     master_m = _model(master, "master")
-    flex = _flexure(flexure)
+    flex = _preset("flexure", flexure)
     given_states = filter_states is not None
     if filter_states is None:
         filter_states = ("accel_bias", "gyro_bias", "droop")
@@ -304,7 +301,7 @@ def env_setup(*,
         "FilterConfig with rate_hz=filter_rate_hz, imu_rate_hz=imu_rate_hz, filter_states=None")
     fcfg = filter_config or fcfg
     # v1: the master's navigation solution over the link, the slave's INS and its filter
-    vib = _vibration(vibration)
+    vib = _preset("vibration", vibration)
     nav_cfg = None
     if nav:
         from alignenv.estimation.nav_filter import NavFilterConfig
