@@ -147,11 +147,12 @@ def _preset(field: str, value: Any) -> Any:
 
 
 def _nav_filter(imu_rate_hz: float, slave: ImuErrorModel, master: MasterInsConfig,
-                prior_sigma: tuple[float, float, float]) -> Any:
+                prior_sigma: tuple[float, float, float], vibration: VibrationConfig) -> Any:
     """``estimator="v1"``: :meth:`NavFilterConfig.v1` with the env's IMU rate, the truth's
     slave and master IMU models, the mounting prior (the misalignment sigma) and the
-    master INS's error sigmas as the priors of its consider states (what the filter
-    assumes; ``nav_filter_config`` gives another assumption).  The lever arm is the
+    master INS's error sigmas as the priors of its consider states and the station's
+    vibration spectrum in R (what the filter assumes; ``nav_filter_config`` gives another
+    assumption).  The lever arm is the
     scenario's mounting's (:class:`AlignmentBatch` hands it to the filter).
     The filter's default ``rate_lag_samples`` (0.5): the scenario's station truth gives
     the slave's lever-arm velocity at a row with the mid-row rate
@@ -163,7 +164,7 @@ def _nav_filter(imu_rate_hz: float, slave: ImuErrorModel, master: MasterInsConfi
         imu_rate_hz=float(imu_rate_hz), slave_model=slave, master_model=master.imu,
         prior_mounting_sigma=tuple(prior_sigma),
         master_attitude_sigma=(master.level_sigma, master.level_sigma, master.heading_sigma),
-        master_velocity_sigma=master.initial_velocity_sigma)
+        master_velocity_sigma=master.initial_velocity_sigma, vibration=vibration)
 
 
 def _model(value: str | ImuErrorModel, field: str) -> ImuErrorModel:
@@ -309,7 +310,8 @@ def env_setup(*,
         require(nav_filter_config is None or isinstance(nav_filter_config, NavFilterConfig),
                 "nav_filter_config", _short(nav_filter_config), "None or a NavFilterConfig")
         nav_cfg = nav_filter_config or _nav_filter(
-            imu_rate_hz, slave_m, MasterInsConfig(imu=master_m, imu_rate_hz=imu_rate_hz), sig)
+            imu_rate_hz, slave_m, MasterInsConfig(imu=master_m, imu_rate_hz=imu_rate_hz), sig,
+            vib)
         require(filter_config is None, "filter_config", _short(filter_config),
                 "None with estimator='v1' (its filter is nav_filter_config)")
     else:

@@ -105,7 +105,14 @@ from alignenv.nav.rotations import (
     slerp_dcm_batch,
 )
 from alignenv.nav.strapdown import StrapdownBatch
-from alignenv.sensors import FlexureConfig, ImuErrorModel, TriadErrors, navigation, tactical
+from alignenv.sensors import (
+    FlexureConfig,
+    ImuErrorModel,
+    TriadErrors,
+    VibrationConfig,
+    navigation,
+    tactical,
+)
 from alignenv.sensors.flexure import gm2_discrete
 from alignenv.units import G0, deg_per_h, deg_per_sqrt_h, micro_g_per_sqrt_hz, milli_g
 
@@ -116,7 +123,7 @@ __all__ = ["NAV_STATE_BLOCKS", "NAV_MEASUREMENTS", "FRAMES", "NavFilterConfig",
            "process_noise_density", "integrated_dynamics", "discretize", "discretize_rows",
            "propagate_covariance",
            "velocity_residual", "velocity_rows", "attitude_residual", "attitude_rows",
-           "master_rate_n", "MASTER_MOTION",
+           "master_rate_n", "MASTER_MOTION", "measurement_noise", "vibration_variance",
            "VelocityContext"]
 
 NAV_STATE_BLOCKS: dict[str, int] = {
@@ -242,6 +249,9 @@ class NavFilterConfig:
         exactly integrating IMU (and for :mod:`alignenv.estimation.profiles`, and the
         scenario's station truth since b/timing: ``SlaveStation._lever_increments``).
         1.5 reproduced the scenario's earlier AB2 station truth (docs/estimation.md).
+    vibration: the structural vibration the filter assumes at the slave station (its
+        modes' spectrum, e.g. from a ground vibration test; default none).  Not states:
+        its angle and velocity enter R (:func:`measurement_noise`).
     master_motion: where the master's own motion at a message's validity time comes from
         -- its body rate (the lever-arm velocity ``w_em x r``, the attitude rows' latency
         column ``w_nm``), its NED acceleration ``a_m`` (the velocity rows' latency column)
@@ -283,6 +293,7 @@ class NavFilterConfig:
     coning: str = "none"
     rate_lag_samples: float = 0.5
     master_motion: str = "slave"
+    vibration: VibrationConfig = field(default_factory=VibrationConfig.off)
 
     def __post_init__(self) -> None:
         names = tuple(NAV_STATE_BLOCKS)
@@ -334,6 +345,8 @@ class NavFilterConfig:
                 "'none' or 'two_sample'")
         require(self.master_motion in MASTER_MOTION, "master_motion", self.master_motion,
                 " | ".join(map(repr, MASTER_MOTION)))
+        require(isinstance(self.vibration, VibrationConfig), "vibration", self.vibration,
+                "a VibrationConfig")
 
     @classmethod
     def anchors(cls, **overrides) -> NavFilterConfig:
@@ -765,6 +778,37 @@ def attitude_rows(ctx: VelocityContext, C_nm_msg: Array, blocks: dict[str, slice
     if "master_attitude" in b:
         H[:, :, b["master_attitude"]] = _EYE3
     return H
+
+
+def vibration_variance(vibration: VibrationConfig) -> tuple[Array, Array]:
+    """The stationary variances (3,) of the station's vibration angle [rad^2] and velocity
+    [(m/s)^2] per master axis: the modes' sums, ``sum angular_rms^2`` and ``sum
+    (linear_rms / omega_n)^2`` (a mode's velocity has the rms ``linear_rms / omega_n``,
+    :class:`~alignenv.sensors.flexure.VibrationMode`)."""
+    ang, vel = np.zeros(3), np.zeros(3)
+    for m in vibration.modes:
+        ang += np.asarray(m.angular_rms, dtype=float) ** 2
+        vel += (np.asarray(m.linear_rms, dtype=float) / m.omega_n) ** 2
+    return ang, vel
+
+
+def measurement_noise(config: NavFilterConfig, C_nm: Array, kind: str) -> Array:
+    """The diagonal of R (S, 3) of a velocity or attitude residual: the message's noise
+    plus the station's vibration (velocity, angle) that the master's message does not
+    hold, ``noise^2 + diag(C_nm diag(s_vib^2) C_mn)`` (master axes rotated to NED; the
+    vibration's off-diagonal NED terms are dropped).
+
+    The vibration is narrow-band (5-10 Hz, lightly damped), not white: as R it is an
+    approximation.  Without it the attitude residual's vibration (0.2 mrad against the
+    0.29 mrad message noise) drove every closed-loop correction, and the reset Jacobian
+    turned those corrections into heading information that was not there
+    (docs/estimation.md, "The pylon's vibration in R")."""
+    ang, vel = vibration_variance(config.vibration)
+    if kind == "velocity":
+        noise, var = config.velocity_noise, vel
+    else:
+        noise, var = config.attitude_noise, ang
+    return noise ** 2 + np.einsum("sij,j,sij->si", C_nm, var, C_nm)
 
 
 # ----------------------------------------------------------------------------- batch
@@ -1283,14 +1327,15 @@ class NavFilterBatch:
         motion = cfg.master_motion == "message" and not self._cov_only
         ctx = self._context(rows, t_valid, vals if motion else None)
         zs, Hs, Rs = [], [], []
+        C_nm = _lever(ctx)[1]  # the predicted master attitude (rotates the vibration)
         if "velocity" in cfg.measurements:
             zs.append(velocity_residual(ctx, vals["velocity"]))
             Hs.append(velocity_rows(ctx, b, n))
-            Rs.append(np.full((rows.size, 3), cfg.velocity_noise**2))
+            Rs.append(measurement_noise(cfg, C_nm, "velocity"))
         if "attitude" in cfg.measurements:
             zs.append(attitude_residual(ctx, vals["attitude"]))
             Hs.append(attitude_rows(ctx, vals["attitude"], b, n))
-            Rs.append(np.full((rows.size, 3), cfg.attitude_noise**2))
+            Rs.append(measurement_noise(cfg, C_nm, "attitude"))
         z = np.concatenate(zs, axis=1)
         if self._cov_only:
             z = np.zeros_like(z)
