@@ -517,13 +517,8 @@ def test_the_filters_compact_propagation_equals_the_dense_products():
     """The filter's compact propagation (rows R of Phi and Qd only) against the dense
     ``Phi P Phi^T + Qd`` of the full model (v1's 49 states, flexure included), to rounding,
     exactly symmetric."""
-    from alignenv.estimation.nav_filter import (
-        _ACC,
-        _moving_rows,
-        _propagate_rows,
-        discretize_rows,
-        propagate_covariance,
-    )
+    from alignenv.estimation.nav_filter import discretize_rows, propagate_covariance
+    from alignenv.estimation.nav_model import _ACC, _moving_rows, _propagate_rows
 
     cfg = NavFilterConfig.v1()
     b, n, _ = state_blocks(cfg)
