@@ -405,27 +405,56 @@ def rms_curves(r: Run) -> tuple[Array, Array, Array]:
 
 
 # ----------------------------------------------------------------------------- output
+def _rows(runs: dict[str, Run], times, row) -> list[str]:
+    """A markdown table's rows: ``row(label, run, t)`` for every run and every time in
+    *times* the run reached."""
+    return [row(lab, r, t) for lab, r in runs.items() for t in times if t <= r.t[-1] + 1e-9]
+
+
+def _off_minus_on(runs: dict[str, Run], lab: str, r: Run, t: float, paired) -> Array | None:
+    """``paired(on, off, t)`` of a "latency off" run *r* and its "latency on" twin in
+    *runs* (None: not an off run, or no twin)."""
+    kind, state = lab.split(", ")[:2]
+    on = f"{kind}, latency on"
+    return paired(runs[on], r, t) if state == "latency off" and on in runs else None
+
+
 def tables(runs: dict[str, Run], times=TIMES_S) -> str:
+    def latency_row(lab: str, r: Run, t: float) -> str:
+        s = recovery_stats(r, t)
+        return (f"| {lab} | {s['t_s']:g} | {s['estimate_mean_ms']:.3f} | "
+                f"{s['error_mean_ms']:+.3f} | {s['error_rms_ms']:.3f} | "
+                f"{s['max_abs_error_ms']:.3f} | {s['inside']}/{s['n']} | "
+                f"{s['clopper_pearson_lo']:.3f} | {s['gaussian_p_inside_lo']:.4f} | "
+                f"{s['sigma_mean_ms']:.3f} | {s['nees_latency']:.2f} "
+                f"[{s['nees_lo']:.2f}, {s['nees_hi']:.2f}] |")
+
+    def attitude_row(lab: str, r: Run, t: float) -> str:
+        s = attitude_stats(r, t)
+        d = _off_minus_on(runs, lab, r, t, paired_difference)
+        diff = "" if d is None else " / ".join(f"{1e3 * x:.3f}" for x in d)
+        return (f"| {lab} | {s['t_s']:g} | {s['rms_x_mrad']:.3f} / {s['rms_y_mrad']:.3f} / "
+                f"{s['rms_z_mrad']:.3f} | {s['sigma_x_mrad']:.3f} / {s['sigma_y_mrad']:.3f}"
+                f" / {s['sigma_z_mrad']:.3f} | {s['nees_mean']:.2f} / {s['nees_max']:.2f} "
+                f"[{s['nees_lo']:.2f}, {s['nees_hi']:.2f}] | {diff} |")
+
+    def velocity_row(lab: str, r: Run, t: float) -> str:
+        s = attitude_stats(r, t)
+        d = _off_minus_on(runs, lab, r, t, paired_velocity_difference)
+        diff = "" if d is None else " / ".join(f"{1e3 * x:.2f}" for x in d)
+        v = s["dv_rms_ned_mmps"]
+        return (f"| {lab} | {s['t_s']:g} | {v[0]:.2f} / {v[1]:.2f} / {v[2]:.2f} | "
+                f"{diff} | {s['nis_mean']:.3f} ({s['nis_dof']}, "
+                f"[{s['nis_lo']:.3f}, {s['nis_hi']:.3f}]) |")
+
     n = next(iter(runs.values())).e_case.shape[0]
     lines = [f"## Latency estimate (truth {1e3 * LATENCY_S:g} ms, {n} seeds)\n",
              "| filter | t [s] | estimate mean [ms] | error mean [ms] | error RMS [ms] | "
              "max abs error [ms] | within 1 ms | 95 % lower bound, Clopper-Pearson | "
              "95 % lower bound, Gaussian | filter 1-sigma mean [ms] | NEES latency "
              "(95 % band) |", "|---|---|---|---|---|---|---|---|---|---|---|"]
-    for lab, r in runs.items():
-        if r.latency is None:
-            continue
-        for t in times:
-            if t > r.t[-1] + 1e-9:
-                continue
-            s = recovery_stats(r, t)
-            lines.append(
-                f"| {lab} | {s['t_s']:g} | {s['estimate_mean_ms']:.3f} | "
-                f"{s['error_mean_ms']:+.3f} | {s['error_rms_ms']:.3f} | "
-                f"{s['max_abs_error_ms']:.3f} | {s['inside']}/{s['n']} | "
-                f"{s['clopper_pearson_lo']:.3f} | {s['gaussian_p_inside_lo']:.4f} | "
-                f"{s['sigma_mean_ms']:.3f} | {s['nees_latency']:.2f} "
-                f"[{s['nees_lo']:.2f}, {s['nees_hi']:.2f}] |")
+    lines += _rows({lab: r for lab, r in runs.items() if r.latency is not None}, times,
+                   latency_row)
     lines.append("")
     for lab, r in runs.items():
         if r.latency is not None:
@@ -446,41 +475,14 @@ def tables(runs: dict[str, Run], times=TIMES_S) -> str:
               "| filter | t [s] | RMS x / y / z [mrad] | 1-sigma x / y / z [mrad] | "
               "NEES mean / max (95 % band) | off - on x / y / z [mrad] |",
               "|---|---|---|---|---|---|"]
-    for lab, r in runs.items():
-        kind, state = lab.split(", ")[:2]
-        for t in times:
-            if t > r.t[-1] + 1e-9:
-                continue
-            s = attitude_stats(r, t)
-            diff = ""
-            if state == "latency off" and f"{kind}, latency on" in runs:
-                d = 1e3 * paired_difference(runs[f"{kind}, latency on"], r, t)
-                diff = f"{d[0]:.3f} / {d[1]:.3f} / {d[2]:.3f}"
-            lines.append(
-                f"| {lab} | {s['t_s']:g} | {s['rms_x_mrad']:.3f} / {s['rms_y_mrad']:.3f} / "
-                f"{s['rms_z_mrad']:.3f} | {s['sigma_x_mrad']:.3f} / {s['sigma_y_mrad']:.3f}"
-                f" / {s['sigma_z_mrad']:.3f} | {s['nees_mean']:.2f} / {s['nees_max']:.2f} "
-                f"[{s['nees_lo']:.2f}, {s['nees_hi']:.2f}] | {diff} |")
+    lines += _rows(runs, times, attitude_row)
     lines += ["", "## Velocity error and innovations\n",
               "Over the same windows: RMS of the INS velocity error `v_hat - v_true` "
               "(N / E / D), the paired off - on difference, the mean NIS of every update "
               "of every seed in the window (95 % band: chi-square of dof x count).\n",
               "| filter | t [s] | dv RMS N / E / D [mm/s] | off - on N / E / D [mm/s] | "
               "NIS mean (dof, 95 % band) |", "|---|---|---|---|---|"]
-    for lab, r in runs.items():
-        kind, state = lab.split(", ")[:2]
-        for t in times:
-            if t > r.t[-1] + 1e-9:
-                continue
-            s = attitude_stats(r, t)
-            diff = ""
-            if state == "latency off" and f"{kind}, latency on" in runs:
-                d = 1e3 * paired_velocity_difference(runs[f"{kind}, latency on"], r, t)
-                diff = f"{d[0]:.2f} / {d[1]:.2f} / {d[2]:.2f}"
-            v = s["dv_rms_ned_mmps"]
-            lines.append(f"| {lab} | {s['t_s']:g} | {v[0]:.2f} / {v[1]:.2f} / {v[2]:.2f} | "
-                         f"{diff} | {s['nis_mean']:.3f} ({s['nis_dof']}, "
-                         f"[{s['nis_lo']:.3f}, {s['nis_hi']:.3f}]) |")
+    lines += _rows(runs, times, velocity_row)
     an = analytic_effect()
     lines += ["", "## Analytic size of a 10 ms latency (first order, peaks of the wing rock)\n",
               f"* attitude match: `L A 2 pi f` = {1e3 * an['attitude_peak_rad']:.2f} mrad "
@@ -564,14 +566,15 @@ def sweep(latencies_s, seeds, duration_s: float, bar=None, times=TIMES_S) -> str
         truth = Truth(duration_s, latency_s=L)
         for lab, meas in (("VA", ("velocity", "attitude")), ("V", ("velocity",))):
             r = run(truth, seeds, latency_config(meas, True), lab, 5, bar)
-            for t in times:
-                if t > r.t[-1] + 1e-9:
-                    continue
+
+            def row(lab: str, r: Run, t: float, L: float = L) -> str:
                 st = recovery_stats(r, t, latency_s=L)
-                lines.append(f"| {1e3 * L:g} | {lab} | {st['t_s']:g} | "
-                             f"{st['error_mean_ms']:+.3f} | {st['error_rms_ms']:.3f} | "
-                             f"{st['max_abs_error_ms']:.3f} | {st['inside']}/{st['n']} | "
-                             f"{st['sigma_mean_ms']:.3f} | {st['nees_latency']:.2f} |")
+                return (f"| {1e3 * L:g} | {lab} | {st['t_s']:g} | "
+                        f"{st['error_mean_ms']:+.3f} | {st['error_rms_ms']:.3f} | "
+                        f"{st['max_abs_error_ms']:.3f} | {st['inside']}/{st['n']} | "
+                        f"{st['sigma_mean_ms']:.3f} | {st['nees_latency']:.2f} |")
+
+            lines += _rows({lab: r}, times, row)
     return "\n".join(lines) + "\n"
 
 
