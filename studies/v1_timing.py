@@ -3,13 +3,11 @@ of a scripted baseline's episode, seeds 0..N-1 as one vector env (b/timing, issu
 
     PYTHONPATH=src python studies/v1_timing.py wing_rock 10
     PYTHONPATH=src python studies/v1_timing.py wing_rock 6 --flexure quasi_static
-    PYTHONPATH=src python studies/v1_timing.py wing_rock 10 --message-span 1
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 
 import gymnasium as gym
 import numpy as np
@@ -18,7 +16,6 @@ import alignenv  # noqa: F401 - registers the ids
 from alignenv.baselines import make_baseline
 from alignenv.envs import V1_ENV_IDS
 from alignenv.envs.vector import TransferAlignVectorEnv
-from alignenv.estimation import nav_filter
 
 
 def main() -> None:
@@ -27,16 +24,7 @@ def main() -> None:
     ap.add_argument("n", nargs="?", type=int, default=10)
     ap.add_argument("--flexure", default=None, help="the env's flexure preset")
     ap.add_argument("--vibration", default=None, help="the env's vibration preset")
-    ap.add_argument("--message-span", type=int, default=None,
-                    help="override NavFilterConfig.message_span")
     args = ap.parse_args()
-    if args.message_span is not None:
-        init = nav_filter.NavFilterBatch.__init__
-
-        def patched(self, config, *a, **k):
-            init(self, dataclasses.replace(config, message_span=args.message_span), *a, **k)
-
-        nav_filter.NavFilterBatch.__init__ = patched
     kwargs = dict(V1_ENV_IDS["alignenv/TransferAlign-v1"])
     for key in ("flexure", "vibration"):
         if getattr(args, key) is not None:
