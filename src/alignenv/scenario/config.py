@@ -60,7 +60,7 @@ class ScenarioConfig:
         late): the v1 path, master INS -> link -> the slave's strapdown navigation
         aligned by :attr:`nav_filter` (docs/envs.md, ``TransferAlign-v1``).
     nav_filter:
-        The v1 estimator (:class:`~alignenv.estimation.nav_filter.NavFilterConfig`):
+        The v1 estimator (:class:`~alignenv.estimation.nav_model.NavFilterConfig`):
         required with a ``"navigation"`` link, refused with an ``"increments"`` one.
     """
 
