@@ -57,11 +57,13 @@ closed-loop corrections are applied to the history too).
 * velocity: ``z_v = v_hat(t') - (v_msg + C_nm_p (w_em x r))`` with the predicted master
   attitude ``C_nm_p = C_ns_hat C_sm_est exp(-[th_hat x])``, the master's rate relative to
   the Earth ``w_em`` (master axes) and the lever arm ``r = r_nominal + dr_hat`` (master
-  axes), ``R = velocity_noise^2 I`` plus the station vibration (:func:`measurement_noise`).  ``w_em`` is the message's body rate less the Earth
-  rate, ``w_msg - C_mn w_ie`` (``master_motion="message"``, v1), or the slave gyro's
+  axes), ``R = velocity_noise^2 I`` plus the station vibration (:func:`measurement_noise`).
+  ``w_em`` is the message's body rate less the Earth rate, ``w_msg - C_mn w_ie``
+  (``master_motion="message"``, v1), or the slave gyro's
   ``exp([th_hat x]) C_ms_est (w - C_sn w_ie) - th_dot_hat`` (``"slave"``);
 * attitude: ``z_a = rotvec(C_ns_hat(t') (C_nm_msg exp([th_hat x]) C_ms_est)^T)``,
-  ``R = attitude_noise^2 I`` plus the vibration (H's rotations from the INS, not the noisy message).
+  ``R = attitude_noise^2 I`` plus the vibration (H's rotations from the INS, not the
+  noisy message).
 """
 
 from __future__ import annotations
