@@ -28,13 +28,12 @@ normal / Phi_1 = 0.80 +- 0.05, whole / 2.4-95 = 0.78 +- 0.05, whole / Phi_1 = 1.
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+
+from .study_module import load_study
 
 N_SEEDS = 60
 SEED0 = 7000
@@ -42,13 +41,7 @@ SEED0 = 7000
 
 @pytest.fixture(scope="module")
 def study():
-    path = Path(__file__).resolve().parents[2] / "studies" / "beyond_reference.py"
-    spec = importlib.util.spec_from_file_location("beyond_reference", path)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod  # dataclasses look their module up there
-    spec.loader.exec_module(mod)
-    return mod
+    return load_study("beyond_reference.py", "beyond_reference")
 
 
 def _rms_and_se(e2: np.ndarray) -> tuple[float, float]:

@@ -14,27 +14,19 @@ Every seed must also be within 1 ms itself.
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from alignenv.estimation.kalman import chi2_interval
+
+from .study_module import load_study
 
 SEEDS = list(range(16000, 16006))
 
 
 @pytest.fixture(scope="module")
 def study():
-    path = Path(__file__).resolve().parents[2] / "studies" / "latency.py"
-    spec = importlib.util.spec_from_file_location("latency_study", path)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod  # dataclasses look their module up there
-    spec.loader.exec_module(mod)
-    return mod
+    return load_study("latency.py", "latency_study")
 
 
 @pytest.fixture(scope="module")

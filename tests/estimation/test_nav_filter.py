@@ -77,6 +77,26 @@ def make_truth(duration: float, rate_hz: float, profile=turn_profile, v0: float 
 _TRUTHS: dict = {}
 
 
+def truth_step(ins: StrapdownBatch, C_next: np.ndarray, v_next: np.ndarray):
+    """One step of the truth strapdown *ins* (S slots) onto the attitudes *C_next* (S, 3, 3)
+    and velocities *v_next* (S, 3) or (3,): the exact body increments (dth, dv) (S, 3) that
+    take it there, which it then integrates."""
+    dt = ins.dt
+    # body rate: the relative rotation plus the navigation-frame rate
+    w_ie = earth.earth_rate_n(ins.lat)
+    w_en = earth.transport_rate_n(ins.lat, ins.h, ins.v_n)
+    C_now = ins.C_nb.copy()
+    dth = rotvec_from_dcm_batch(np.swapaxes(C_now, 1, 2) @ dcm_from_rotvec_batch(
+        (w_ie + w_en) * dt) @ C_next)
+    # specific force: the profile's velocity change minus gravity and Coriolis
+    g = earth.gravity_n(ins.lat, ins.lon, ins.h)
+    f_n = (v_next - ins.v_n) / dt - g + np.cross(2 * w_ie + w_en, ins.v_n)
+    C_mid = C_now @ dcm_from_rotvec_batch(0.5 * dth)
+    dv = np.einsum("sji,sj->si", C_mid, f_n) * dt
+    ins.update(dth, dv)
+    return dth, dv
+
+
 def make_truths(duration: float, rate_hz: float, kws: list[dict], profile=turn_profile):
     """:func:`make_truth` of several turn profiles (keyword dicts *kws*) in one batched
     strapdown run."""
@@ -100,19 +120,8 @@ def make_truths(duration: float, rate_hz: float, kws: list[dict], profile=turn_p
     pos[:, 0] = (LAT0, LON0, H0)
     dths, dvs, f_ns = np.zeros((S, K, 3)), np.zeros((S, K, 3)), np.zeros((S, K, 3))
     for k in range(K):
-        # body rate: the relative rotation plus the navigation-frame rate
-        w_ie = earth.earth_rate_n(ins.lat)
-        w_en = earth.transport_rate_n(ins.lat, ins.h, ins.v_n)
-        C_now = ins.C_nb.copy()
-        dth = rotvec_from_dcm_batch(np.swapaxes(C_now, 1, 2) @ dcm_from_rotvec_batch(
-            (w_ie + w_en) * dt) @ C[:, k + 1])
-        # specific force: the profile's velocity change minus gravity and Coriolis
-        g = earth.gravity_n(ins.lat, ins.lon, ins.h)
-        f_n = (vel[:, k + 1] - ins.v_n) / dt - g + np.cross(2 * w_ie + w_en, ins.v_n)
-        C_mid = C_now @ dcm_from_rotvec_batch(0.5 * dth)
-        dv = np.einsum("sji,sj->si", C_mid, f_n) * dt
-        ins.update(dth, dv)
-        dths[:, k], dvs[:, k], f_ns[:, k] = dth, dv, ins.f_n
+        dths[:, k], dvs[:, k] = truth_step(ins, C[:, k + 1], vel[:, k + 1])
+        f_ns[:, k] = ins.f_n
         out_C[:, k + 1], out_v[:, k + 1] = ins.C_nb, ins.v_n
         pos[:, k + 1] = np.stack([ins.lat, ins.lon, ins.h], axis=1)
     return [dict(t=tt[1:], dt=dt, dth=dths[i], dv=dvs[i], f_n=f_ns[i], C=out_C[i],

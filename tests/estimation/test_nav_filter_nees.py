@@ -18,7 +18,38 @@ from .test_nav_filter import (
     body_motion_at_grid,
     make_truth,
     messages,
+    truth_step,
 )
+
+
+def draw_slave(rng: np.random.Generator, cfg: NavFilterConfig, tr: dict):
+    """One slot's mounting and slave IMU, drawn from *rng* in this order: the mounting
+    C_ms from its prior, then the slave's errors (SlaveErrors of cfg.slave_model).  Returns
+    (C_ms, errors, dth, dv): the truth's increments seen through both."""
+    C_ms = dcm_from_rotvec_batch(rng.normal(0, cfg.prior_mounting_sigma))
+    e = SlaveErrors(rng, cfg.slave_model)
+    dth, dv = e.measure(tr["dth"] @ C_ms, tr["dv"] @ C_ms, tr["dt"])
+    return C_ms, e, dth, dv
+
+
+def step_chunk(nf: NavFilterBatch, tr: dict, dth: np.ndarray, dv: np.ndarray, k0: int,
+               k1: int, msgs) -> None:
+    """Step every slot over the grid samples k0..k1 - 1 with the messages *msgs*; no slot
+    may fail."""
+    nf.step(np.tile(tr["t"][k0:k1], (dth.shape[0], 1)), dth[:, k0:k1], dv[:, k0:k1], msgs)
+    assert all(f is None for f in nf.failed)
+
+
+def core_errors(nf: NavFilterBatch, tr: dict, k1: int, C_ms: np.ndarray, errs) -> np.ndarray:
+    """The errors (N, 12) of attitude (rotvec of C_true C_est^T), velocity, accel_bias and
+    gyro_bias (truth minus estimate) at grid point *k1*."""
+    b = nf.blocks
+    C_true = tr["C"][k1][None] @ C_ms
+    psi = rotvec_from_dcm_batch(C_true @ np.swapaxes(nf.attitude, 1, 2))
+    dvv = nf.velocity - tr["v"][k1][None]
+    ba = np.array([e.b_a for e in errs]) - nf.x[:, b["accel_bias"]]
+    bg = np.array([e.b_g for e in errs]) - nf.x[:, b["gyro_bias"]]
+    return np.concatenate([psi, dvv, ba, bg], axis=1)
 
 
 def monte_carlo(cfg: NavFilterConfig, seeds, duration: float, t_turn: float,
@@ -35,10 +66,7 @@ def monte_carlo(cfg: NavFilterConfig, seeds, duration: float, t_turn: float,
     vel_msgs = np.zeros((N, K // every, 3))
     for i, s in enumerate(seeds):
         rng = np.random.default_rng(s)
-        mu = rng.normal(0, cfg.prior_mounting_sigma)
-        C_ms[i] = dcm_from_rotvec_batch(mu)
-        e = SlaveErrors(rng, cfg.slave_model)
-        dth[i], dv[i] = e.measure(tr["dth"] @ C_ms[i], tr["dv"] @ C_ms[i], dt)
+        C_ms[i], e, dth[i], dv[i] = draw_slave(rng, cfg, tr)
         vel_msgs[i] = tr["v"][every::every] + rng.normal(0, cfg.velocity_noise,
                                                           (K // every, 3))
         e0 = rng.normal(0, cfg.prior_velocity_sigma, 3)
@@ -46,20 +74,12 @@ def monte_carlo(cfg: NavFilterConfig, seeds, duration: float, t_turn: float,
         errs.append(e)
     out = {}
     k0 = 0
-    b = nf.blocks
     for tc in checkpoints:
         k1 = int(round(tc / dt))
         cols = np.arange(k0 // every, k1 // every)
         tags = np.tile(tr["t"][(cols + 1) * every - 1], (N, 1))
-        nf.step(np.tile(tr["t"][k0:k1], (N, 1)), dth[:, k0:k1], dv[:, k0:k1],
-                messages(tags, velocity=vel_msgs[:, cols]))
-        assert all(f is None for f in nf.failed)
-        C_true = tr["C"][k1][None] @ C_ms
-        psi = rotvec_from_dcm_batch(C_true @ np.swapaxes(nf.attitude, 1, 2))
-        dvv = nf.velocity - tr["v"][k1][None]
-        ba = np.array([e.b_a for e in errs]) - nf.x[:, b["accel_bias"]]
-        bg = np.array([e.b_g for e in errs]) - nf.x[:, b["gyro_bias"]]
-        out[tc] = (np.concatenate([psi, dvv, ba, bg], axis=1), nf.P.copy())
+        step_chunk(nf, tr, dth, dv, k0, k1, messages(tags, velocity=vel_msgs[:, cols]))
+        out[tc] = (core_errors(nf, tr, k1, C_ms, errs), nf.P.copy())
         k0 = k1
     return out
 
@@ -113,10 +133,7 @@ def monte_carlo_matching(cfg: NavFilterConfig, seeds, duration: float, t_turn: f
     att = np.zeros((N, M, 3, 3))
     for i, s in enumerate(seeds):
         rng = np.random.default_rng(s)
-        mu = rng.normal(0, cfg.prior_mounting_sigma)
-        C_ms[i] = dcm_from_rotvec_batch(mu)
-        e = SlaveErrors(rng, cfg.slave_model)
-        dth[i], dv[i] = e.measure(tr["dth"] @ C_ms[i], tr["dv"] @ C_ms[i], dt)
+        C_ms[i], e, dth[i], dv[i] = draw_slave(rng, cfg, tr)
         L[i] = cfg.nominal_latency_s + rng.normal(0, cfg.latency_sigma)
         r_true[i] = r_nom + rng.normal(0, cfg.lever_arm_sigma, 3)
         psi_m = rng.normal(0, cfg.master_attitude_sigma)
@@ -143,18 +160,12 @@ def monte_carlo_matching(cfg: NavFilterConfig, seeds, duration: float, t_turn: f
         # the messages sent in the chunk (each slot's latency differs: a message tagged
         # after the chunk's last sample waits in the filter for the next call)
         cols = np.flatnonzero((send * dt > (k0 * dt) - 1e-9) & (send * dt <= t_hi + 1e-9))
-        nf.step(np.tile(tr["t"][k0:k1], (N, 1)), dth[:, k0:k1], dv[:, k0:k1],
-                messages(tags[:, cols], velocity=vel[:, cols], attitude=att[:, cols]))
-        assert all(f is None for f in nf.failed)
-        C_true = tr["C"][k1][None] @ C_ms
-        psi = rotvec_from_dcm_batch(C_true @ np.swapaxes(nf.attitude, 1, 2))
-        dvv = nf.velocity - tr["v"][k1][None]
-        ba = np.array([e.b_a for e in errs]) - nf.x[:, b["accel_bias"]]
-        bg = np.array([e.b_g for e in errs]) - nf.x[:, b["gyro_bias"]]
+        step_chunk(nf, tr, dth, dv, k0, k1,
+                   messages(tags[:, cols], velocity=vel[:, cols], attitude=att[:, cols]))
         dmu = rotvec_from_dcm_batch(np.swapaxes(nf.C_ms_est, 1, 2) @ C_ms)
         dL = (L - nf.latency)[:, None]
         dr = r_true - nf.lever_arm
-        e = np.concatenate([psi, dvv, ba, bg, dmu, dL, dr], axis=1)
+        e = np.concatenate([core_errors(nf, tr, k1, C_ms, errs), dmu, dL, dr], axis=1)
         names = ("attitude", "velocity", "accel_bias", "gyro_bias", "mounting", "latency",
                  "lever_arm")
         keep = np.concatenate([np.arange(b[nm].start, b[nm].stop) for nm in names if nm in b])
@@ -196,7 +207,6 @@ def slave_truth(tr: dict, C_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.
     """Exact slave increments (N, K, 3) for the slave attitudes *C_ns* (N, K + 1, 3, 3) along
     the truth's velocity (no lever arm), from a batched truth strapdown (as make_truth);
     returns (dth, dv, C_true (N, K + 1, 3, 3) the truth strapdown's attitude)."""
-    from alignenv.nav import earth
     from alignenv.nav.strapdown import StrapdownBatch
 
     N, K, dt = C_ns.shape[0], tr["t"].size, tr["dt"]
@@ -208,17 +218,7 @@ def slave_truth(tr: dict, C_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.
     C_out = np.zeros_like(C_ns)
     C_out[:, 0] = C_ns[:, 0]
     for k in range(K):
-        w_ie = earth.earth_rate_n(ins.lat)
-        w_en = earth.transport_rate_n(ins.lat, ins.h, ins.v_n)
-        C_now = ins.C_nb.copy()
-        d = rotvec_from_dcm_batch(np.swapaxes(C_now, 1, 2) @ dcm_from_rotvec_batch(
-            (w_ie + w_en) * dt) @ C_ns[:, k + 1])
-        g = earth.gravity_n(ins.lat, ins.lon, ins.h)
-        f_n = (tr["v"][k + 1] - ins.v_n) / dt - g + np.cross(2 * w_ie + w_en, ins.v_n)
-        C_mid = C_now @ dcm_from_rotvec_batch(0.5 * d)
-        dth[:, k] = d
-        dv[:, k] = np.einsum("nji,nj->ni", C_mid, f_n) * dt
-        ins.update(dth[:, k], dv[:, k])
+        dth[:, k], dv[:, k] = truth_step(ins, C_ns[:, k + 1], tr["v"][k + 1])
         C_out[:, k + 1] = ins.C_nb
     return dth, dv, C_out
 
@@ -304,10 +304,9 @@ def v1_monte_carlo(seeds, times=(5.0, 12.0), **overrides):
     for tc in times:
         k1 = int(round(tc / dt))
         cols = np.flatnonzero((send > k0) & (send <= k1))
-        nf.step(np.tile(tr["t"][k0:k1], (N, 1)), dth[:, k0:k1], dv[:, k0:k1],
-                messages(tags[:, cols], velocity=vel[:, cols], attitude=att[:, cols],
-                         rate=rate[:, cols], specific_force=sf[:, cols]))
-        assert all(f is None for f in nf.failed)
+        step_chunk(nf, tr, dth, dv, k0, k1,
+                   messages(tags[:, cols], velocity=vel[:, cols], attitude=att[:, cols],
+                            rate=rate[:, cols], specific_force=sf[:, cols]))
         k0 = k1
         Ct = C_true[:, k1]
         E_a = np.array([np.diag(e.s_a) + cross_matrix(e.c_a) for e in errs])

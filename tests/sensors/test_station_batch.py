@@ -5,12 +5,9 @@ forward difference of the flexure angles."""
 
 from __future__ import annotations
 
-from types import SimpleNamespace
-
 import numpy as np
 import pytest
 
-from alignenv.nav.kinematics import IncrementIntegrator, paired_increments
 from alignenv.sensors import (
     Flexure,
     FlexureConfig,
@@ -20,23 +17,8 @@ from alignenv.sensors import (
 )
 from alignenv.sensors.flexure import FlexureBatch
 from alignenv.sensors.mounting import MountingBatch
-from alignenv.sensors.station import SlaveStation
 
-DT, SUB, K = 1.0 / 120.0, 2, 24
-RTOL, ATOL = 1e-13, 1e-15
-
-
-def _truth(seed: int, k: int) -> SimpleNamespace:
-    rng = np.random.default_rng(seed)
-    return SimpleNamespace(omega_ib_b=rng.standard_normal((k, 3)) * 0.3,
-                           omegadot_ib_b=rng.standard_normal((k, 3)),
-                           f_b=rng.standard_normal((k, 3)) + [0.0, 0.0, -9.8],
-                           nz=1.0 + 0.5 * rng.standard_normal(k))
-
-
-def _stack(parts: list[SimpleNamespace]) -> SimpleNamespace:
-    return SimpleNamespace(**{f: np.stack([getattr(p, f) for p in parts])
-                              for f in ("omega_ib_b", "omegadot_ib_b", "f_b", "nz")})
+from .helpers import ATOL, DT, RTOL, K, Pipeline, random_truth, stack_truths
 
 
 def _layout(n: int) -> list[int]:
@@ -44,48 +26,21 @@ def _layout(n: int) -> list[int]:
     return list(np.random.default_rng(n).permutation(n) + 10)
 
 
-class _Pipeline:
-    """Mounting + flexure + station + both integrators for N slots (what the scenario does)."""
-
-    def __init__(self, n: int, flexure: FlexureConfig) -> None:
-        self.mount = MountingBatch(MountingConfig(), n)
-        self.flex = FlexureBatch(flexure, n, DT)
-        self.station = SlaveStation(self.mount, self.flex, DT)
-        self.im = IncrementIntegrator(DT, SUB, n)
-        self.is_ = IncrementIntegrator(DT, SUB, n)
-
-    def reset(self, slots: list[int], seeds: list[int]) -> None:
-        rngs = [np.random.default_rng(s) for s in seeds]
-        self.mount.reset(slots, rngs)
-        self.flex.reset(slots, rngs)
-        tb = _stack([_truth(1000 + s, 1) for s in seeds])
-        w_s, f_s = self.station.reset(slots, tb, tb.nz)
-        self.im.reset(slots, tb.omega_ib_b[:, 0], tb.f_b[:, 0])
-        self.is_.reset(slots, w_s, f_s)
-
-    def step(self, tb: SimpleNamespace) -> np.ndarray:
-        w_s, f_s = self.station.samples(tb, tb.nz)
-        self.station.correct(self.is_)
-        (a, b), (c, d) = paired_increments(self.im, self.is_, tb.omega_ib_b, tb.f_b, w_s, f_s)
-        n = a.shape[0]  # per slot: increments and slave samples, flattened
-        return np.concatenate([x.reshape(n, -1) for x in (a, b, c, d, w_s, f_s)], axis=1)
-
-
 @pytest.mark.parametrize("flexure", [FlexureConfig(), FlexureConfig.flexible()],
                          ids=["rigid", "flexible"])
 @pytest.mark.parametrize("n", [1, 3, 8])
 def test_slot_of_a_batch_is_the_single_run_of_its_seed(n: int, flexure: FlexureConfig) -> None:
     seeds = _layout(n)
-    batch = _Pipeline(n, flexure)
+    batch = Pipeline(n, flexure)
     batch.reset(list(range(n)), seeds)
-    singles = {s: _Pipeline(1, flexure) for s in seeds}
+    singles = {s: Pipeline(1, flexure) for s in seeds}
     for s, p in singles.items():
         p.reset([0], [s])
     for step in range(3):
-        parts = [_truth(100 * step + s, K) for s in seeds]
-        got = batch.step(_stack(parts))
+        parts = [random_truth(100 * step + s, K) for s in seeds]
+        got = batch.flat(stack_truths(parts))
         for i, s in enumerate(seeds):
-            want = singles[s].step(_stack([parts[i]]))[0]
+            want = singles[s].flat(stack_truths([parts[i]]))[0]
             np.testing.assert_allclose(got[i], want, rtol=RTOL, atol=ATOL)
             np.testing.assert_allclose(batch.station.flex_angle[i],
                                        singles[s].station.flex_angle[0], rtol=RTOL, atol=0)
@@ -114,15 +69,15 @@ def test_single_classes_are_the_n1_batch() -> None:
                          ids=["rigid", "flexible"])
 def test_resetting_one_slot_leaves_the_others(flexure: FlexureConfig) -> None:
     seeds = [3, 4, 5, 6]
-    a, b = _Pipeline(4, flexure), _Pipeline(4, flexure)
+    a, b = Pipeline(4, flexure), Pipeline(4, flexure)
     for p in (a, b):
         p.reset([0, 1, 2, 3], seeds)
-    tb = _stack([_truth(s, K) for s in seeds])
-    a.step(tb)
-    b.step(tb)
+    tb = stack_truths([random_truth(s, K) for s in seeds])
+    a.flat(tb)
+    b.flat(tb)
     b.reset([2], [99])  # slot 2 starts over in b only
-    tb2 = _stack([_truth(50 + s, K) for s in seeds])
-    ga, gb = a.step(tb2), b.step(tb2)
+    tb2 = stack_truths([random_truth(50 + s, K) for s in seeds])
+    ga, gb = a.flat(tb2), b.flat(tb2)
     for i in (0, 1, 3):
         np.testing.assert_array_equal(ga[i], gb[i])
     assert not np.allclose(ga[2], gb[2])
@@ -130,29 +85,29 @@ def test_resetting_one_slot_leaves_the_others(flexure: FlexureConfig) -> None:
 
 def test_reset_slot_equals_fresh_single_run() -> None:
     cfg = FlexureConfig.flexible()
-    b = _Pipeline(3, cfg)
+    b = Pipeline(3, cfg)
     b.reset([0, 1, 2], [7, 8, 9])
-    b.step(_stack([_truth(s, K) for s in (7, 8, 9)]))
+    b.flat(stack_truths([random_truth(s, K) for s in (7, 8, 9)]))
     b.reset([1], [99])
-    parts = [_truth(60 + s, K) for s in range(3)]
-    got = b.step(_stack(parts))
-    one = _Pipeline(1, cfg)
+    parts = [random_truth(60 + s, K) for s in range(3)]
+    got = b.flat(stack_truths(parts))
+    one = Pipeline(1, cfg)
     one.reset([0], [99])
-    np.testing.assert_allclose(got[1], one.step(_stack([parts[1]]))[0], rtol=RTOL, atol=ATOL)
+    np.testing.assert_allclose(got[1], one.flat(stack_truths([parts[1]]))[0], rtol=RTOL, atol=ATOL)
 
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")  # the bad slot's own arithmetic
 def test_non_finite_slot_is_isolated() -> None:
     cfg = FlexureConfig.flexible()
-    a, b = _Pipeline(3, cfg), _Pipeline(3, cfg)
+    a, b = Pipeline(3, cfg), Pipeline(3, cfg)
     for p in (a, b):
         p.reset([0, 1, 2], [1, 2, 3])
-    parts = [_truth(s, K) for s in (1, 2, 3)]
-    bad = _stack(parts)
+    parts = [random_truth(s, K) for s in (1, 2, 3)]
+    bad = stack_truths(parts)
     bad.nz[1, 5] = np.nan
     bad.omega_ib_b[1, 7] = np.inf
     for _ in range(2):
-        ga, gb = a.step(_stack(parts)), b.step(bad)
+        ga, gb = a.flat(stack_truths(parts)), b.flat(bad)
         for i in (0, 2):
             np.testing.assert_array_equal(ga[i], gb[i])
         assert not np.all(np.isfinite(gb[1]))
@@ -163,14 +118,14 @@ def test_corrected_rate_is_the_forward_difference_of_the_angles() -> None:
     with each batch's last row replaced by its correction) are slave_truth_samples with the
     flexure rate (theta_{j+1} - theta_j) / dt of the whole angle series."""
     cfg = FlexureConfig.flexible()
-    p = _Pipeline(1, cfg)
+    p = Pipeline(1, cfg)
     p.reset([0], [5])
-    first = _truth(1005, 1)
+    first = random_truth(1005, 1)
     w_rows = []
-    parts = [_truth(200 + j, K) for j in range(3)]
+    parts = [random_truth(200 + j, K) for j in range(3)]
     thetas = [p.station.flex_angle[0].copy()]
     for part in parts:
-        tb = _stack([part])
+        tb = stack_truths([part])
         w_s, _ = p.station.samples(tb, tb.nz)
         if w_rows:
             w_rows[-1][-1] = p.station.previous_rate[0]

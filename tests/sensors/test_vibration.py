@@ -17,7 +17,6 @@ import numpy as np
 import pytest
 
 from alignenv.errors import ConfigError
-from alignenv.nav.kinematics import IncrementIntegrator, paired_increments
 from alignenv.sensors import (
     FlexureBatch,
     FlexureConfig,
@@ -29,17 +28,9 @@ from alignenv.sensors import (
     VibrationMode,
 )
 
-DT, SUB, K = 1.0 / 120.0, 2, 24
-RTOL, ATOL = 1e-13, 1e-15
+from .helpers import ATOL, DT, RTOL, K, Pipeline, random_truth, stack_truths
+
 PYLON = VibrationConfig.fighter_pylon()
-
-
-def _truth(seed: int, k: int) -> SimpleNamespace:
-    rng = np.random.default_rng(seed)
-    return SimpleNamespace(omega_ib_b=rng.standard_normal((k, 3)) * 0.3,
-                           omegadot_ib_b=rng.standard_normal((k, 3)),
-                           f_b=rng.standard_normal((k, 3)) + [0.0, 0.0, -9.8],
-                           nz=1.0 + 0.5 * rng.standard_normal(k))
 
 
 def _still(k: int, omega: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> SimpleNamespace:
@@ -48,63 +39,20 @@ def _still(k: int, omega: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> Simpl
                            f_b=np.zeros((k, 3)), nz=np.ones(k))
 
 
-def _stack(parts: list[SimpleNamespace]) -> SimpleNamespace:
-    return SimpleNamespace(**{f: np.stack([getattr(p, f) for p in parts])
-                              for f in ("omega_ib_b", "omegadot_ib_b", "f_b", "nz")})
-
-
-class _Pipeline:
-    """Mounting + flexure + vibration + station + both integrators for N slots (what the
-    scenario does; the vibration draws from its own stream, here a child of the seed)."""
-
-    def __init__(self, n: int, flexure: FlexureConfig, vibration: VibrationConfig | None,
-                 sub: int = SUB, lever_arm: bool = True) -> None:
-        self.mount = MountingBatch(MountingConfig() if lever_arm else
-                                   MountingConfig(lever_arm_m=(0.0, 0.0, 0.0)), n)
-        self.flex = FlexureBatch(flexure, n, DT)
-        self.vib = None if vibration is None else VibrationBatch(vibration, n, DT)
-        self.station = SlaveStation(self.mount, self.flex, DT, self.vib)
-        self.im = IncrementIntegrator(DT, sub, n)
-        self.is_ = IncrementIntegrator(DT, sub, n)
-
-    def reset(self, slots: list[int], seeds: list[int],
-              first: SimpleNamespace | None = None) -> None:
-        rngs = [np.random.default_rng(s) for s in seeds]
-        self.mount.reset(slots, rngs)
-        self.flex.reset(slots, rngs)
-        if self.vib is not None:
-            self.vib.reset(slots, [np.random.default_rng([s, 7]) for s in seeds])
-        tb = first if first is not None else _stack([_truth(1000 + s, 1) for s in seeds])
-        w_s, f_s = self.station.reset(slots, tb, tb.nz)
-        self.im.reset(slots, tb.omega_ib_b[:, 0], tb.f_b[:, 0])
-        self.is_.reset(slots, w_s, f_s)
-
-    def step(self, tb: SimpleNamespace) -> tuple[np.ndarray, ...]:
-        w_s, f_s = self.station.samples(tb, tb.nz)
-        self.station.correct(self.is_)
-        (a, b), (c, d) = paired_increments(self.im, self.is_, tb.omega_ib_b, tb.f_b, w_s, f_s)
-        return a, b, c, d, w_s, f_s
-
-    def flat(self, tb: SimpleNamespace) -> np.ndarray:
-        out = self.step(tb)
-        n = out[0].shape[0]
-        return np.concatenate([x.reshape(n, -1) for x in out], axis=1)
-
-
 # ------------------------------------------------------------------------- off and batch
 @pytest.mark.parametrize("flexure", [FlexureConfig(), FlexureConfig.flexible()],
                          ids=["rigid", "flexible"])
 def test_off_is_bitwise_the_station_without_vibration(flexure: FlexureConfig) -> None:
     seeds = [3, 4, 5]
-    ref = _Pipeline(3, flexure, None)
-    off = _Pipeline(3, flexure, VibrationConfig.off())
-    zero = _Pipeline(3, flexure, VibrationConfig(modes=(VibrationMode(5.0, 0.03),)))
+    ref = Pipeline(3, flexure, None)
+    off = Pipeline(3, flexure, VibrationConfig.off())
+    zero = Pipeline(3, flexure, VibrationConfig(modes=(VibrationMode(5.0, 0.03),)))
     for p in (ref, off, zero):
         p.reset([0, 1, 2], seeds)
     assert off.station.vibration is None and zero.station.vibration is None
     assert off.station.rigid == ref.station.rigid == flexure.is_rigid
     for step in range(3):
-        tb = _stack([_truth(100 * step + s, K) for s in seeds])
+        tb = stack_truths([random_truth(100 * step + s, K) for s in seeds])
         want = ref.flat(tb)
         np.testing.assert_array_equal(off.flat(tb), want)
         np.testing.assert_array_equal(zero.flat(tb), want)
@@ -123,17 +71,17 @@ def test_off_draws_nothing() -> None:
 @pytest.mark.parametrize("n", [1, 3, 8])
 def test_slot_of_a_batch_is_the_single_run_of_its_seed(n: int, flexure: FlexureConfig) -> None:
     seeds = list(np.random.default_rng(n).permutation(n) + 10)
-    batch = _Pipeline(n, flexure, PYLON)
+    batch = Pipeline(n, flexure, PYLON)
     batch.reset(list(range(n)), seeds)
-    singles = {s: _Pipeline(1, flexure, PYLON) for s in seeds}
+    singles = {s: Pipeline(1, flexure, PYLON) for s in seeds}
     for s, p in singles.items():
         p.reset([0], [s])
     for step in range(3):
-        parts = [_truth(100 * step + s, K if step != 1 else 150) for s in seeds]
-        got = batch.flat(_stack(parts))
+        parts = [random_truth(100 * step + s, K if step != 1 else 150) for s in seeds]
+        got = batch.flat(stack_truths(parts))
         for i, s in enumerate(seeds):
             one = singles[s]
-            np.testing.assert_allclose(got[i], one.flat(_stack([parts[i]]))[0],
+            np.testing.assert_allclose(got[i], one.flat(stack_truths([parts[i]]))[0],
                                        rtol=RTOL, atol=ATOL)
             for name in ("flex_angle", "vibration_angle", "vibration_velocity",
                          "vibration_accel"):
@@ -144,21 +92,21 @@ def test_slot_of_a_batch_is_the_single_run_of_its_seed(n: int, flexure: FlexureC
 def test_resetting_one_slot_leaves_the_others() -> None:
     cfg = FlexureConfig.flexible()
     seeds = [3, 4, 5, 6]
-    a, b = _Pipeline(4, cfg, PYLON), _Pipeline(4, cfg, PYLON)
+    a, b = Pipeline(4, cfg, PYLON), Pipeline(4, cfg, PYLON)
     for p in (a, b):
         p.reset([0, 1, 2, 3], seeds)
-    tb = _stack([_truth(s, K) for s in seeds])
+    tb = stack_truths([random_truth(s, K) for s in seeds])
     a.flat(tb)
     b.flat(tb)
     b.reset([2], [99])
-    tb2 = _stack([_truth(50 + s, K) for s in seeds])
+    tb2 = stack_truths([random_truth(50 + s, K) for s in seeds])
     ga, gb = a.flat(tb2), b.flat(tb2)
     for i in (0, 1, 3):
         np.testing.assert_array_equal(ga[i], gb[i])
-    one = _Pipeline(1, cfg, PYLON)
-    one.reset([0], [99], first=_stack([_truth(1099, 1)]))
-    # slot 2 restarted: it is the fresh single run of seed 99 (its first row: _truth(1099))
-    one_out = one.flat(_stack([_truth(55, K)]))[0]  # slot 2 (seed 5) rows
+    one = Pipeline(1, cfg, PYLON)
+    one.reset([0], [99], first=stack_truths([random_truth(1099, 1)]))
+    # slot 2 restarted: it is the fresh single run of seed 99 (its first row: random_truth(1099))
+    one_out = one.flat(stack_truths([random_truth(55, K)]))[0]  # slot 2 (seed 5) rows
     np.testing.assert_allclose(gb[2], one_out, rtol=RTOL, atol=ATOL)
 
 
@@ -258,12 +206,12 @@ def test_angular_increments_are_the_angle_change_plus_the_base_rotation(omega) -
     boundaries (the station's rate correction); over the whole run the sum is
     C_sm (omega T + theta_end - theta_0)."""
     seed, batches, k = 4, 10, K
-    p = _Pipeline(1, FlexureConfig(), ANGULAR_ONLY, sub=1, lever_arm=False)
-    p.reset([0], [seed], first=_stack([_still(1, omega)]))
+    p = Pipeline(1, FlexureConfig(), ANGULAR_ONLY, sub=1, lever_arm=False)
+    p.reset([0], [seed], first=stack_truths([_still(1, omega)]))
     theta = [p.station.flex_angle[0].copy()]
     dth = []
     for _ in range(batches):
-        _, _, d_s, _, _, _ = p.step(_stack([_still(k, omega)]))
+        _, _, d_s, _, _, _ = p.step(stack_truths([_still(k, omega)]))
         dth.append(d_s[0])
         theta.append(p.station.flex_angle[0].copy())
     dth = np.concatenate(dth)
@@ -290,8 +238,8 @@ def test_delta_v_carries_the_vibration_velocity_change_without_drift() -> None:
     C_sm (a_{K-1} - a_0) dt / 2 (the specific force of the second-to-last and the first
     row), so it never drifts from the vibration velocity's change by more than
     dt max|a| (a random walk from sampling a white-noise-driven acceleration would)."""
-    p = _Pipeline(1, FlexureConfig(), LINEAR_ONLY, sub=2, lever_arm=False)
-    p.reset([0], [11], first=_stack([_still(1)]))
+    p = Pipeline(1, FlexureConfig(), LINEAR_ONLY, sub=2, lever_arm=False)
+    p.reset([0], [11], first=stack_truths([_still(1)]))
     assert not np.any(p.station.vibration_angle)
     u0 = p.station.vibration_velocity[0].copy()
     C = p.mount.C_ms_true[0]
@@ -299,7 +247,7 @@ def test_delta_v_carries_the_vibration_velocity_change_without_drift() -> None:
     dv_sum, a_max = np.zeros(3), np.linalg.norm(a0_s)
     worst, moved = 0.0, 0.0
     for _ in range(int(60.0 / (K * DT))):
-        _, _, _, dv, _, f_s = p.step(_stack([_still(K)]))
+        _, _, _, dv, _, f_s = p.step(stack_truths([_still(K)]))
         dv_sum += dv[0].sum(axis=0)
         a_max = max(a_max, float(np.linalg.norm(f_s[0], axis=1).max()))
         du_s = (p.station.vibration_velocity[0] - u0) @ C
@@ -315,18 +263,18 @@ def test_vibration_rotates_the_slave_and_adds_to_the_flexure_angle() -> None:
     """With flexure and vibration on, flex_angle is the flexure's angle plus the
     vibration's (twins of both streams)."""
     flex = FlexureConfig.flexible()
-    p = _Pipeline(1, flex, PYLON)
+    p = Pipeline(1, flex, PYLON)
     p.reset([0], [21])
-    parts = [_truth(300 + j, K) for j in range(3)]
+    parts = [random_truth(300 + j, K) for j in range(3)]
     for part in parts:
-        p.step(_stack([part]))
+        p.step(stack_truths([part]))
     rng = np.random.default_rng(21)
     MountingBatch(MountingConfig(), 1).reset([0], [rng])
     fb = FlexureBatch(flex, 1, DT)
     fb.reset([0], [rng])
     vb = VibrationBatch(PYLON, 1, DT)
     vb.reset([0], [np.random.default_rng([21, 7])])
-    nz = np.concatenate([_truth(1021, 1).nz] + [q.nz for q in parts])
+    nz = np.concatenate([random_truth(1021, 1).nz] + [q.nz for q in parts])
     want = fb.angles(nz[None])[0, -1] + vb.sample(3 * K)[0][0, -1]
     np.testing.assert_allclose(p.station.flex_angle[0], want, rtol=1e-12, atol=1e-18)
 
