@@ -286,11 +286,11 @@ def prepare(args: argparse.Namespace) -> Plan:
     Raises :class:`UsageError` (or a ``ValueError``) with a one-line message naming the
     field.  Nothing is created on disk and no worker process is started.
     """
-    from alignenv.envs import ENV_IDS
+    from alignenv.envs import ALL_ENV_IDS
     from alignenv.outputs import check_output_dir
 
-    if args.env not in ENV_IDS:
-        raise UsageError(f"--env={args.env!r} is invalid; allowed: {', '.join(ENV_IDS)}")
+    if args.env not in ALL_ENV_IDS:
+        raise UsageError(f"--env={args.env!r} is invalid; allowed: {', '.join(ALL_ENV_IDS)}")
     if not 0 <= args.seed < 2**31 - 100_000:
         raise UsageError(f"--seed={args.seed} is invalid; allowed: int in [0, 2**31 - 100000)")
     if args.resume and not Path(args.resume).is_file():

@@ -1,6 +1,6 @@
 # PPO hyperparameters keyed by env id (rl-zoo3 style).  Units: timesteps are agent steps
 # (5 Hz); env_kwargs are TransferAlignEnv keyword arguments (SI, radians).
-alignenv/TransferAlign-v0:
+alignenv/TransferAlign-v0: &v0
   algo: PPO
   policy: MlpPolicy
   # The committed default model: S-turn cloning, then the deterministic policy search
@@ -44,6 +44,11 @@ alignenv/TransferAlign-v0:
     policy_kwargs:
       net_arch: [64, 64]
       log_std_init: -1.5   # exploration std 0.22 around the cloned S-turn
+
+# The realistic problem (issue 16/17): v0's pipeline (S-turn cloning, then the policy
+# search) on v1.  Not yet trained or tuned: no committed v1 model (issue 17).
+alignenv/TransferAlign-v1:
+  <<: *v0
 
 alignenv/TransferAlignFlex-v0:
   algo: PPO

@@ -243,3 +243,14 @@ def test_main_job_reads_the_phase_times_of_its_run(tmp_path):
     assert rows["train: policy search"] == 100.0
     assert rows["train: startup, validation, env workers"] == pytest.approx(10.0)
     assert main_job._phase_times(tmp_path / "missing", 5.0) == [("train (total)", 5.0)]
+
+
+def test_the_v1_id_passes_every_check(tmp_path):
+    """``alignenv/TransferAlign-v1`` has its section in configs/ppo.yaml (v0's pipeline)
+    and passes :func:`train.prepare`: the config, the env (built and reset once) and the
+    model (built once on it); nothing is written."""
+    args = train.parse_args(["--env", "alignenv/TransferAlign-v1", "--out", str(tmp_path),
+                             "--set", "search.iterations=1"])
+    plan = train.prepare(args)
+    assert plan.cfg["algo"] == "PPO" and plan.pretrain_cfg is not None
+    assert not any(tmp_path.iterdir())
