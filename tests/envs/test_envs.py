@@ -13,16 +13,18 @@ import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 
 import alignenv  # noqa: F401  (registers the ids)
-from alignenv.envs import ENV_IDS, TransferAlignEnv
+from alignenv.envs import ALL_ENV_IDS, ENV_IDS, TransferAlignEnv
 
 IDS = sorted(ENV_IDS)
+#: The checkers run on every registered id (v1 too).
+CHECKED_IDS = sorted(ALL_ENV_IDS)
 SHORT = {"duration": 4.0}  # keeps the many-episode tests fast; the dynamics are the same
 
 #: Warnings gymnasium's checker may raise that are expected here (none so far).
 ALLOWED_WARNINGS: tuple[str, ...] = ()
 
 
-@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("env_id", CHECKED_IDS)
 def test_gymnasium_check_env_without_warnings(env_id):
     env = gym.make(env_id, **SHORT)
     with warnings.catch_warnings(record=True) as caught:
@@ -33,7 +35,7 @@ def test_gymnasium_check_env_without_warnings(env_id):
     assert not bad, bad
 
 
-@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("env_id", CHECKED_IDS)
 def test_sb3_check_env(env_id):
     sb3_env_checker = pytest.importorskip("stable_baselines3.common.env_checker")
     env = gym.make(env_id, **SHORT)

@@ -9,7 +9,6 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env as gym_check_env
 
 import alignenv  # noqa: F401 (registers the ids)
 from alignenv.envs import ALL_ENV_IDS, ENV_IDS, V1_ENV_IDS, TransferAlignEnv
@@ -97,23 +96,7 @@ def test_v0_refuses_a_v1_link_or_nav_filter():
 
 
 # ---------------------------------------------------------------- checkers
-def test_gymnasium_check_env_without_warnings():
-    env = _make()
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        gym_check_env(env.unwrapped)
-    assert not [str(w.message) for w in caught], [str(w.message) for w in caught]
-
-
-def test_sb3_check_env():
-    sb3_env_checker = pytest.importorskip("stable_baselines3.common.env_checker")
-    env = _make()
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        sb3_env_checker.check_env(env.unwrapped, warn=True)
-    msgs = [str(w.message) for w in caught if "alignenv" in str(w.filename)
-            or "check_env" in str(w.message).lower() or w.category is UserWarning]
-    assert not msgs, msgs
+# (gymnasium's and SB3's checkers run on v1 in tests/envs/test_envs.py, every id)
 
 
 # ---------------------------------------------------------------- vector env
