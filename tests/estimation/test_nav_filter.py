@@ -228,14 +228,16 @@ def _truth_messages(ctx: VelocityContext, X: np.ndarray, b: dict[str, slice]):
     C_ms_now = Eth @ C_ms_true
     C_nm_true = C_true @ np.swapaxes(C_ms_now, 1, 2)
     C_mn = np.swapaxes(C_nm_true, 1, 2)
+    dL = blk("latency")[:, 0]
     if ctx.w_em is None:  # the master's rate is the slave gyro's (master_motion "slave")
         w_im = np.einsum("sij,sj->si", C_ms_now, w_true) - th_dot
-        w_em = w_im - np.einsum("sij,sj->si", C_mn, ctx.w_ie_n)
-    else:  # the message's rate is the master's true rate ("message")
+        w_em = w_now = w_im - np.einsum("sij,sj->si", C_mn, ctx.w_ie_n)
+    else:  # the message's rate is the master's true rate ("message") at the validity
+        # time, dL before the INS reading: the rate at the reading is w + alpha dL
         w_em = ctx.w_em
         w_im = w_em + np.einsum("sij,sj->si", C_mn, ctx.w_ie_n)
-    v_m = v_true - np.einsum("sij,sj->si", C_nm_true, np.cross(w_em, r))
-    dL = blk("latency")[:, 0]
+        w_now = w_em + ctx.alpha_em * dL[:, None]
+    v_m = v_true - np.einsum("sij,sj->si", C_nm_true, np.cross(w_now, r))
     v_msg = v_m - ctx.a_m * dL[:, None] + blk("master_velocity")
     # the master's NED rate (the latency delays the master's attitude)
     w_nm = np.einsum("sij,sj->si", C_nm_true, w_im) - ctx.w_in_n
@@ -275,6 +277,7 @@ def test_every_velocity_and_attitude_H_block_matches_a_finite_difference(motion:
     ctx = _random_context(rng)
     if motion == "message":
         ctx.w_em = rng.normal(0, 0.8, (4, 3))
+        ctx.alpha_em = rng.normal(0, 3.0, (4, 3))
         Hv = velocity_rows(ctx, b, n)
         for name in ("gyro_bias", "gyro_scale", "gyro_cross"):
             assert np.all(Hv[:, :, b[name]] == 0.0), name

@@ -187,6 +187,10 @@ class NavFilterBatch:
         self._pend_val: dict[str, Array] = {}
         self._pend_n = np.zeros(N, dtype=np.intp)
         self._cov_only = False
+        # the last applied message's master rate and time tag per slot (the master's
+        # angular acceleration, master_motion "message"; NaN tag: none since the reset)
+        self._msg_rate = np.zeros((N, 3))
+        self._msg_tag = np.full(N, np.nan)
         #: whether the velocity residual needs the rate at the validity time (a lever arm)
         self._needs_rate = "velocity" in cfg.measurements and (
             bool(np.any(r != 0.0)) or "lever_arm" in self.blocks)
@@ -236,6 +240,7 @@ class NavFilterBatch:
         self._h_v[idx] = v0[:, None]
         self._h_w[idx] = _matvec(np.swapaxes(self.C_ms_nominal, 0, 1)[None], w0)[:, None]
         self._pend_n[idx] = 0
+        self._msg_tag[idx] = np.nan
         if rate_n0 is not None or accel_n0 is not None:
             self._reset_from_arrived(
                 idx, np.zeros((k, 3)) if rate_n0 is None else np.asarray(
@@ -606,6 +611,21 @@ class NavFilterBatch:
             ctx.theta = th + x[:, b["droop"]] * load[:, None]
         return ctx
 
+    def _master_angular_acceleration(self, rows: NDArray[np.intp], tag: Array,
+                                     rate: Array) -> Array:
+        """The master's angular acceleration (S, 3) [rad/s^2] (master axes) from the rates of
+        the slot's last two messages, ``(w_k - w_k-1) / (tag_k - tag_k-1)`` (the mean over
+        the message interval: its value half an interval, 10 ms at 50 Hz, before the
+        validity time; zero at a slot's first message after its reset); remembers this
+        message's rate and tag."""
+        dt = tag - self._msg_tag[rows]
+        ok = np.isfinite(dt) & (dt > 0.0)
+        alpha = np.where(ok[:, None], (rate - self._msg_rate[rows])
+                         / np.where(ok, dt, 1.0)[:, None], 0.0)
+        self._msg_rate[rows] = rate
+        self._msg_tag[rows] = tag
+        return alpha
+
     def _rate_at(self, rows: NDArray[np.intp], tau: Array) -> Array:
         """The compensated slave rate (S, 3) at the times *tau* (S,): each history entry's
         rate is its interval's mean, the rate ``rate_lag_samples`` before the interval's end
@@ -629,6 +649,8 @@ class NavFilterBatch:
         t_valid = tag - self.latency[rows]
         motion = cfg.master_motion == "message" and not self._cov_only
         ctx = self._context(rows, t_valid, vals if motion else None)
+        if motion:
+            ctx.alpha_em = self._master_angular_acceleration(rows, tag, vals["rate"])
         zs, Hs, Rs = [], [], []
         C_nm = _lever(ctx)[1]  # the predicted master attitude (rotates the vibration)
         if "velocity" in cfg.measurements:

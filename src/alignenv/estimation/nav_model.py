@@ -603,6 +603,11 @@ class VelocityContext:
     #: (master axes) at t', from the message (``master_motion="message"``); None: from
     #: the slave's gyro, ``exp([th x]) C_ms (w_s - C_sn w_ie) - th_dot``.
     w_em: Array | None = None
+    #: (S, 3) the master's angular acceleration (master axes) [rad/s^2] with *w_em* from
+    #: the message: the lever-arm velocity is then the master's at the validity time while
+    #: the INS is read at the estimated one, so a latency error ``dL`` also delays the
+    #: lever arm's rate by ``C_nm (alpha x r) dL`` (:func:`velocity_rows`).  None: zero.
+    alpha_em: Array | None = None
 
 
 def _left_jacobian(theta: Array) -> Array:
@@ -642,9 +647,10 @@ def velocity_residual(ctx: VelocityContext, v_msg: Array) -> Array:
 
 def velocity_rows(ctx: VelocityContext, blocks: dict[str, slice], n: int) -> Array:
     """``H_v`` (S, 3, n) of :func:`velocity_residual` (first order; docs/estimation.md):
-    ``z_v = dv - [v_l x] psi + C_nm ([u x] (C_ms dmu + dth) + [w x] dr) + a_m dL - dv_m``
+    ``z_v = dv - [v_l x] psi + C_nm ([u x] (C_ms dmu + dth) + [w x] dr) + a_L dL - dv_m``
     with ``u = w x r`` (``v_l`` the lever-arm velocity, ``w``, ``r`` the master rate and
-    lever arm), plus, when the master rate is the slave gyro's (``ctx.w_em`` None), its
+    lever arm) and ``a_L = a_m``, or ``a_m + C_nm (alpha x r)`` when the rate is the
+    message's (``ctx.alpha_em`` the master's angular acceleration), plus, when the master rate is the slave gyro's (``ctx.w_em`` None), its
     errors ``C_nm ([r x][w' x] (C_ms dmu + dth) + [r x] dth_dot + [r x] C_ms dw_s)`` with
     ``dw_s = db_g + diag(w_s) ds_g + X(w_s) dc_g`` and ``w'`` the rate without the
     flexure rate."""
@@ -684,7 +690,13 @@ def velocity_rows(ctx: VelocityContext, blocks: dict[str, slice], n: int) -> Arr
         if "gyro_cross" in b:
             H[:, :, b["gyro_cross"]] = Crg @ _cross_rows(ctx.w_s)
     if "latency" in b:
-        H[:, :, b["latency"]] = ctx.a_m[:, :, None]
+        # the message (velocity and rate) is dL older than the INS reading: the master's
+        # acceleration, plus with the message's rate the lever-arm velocity's own rate
+        # C_nm (alpha x r) (up to 10 m/s^2 in a wing rock: 3.5 rad/s^2 at 2.9 m)
+        col = ctx.a_m
+        if ctx.w_em is not None and ctx.alpha_em is not None:
+            col = col + _matvec(C_nm, np.cross(ctx.alpha_em, ctx.r_m))
+        H[:, :, b["latency"]] = col[:, :, None]
     if "master_velocity" in b:
         H[:, :, b["master_velocity"]] = -_EYE3
     return H
