@@ -29,7 +29,8 @@ EPISODE_KEYS = {"seed", "final_misalignment", "final_tilt", "final_heading", "fi
                 "final_error_case", "final_error_instrument", "final_sigma_case",
                 "final_sigma_instrument", "final_gyro_frame_error", "final_gyro_frame_sigma",
                 "nees_final",
-                "lipton_reference", "ratio_to_reference", "initial_misalignment",
+                "lipton_reference", "ratio_to_reference", "information_bound",
+                "ratio_to_bound", "initial_misalignment",
                 "time_to_2mrad", "time_to_1mrad", "time_to_0.5mrad", "time_to_0.4mrad",
                 "return", "envelope_violations",
                 "termination_reason", "steps", "duration"}

@@ -88,6 +88,11 @@ class Readout:
     end: Array
     latency: Array
     latency_estimate: Array
+    #: the information bound's whole-angle 1-sigma (N,) in the env's frame and in each
+    #: (NaN without the bound, ``information_bound=False``)
+    bound: Array
+    bound_case: Array
+    bound_instrument: Array
 
     def take(self, other: Readout, slots: NDArray[np.bool_] | NDArray[np.intp]) -> None:
         """Overwrite the rows *slots* (a mask or indices) by *other*'s."""
@@ -133,7 +138,8 @@ class EpisodeBatch:
         self.frame = self.options.episode.error_frame
         self.readout = Readout(*(np.zeros(s) for s in (
             n, (n, 3), n, (n, 3), (n, 3, 3), n, n, n, n, n, n, (n, 3), n, n, n,
-            (n, self.k), (n, self.k), (n, self.k), self.batch.last_rows.shape, n, n)))
+            (n, self.k), (n, self.k), (n, self.k), self.batch.last_rows.shape, n, n,
+            n, n, n)))
 
     # ------------------------------------------------------------------ reset
     def reset(self, slots: Sequence[int], rngs: Sequence[np.random.Generator],
@@ -208,6 +214,8 @@ class EpisodeBatch:
         cov = {f: b.covariance(f) for f in FRAMES}
         sig = {f: rotation_sigma(cov[f]) for f in FRAMES}
         f = self.frame
+        bound = {fr: (rotation_sigma(b.bound_covariance(fr)) if b.bound is not None
+                      else np.full(n, np.nan)) for fr in FRAMES}
         return Readout(
             error=err[f], error_axes=b.error_axes(f), sigma=sig[f],
             sigma_axes=rotation_sigma_axes(cov[f]), covariance=cov[f],
@@ -219,7 +227,8 @@ class EpisodeBatch:
             load_factor=np.broadcast_to(tb.load_factor, (n, self.k)).copy(),
             alt=np.broadcast_to(tb.alt, (n, self.k)).copy(),
             airspeed=np.broadcast_to(tb.airspeed, (n, self.k)).copy(),
-            end=b.last_rows.copy(), latency=b.latency, latency_estimate=b.latency_estimate)
+            end=b.last_rows.copy(), latency=b.latency, latency_estimate=b.latency_estimate,
+            bound=bound[f], bound_case=bound["case"], bound_instrument=bound["instrument"])
 
     def observation(self) -> NDArray[np.float32]:
         """The observations (N, size) float32 (:func:`alignenv.observation.encode`)."""
@@ -248,7 +257,11 @@ class EpisodeBatch:
                 "lipton_reference": r.lipton[slots],
                 "total_misalignment": r.total[slots], "time": r.time[slots],
                 **({"latency": r.latency[slots], "latency_estimate": r.latency_estimate[slots]}
-                   if self.batch.v1 else {})}
+                   if self.batch.v1 else {}),
+                **({"information_bound": r.bound[slots],
+                    "information_bound_case": r.bound_case[slots],
+                    "information_bound_instrument": r.bound_instrument[slots]}
+                   if self.batch.bound is not None else {})}
 
 
 __all__ = ["TERM_NAMES", "EpisodeBatch", "Readout", "StepResult", "clip_actions"]

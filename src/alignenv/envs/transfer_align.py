@@ -84,6 +84,9 @@ _FRAME_FLOAT_KEYS = ("misalignment_case", "misalignment_instrument", "misalignme
 #: The info's floats of the v1 path only (the link's true latency and the filter's
 #: estimate of it [s]); v0's info is unchanged.
 V1_FLOAT_KEYS = ("latency", "latency_estimate")
+#: The info keys of the information bound (``information_bound=True``; v1): its whole-angle
+#: 1-sigma in the env's ``error_frame`` and in each frame [rad].
+BOUND_KEYS = ("information_bound", "information_bound_case", "information_bound_instrument")
 
 
 class ResetNeeded(gym.error.ResetNeeded, RuntimeError):
@@ -218,7 +221,7 @@ def env_setup(*,
               reward_mode: Any, reward: Any, action: Any, heading_jitter: Any,
               max_altitude_deviation: Any, include_estimate: Any, error_frame: Any,
               estimator: Any, link: Any, vibration: Any, nav_filter_config: Any,
-              render_mode: Any) -> EnvSetup:
+              information_bound: Any, render_mode: Any) -> EnvSetup:
     """Check every keyword argument of :class:`TransferAlignEnv` (all given, the defaults
     filled in) and build its configuration; a :class:`ConfigError` names the field."""
     kwargs = dict(locals())
@@ -317,6 +320,9 @@ def env_setup(*,
     else:
         require(nav_filter_config is None, "nav_filter_config", _short(nav_filter_config),
                 "None unless estimator='v1'")
+    require(isinstance(information_bound, bool) and (nav or not information_bound),
+            "information_bound", information_bound,
+            "True or False (True only with estimator='v1': the bound is its filter's)")
     ap_rate = 40.0 if sim_rate_hz % 40 == 0 else sim_rate_hz
     scenario = ScenarioConfig(
         aircraft=ac_cfg, autopilot=AutopilotConfig.for_aircraft(aircraft, rate_hz=ap_rate),
@@ -324,7 +330,8 @@ def env_setup(*,
         master=MasterInsConfig(imu=master_m, imu_rate_hz=imu_rate_hz),
         mounting=MountingConfig(misalignment_sigma=sig,
                                 lever_arm_m=tuple(float(v) for v in r)),
-        flexure=flex, vibration=vib, filter=fcfg, link=link_cfg, nav_filter=nav_cfg)
+        flexure=flex, vibration=vib, filter=fcfg, link=link_cfg, nav_filter=nav_cfg,
+        information_bound=information_bound)
     act = config_from(ActionConfig, action, "action", mode=action_mode)
     rew = config_from(RewardConfig, reward, "reward", mode=reward_mode)
     if aircraft == "c172p" and reward is None:
@@ -449,7 +456,11 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     misalignment for the match vectors flown so far; ``total_misalignment`` the
     slave's attitude error in the navigation frame (master memory error
     included); ``reward_terms``; ``time`` [s]; ``action_clipped`` (see Action
-    space; 0.0 at reset); ``termination_reason``.
+    space; 0.0 at reset); ``termination_reason``.  With ``information_bound=True`` (v1):
+    ``information_bound`` the whole-angle 1-sigma of the information bound in
+    ``error_frame`` (the best the filter's model could know on this flight with the
+    truth's message noise, docs/estimation.md) and ``information_bound_case``,
+    ``information_bound_instrument`` that of each frame.
 
     Arguments
     ---------
@@ -468,7 +479,9 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     max_altitude_deviation (2000 m), include_estimate (False), error_frame
     ("case" | "instrument"), estimator ("v0" | "honest" | "v1"), link ("ideal" |
     "v1" | a LinkConfig), vibration ("off" | "fighter_pylon" | a VibrationConfig),
-    nav_filter_config (None | a NavFilterConfig, with estimator "v1"), render_mode
+    nav_filter_config (None | a NavFilterConfig, with estimator "v1"),
+    information_bound (False; True: the information bound beside the v1 filter, in the
+    info, at about twice the filter's cost), render_mode
     (None | "rgb_array").  All are checked at construction: an unknown name, a
     key of ``reward``/``action`` that is not a field of the config, a string or
     bool where a number belongs, NaN or inf, or a value out of range raises
@@ -506,7 +519,8 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
       ``misalignment_sigma_instrument``, ``gyro_frame_error``, ``gyro_frame_sigma`` added
       (issue 15; with the defaults every other value is unchanged, bit for bit);
       keyword arguments ``link``, ``vibration``, ``nav_filter_config`` and the estimator
-      ``"v1"`` added (issue 16; the defaults are v0's).
+      ``"v1"`` added (issue 16; the defaults are v0's); ``information_bound`` (v1
+      only, default off; issue 17).
     * v1 (``alignenv/TransferAlign-v1``, issue 16): the master INS's navigation solution
       over a 50 Hz data link with latency, the slave's strapdown INS aligned by velocity
       and attitude matching (``estimator="v1"``), dynamic flexure and pylon vibration;
@@ -549,6 +563,7 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         link: str | LinkConfig = "ideal",
         vibration: str | VibrationConfig = "off",
         nav_filter_config: Any = None,
+        information_bound: bool = False,
         render_mode: str | None = None,
         **unknown: Any,
     ) -> None:
@@ -723,7 +738,7 @@ class TransferAlignEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             "misalignment_sigma": float(v["misalignment_sigma"][0]) if sigma is None else sigma,
             "misalignment_covariance": v["misalignment_covariance"][0].copy(),
             **{k: float(v[k][0]) for k in _FRAME_FLOAT_KEYS},
-            **{k: float(v[k][0]) for k in V1_FLOAT_KEYS if k in v},
+            **{k: float(v[k][0]) for k in V1_FLOAT_KEYS + BOUND_KEYS if k in v},
             "lipton_reference": float(v["lipton_reference"][0]) if lipton is None else lipton,
             "total_misalignment": float(v["total_misalignment"][0]),
             "reward_terms": {k: float(t) for k, t in terms.items()},

@@ -22,6 +22,7 @@ from alignenv.envs.config import check_keys
 from alignenv.envs.core import EpisodeBatch, clip_actions
 from alignenv.envs.rewards import TERM_NAMES
 from alignenv.envs.transfer_align import (
+    BOUND_KEYS,
     V1_FLOAT_KEYS,
     ResetNeeded,
     TransferAlignEnv,
@@ -111,7 +112,8 @@ class TransferAlignVectorEnv(VectorEnv):
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._autoreset = np.zeros(n, dtype=bool)
         self._started = False
-        self._info_keys = _INFO_KEYS + (V1_FLOAT_KEYS if self.batch.v1 else ())
+        self._info_keys = (_INFO_KEYS + (V1_FLOAT_KEYS if self.batch.v1 else ())
+                           + (BOUND_KEYS if self.batch.bound is not None else ()))
 
     # ------------------------------------------------------------------ reset
     def reset(self, *, seed: int | list[int | None] | None = None,

@@ -27,6 +27,11 @@ Metrics of an episode (:class:`EpisodeResult`; angles in radians):
 * ``lipton_reference`` -- the thesis' analytic misalignment for the match
   vectors flown (``info["lipton_reference"]``) and ``ratio_to_reference``
   = final misalignment / reference;
+* ``information_bound`` -- with the env's ``information_bound=True`` (v1), the whole-angle
+  1-sigma of the information bound at the end, in the chosen frame
+  (``info["information_bound"]``: the best the filter's model could know on this very
+  flight, docs/estimation.md), and ``ratio_to_bound`` = final misalignment / bound; NaN
+  without the bound;
 * ``time_to_<x>mrad`` -- the first time [s] after which the true error stays
   at or below the threshold to the episode's end (``None``: never);
 * ``series`` -- the env's per-agent-step telemetry of the episode
@@ -87,6 +92,14 @@ def frame_columns(info: Any) -> dict[str, float]:
     return {col: v[key] for col, key in FRAME_COLUMNS.items()}
 
 
+def bound_columns(info: Any, final: float) -> dict[str, float]:
+    """``information_bound`` and ``ratio_to_bound`` of one episode from its final info
+    (NaN without ``info["information_bound"]``)."""
+    bound = float(info.get("information_bound", math.nan))
+    return {"information_bound": bound,
+            "ratio_to_bound": final / bound if bound > 0 else math.nan}
+
+
 def nees_band(n_episodes: int, dof: int = NEES_DOF, level: float = NEES_LEVEL
               ) -> tuple[float, float] | None:
     """The two-sided *level* chi-square band of the mean of *n_episodes* NEES values of a
@@ -129,6 +142,8 @@ class EpisodeResult:
     final_gyro_frame_error: float
     final_gyro_frame_sigma: float
     nees_final: float
+    information_bound: float = math.nan
+    ratio_to_bound: float = math.nan
     series: dict[str, list[float]] = field(default_factory=dict, repr=False)
     #: The episode's truth and IMU increments when run with ``record=True``
     #: (:class:`alignenv.evaluation.export.IncrementRecorder`), else None.
@@ -144,6 +159,8 @@ class EpisodeResult:
             **{k: getattr(self, k) for k in FRAME_COLUMNS},
             "lipton_reference": self.lipton_reference,
             "ratio_to_reference": self.ratio_to_reference,
+            "information_bound": self.information_bound,
+            "ratio_to_bound": self.ratio_to_bound,
             "initial_misalignment": self.initial_misalignment,
             **self.time_to_threshold,
             "return": self.episode_return,
@@ -236,7 +253,8 @@ def run_episode(env: Any, policy: Any, seed: int,
                                                                series["misalignment"], th)
                            for th in thresholds},
         episode_return=ret, envelope_violations=violations, termination_reason=reason,
-        steps=steps, duration=float(info["time"]), **frame_columns(info), series=series)
+        steps=steps, duration=float(info["time"]), **frame_columns(info),
+        **bound_columns(info, final), series=series)
 
 
 # ------------------------------------------------------------------ batched flights
@@ -475,7 +493,8 @@ def _result(ep: BatchEpisode, thresholds: Sequence[float]) -> EpisodeResult:
                            for th in thresholds},
         episode_return=ep.episode_return, envelope_violations=ep.envelope_violations,
         termination_reason=reason, steps=ep.steps, duration=float(info["time"]),
-        **frame_columns(info), series=series)
+        **frame_columns(info),
+        **bound_columns(info, final), series=series)
 
 
 def batch_actions(policy: Any, n_act: int) -> Callable[[np.ndarray], np.ndarray]:
@@ -559,7 +578,8 @@ def evaluate(env: Any, policy: Any, seeds: Sequence[int],
 
 # ------------------------------------------------------------------ summary
 SUMMARY_METRICS = ("final_misalignment", "final_tilt", "final_heading", "final_sigma",
-                   *FRAME_COLUMNS, "lipton_reference", "ratio_to_reference", "return",
+                   *FRAME_COLUMNS, "lipton_reference", "ratio_to_reference",
+                   "information_bound", "ratio_to_bound", "return",
                    "envelope_violations")
 
 
@@ -668,4 +688,53 @@ def paired_differences(data: dict[str, Any]) -> dict[str, dict[str, float | int 
             "d_ms": float(d.mean()) if n else None,
             "d_ms_se": float(d.std(ddof=1) / np.sqrt(n)) if n > 1 else None,
             "wins": int(np.sum(e[ok] < ref[ok]))}
+    return out
+
+
+def bound_comparison(data: dict[str, Any]) -> dict[str, dict[str, float | int | None]]:
+    """The information bound of every policy's flights (episodes with
+    ``information_bound``; empty when no policy has one).
+
+    Per policy: ``n`` the episodes with a bound, ``rms_bound`` [rad],
+    ``rms_error_to_rms_bound`` (RMS final error over RMS bound, those episodes: 1 for an
+    estimator that reaches the bound), ``median_ratio_to_bound`` (of the per-episode final
+    error / the bound of its own flight; about 0.89 for an efficient estimator with an
+    isotropic error, the median of ``sqrt(chi2_3 / 3)``) and ``median_bound_to_best_baseline``: per seed, the bound of
+    the policy's flight over the lowest bound of any baseline's flight of that seed
+    (policies of kind ``"baseline"``; below 1: the policy flies a flight that allows more
+    than every baseline's), with ``n_paired`` the seeds that have both.
+    """
+    def bounds(entry: dict[str, Any]) -> dict[int, float]:
+        return {int(e["seed"]): float(e["information_bound"]) for e in entry["episodes"]
+                if e.get("information_bound") is not None
+                and math.isfinite(e["information_bound"])}
+
+    per = {e["name"]: bounds(e) for e in data["policies"]}
+    if not any(per.values()):
+        return {}
+    best: dict[int, float] = {}
+    for e in data["policies"]:
+        if e.get("kind") == "baseline":
+            for seed, b in per[e["name"]].items():
+                best[seed] = min(best.get(seed, math.inf), b)
+    out: dict[str, dict[str, float | int | None]] = {}
+    for entry in data["policies"]:
+        b = per[entry["name"]]
+        ok = [e for e in entry["episodes"] if int(e["seed"]) in b
+              and e.get("final_misalignment") is not None
+              and math.isfinite(e["final_misalignment"])]
+        ratio = [float(e["final_misalignment"]) / b[int(e["seed"])] for e in ok
+                 if b[int(e["seed"])] > 0]
+        err = np.asarray([e["final_misalignment"] for e in ok], dtype=float)
+        rel = [b[s] / best[s] for s in b if s in best and best[s] > 0]
+        v = np.asarray(list(b.values()), dtype=float)
+        vb = np.asarray([b[int(e["seed"])] for e in ok], dtype=float)
+        out[entry["name"]] = {
+            "n": int(v.size),
+            "rms_bound": float(np.sqrt(np.mean(v * v))) if v.size else None,
+            "rms_error_to_rms_bound": (float(np.sqrt(np.mean(err ** 2) / np.mean(vb ** 2)))
+                                       if err.size and np.any(vb > 0) else None),
+            "median_ratio_to_bound": float(np.median(ratio)) if ratio else None,
+            "median_bound_to_best_baseline": float(np.median(rel)) if rel else None,
+            "n_paired": len(rel)}
     return out

@@ -16,6 +16,7 @@ from alignenv.evaluation.episodes import (
     NEES_DOF,
     NEES_LEVEL,
     EpisodeResult,
+    bound_comparison,
     nees_band,
     paired_differences,
     threshold_key,
@@ -159,6 +160,27 @@ def markdown_report(title: str, meta: dict[str, Any],
               f"episodes of the final NEES e^T P^-1 e of the `{frame}` frame, which a "
               f"consistent filter keeps inside the chi-square band around "
               f"dof = {NEES_DOF}.", "", frames_table(rows, frame)]
+    bounds = bound_comparison(meta) if meta.get("policies") else {}
+    if bounds:
+        parts += ["The information bound (`information_bound`; docs/estimation.md): the "
+                  "filter's model with the truth's message noise, run in covariance-only "
+                  "mode along each flight, is the best 1-sigma any estimator of that model "
+                  "could reach on it. RMS error / RMS bound: 1 for an estimator that "
+                  "reaches it; ratio = final error / the bound of the episode's own flight "
+                  "(median about 0.89 at the bound); bound / best baseline = per seed, the "
+                  "bound of the policy's "
+                  "flight over the lowest bound among the baselines' flights of that seed "
+                  "(below 1: the policy's flight allows more).", "",
+                  "| policy | RMS bound [mrad] | RMS error / RMS bound | "
+                  "median error / own bound | median bound / best baseline bound (seeds) |",
+                  "|---|---|---|---|---|"]
+        for name, b in bounds.items():
+            parts.append(f"| `{name}` | {_mrad(b['rms_bound'])} | "
+                         f"{_num(b['rms_error_to_rms_bound'])} | "
+                         f"{_num(b['median_ratio_to_bound'])} | "
+                         f"{_num(b['median_bound_to_best_baseline'], '{:.3f}')} "
+                         f"({b['n_paired']}) |")
+        parts.append("")
     if len(rows) > 1:
         paired = paired_differences(meta)
         ref = next(iter(paired.values()))["reference"]
@@ -644,6 +666,52 @@ def plot_comparison(path: Path, results: dict[str, tuple[list[EpisodeResult], di
     return path
 
 
+def bound_figure(results: dict[str, tuple[list[EpisodeResult], dict[str, Any]]],
+                 colors: dict[str, Any] | None = None) -> Any:
+    """The figure of ``bound.png`` (see :func:`plot_bound`)."""
+    plt = _plt()
+    colors = colors or policy_colors(list(results))
+    fig, ax = plt.subplots(figsize=(7.5, 6.0))
+    lo, hi = math.inf, 0.0
+    for name, (eps, _) in results.items():
+        pts = np.asarray([(e.information_bound, e.final_misalignment) for e in eps
+                          if math.isfinite(e.information_bound)
+                          and math.isfinite(e.final_misalignment)], dtype=float)
+        if pts.size == 0:
+            continue
+        pts = pts * 1e3
+        ax.plot(pts[:, 0], pts[:, 1], "o", ms=4, alpha=0.6, color=colors[name],
+                label=f"{name} (median ratio {np.median(pts[:, 1] / pts[:, 0]):.2f})")
+        lo, hi = min(lo, pts.min()), max(hi, pts.max())
+    if hi > 0:
+        line = np.array([lo / 1.5, hi * 1.5])
+        ax.plot(line, line, "k-", lw=1, label="error = bound")
+        ax.plot(line, 2 * line, "k--", lw=0.8, label="error = 2 x bound")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        _plain_log_ticks(ax, minor=True, axis="x")
+        _plain_log_ticks(ax, minor=True)
+    ax.set_xlabel("information bound of the episode's flight, 1-sigma [mrad]")
+    ax.set_ylabel("final true error [mrad]")
+    ax.set_title("Final error against the bound of its own flight (one dot per episode);\n"
+                 "right: the flight allows less, up: the estimator is further from it",
+                 fontsize=10)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+    fig.tight_layout()
+    return fig
+
+
+def plot_bound(path: Path, results: dict[str, tuple[list[EpisodeResult], dict[str, Any]]],
+               colors: dict[str, Any] | None = None) -> Path:
+    """Per episode, the final true error against the information bound of its own flight
+    (log-log, the lines error = bound and 2 x bound), one colour per policy."""
+    fig = bound_figure(results, colors)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    _plt().close(fig)
+    return path
+
+
 def plot_example_flight(path: Path, result: EpisodeResult, name: str,
                         color: Any = "C0") -> Path:
     """Ground track, altitude, airspeed, bank angle, load factor and misalignment of one
@@ -706,6 +774,8 @@ def write_report(out: Path, title: str, meta: dict[str, Any],
     if min((len(e) for e, _ in results.values()), default=0) >= NEES_MIN_EPISODES:
         paths["nees_vs_time"] = plot_nees_vs_time(out / "nees_vs_time.png", results, colors,
                                                   error_frame(meta))
+    if any(math.isfinite(e.information_bound) for eps, _ in results.values() for e in eps):
+        paths["bound"] = plot_bound(out / "bound.png", results, colors)
     for name, (eps, _) in results.items():
         if eps:
             key = "example_flight" if len(results) == 1 else f"example_flight_{slug(name)}"

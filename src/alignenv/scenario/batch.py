@@ -225,6 +225,10 @@ class AlignmentBatch:
             self.nav: Any = NavFilterBatch(cfg.nav_filter, C_ms_nom, n,
                                            np.asarray(cfg.mounting.lever_arm_m, dtype=float))
             self.filter: Any = self.nav
+            #: The information bound (``config.information_bound``): a second filter in
+            #: covariance-only mode on the slave's *true* increments, or None.
+            self.bound: Any = (NavFilterBatch(cfg.bound_filter(), C_ms_nom, n, np.asarray(
+                cfg.mounting.lever_arm_m, dtype=float)) if cfg.information_bound else None)
             self.full_rows = True  # the master's solution at every sample
             # per-slot sample clock of the link and the filter: advances in every call
             # (failed slots too, whose rows repeat: the link's samples stay contiguous)
@@ -232,6 +236,7 @@ class AlignmentBatch:
         else:
             self.link = None
             self.nav = None
+            self.bound = None
             self.filter = FilterBatch(cfg.filter, C_ms_nom, n)
             self.full_rows = False
         if isinstance(reference, LiptonReferenceBatch):
@@ -359,6 +364,8 @@ class AlignmentBatch:
         v_m0 = tb.v_n[:, 0] + dv
         lat, lon, h = self._indicated_position(tb.lat[:, 0], tb.lon[:, 0], tb.alt[:, 0], idx)
         self.nav.reset(idx, C_nm0, v_m0, lat, lon, h)
+        if self.bound is not None:
+            self.bound.reset(idx, C_nm0, v_m0, lat, lon, h)
 
     def _indicated_position(self, lat: Array, lon: Array, h: Array,
                             idx: NDArray[np.intp]) -> tuple[Array, Array, Array]:
@@ -469,6 +476,10 @@ class AlignmentBatch:
         messages = self.link.send(t[:, 0], velocity=v_ind, attitude=C_ind, position=pos,
                                   rate=rate, specific_force=f_m)
         self.updates = self.nav.step(t, dth_s, dv_s, messages)
+        if self.bound is not None:
+            # the bound's INS runs on the true increments (no instrument errors): its
+            # linearisation follows the flight, and its messages are the same
+            self.bound.step(t, dth_st, dv_st, messages, covariance_only=True)
         self._clock += k * self.dt
         if self.reference is not None:
             self._feed_reference(tb, live)
@@ -555,6 +566,15 @@ class AlignmentBatch:
         :meth:`NavFilterBatch.error_covariance`, ``"case"``: ``C_sn P_psi C_ns``)."""
         self._check_frame(frame)
         return self.filter.error_covariance(frame)
+
+    def bound_covariance(self, frame: str = "case") -> Array:
+        """The information bound's covariance of :meth:`error_axes` of *frame* (N, 3, 3)
+        [rad^2] (``config.information_bound``; the bound filter's
+        :meth:`NavFilterBatch.error_covariance`)."""
+        self._check_frame(frame)
+        require(self.bound is not None, "information_bound", False,
+                "True in the ScenarioConfig to read the bound")
+        return self.bound.error_covariance(frame)
 
     def sigma_of(self, frame: str = "case") -> Array:
         """Whole-angle 1-sigma ``sqrt(tr covariance(frame))`` (N,) [rad] (``"case"``: the

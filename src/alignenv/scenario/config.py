@@ -27,6 +27,11 @@ if TYPE_CHECKING:
     from alignenv.estimation.nav_filter import NavFilterConfig
 
 
+#: The smallest message noise of the information bound's R [m/s, rad]: the truth's
+#: attitude messages carry no white noise, and R must stay positive.
+BOUND_NOISE_FLOOR = 1e-6
+
+
 @dataclass(frozen=True)
 class ScenarioConfig:
     """Everything that defines the world of an alignment (truth side).
@@ -62,6 +67,11 @@ class ScenarioConfig:
     nav_filter:
         The v1 estimator (:class:`~alignenv.estimation.nav_model.NavFilterConfig`):
         required with a ``"navigation"`` link, refused with an ``"increments"`` one.
+    information_bound:
+        v1 only: also run the *information bound* beside the estimator, a second filter
+        in covariance-only mode (:meth:`bound_filter`) along the true flight
+        (:class:`~alignenv.scenario.batch.AlignmentBatch`; docs/estimation.md, "The
+        information bound").  It never touches the estimator.
     """
 
     aircraft: AircraftConfig = field(default_factory=AircraftConfig)
@@ -76,6 +86,7 @@ class ScenarioConfig:
     filter: FilterConfig = field(default_factory=FilterConfig)
     link: LinkConfig = field(default_factory=LinkConfig.ideal)
     nav_filter: NavFilterConfig | None = None
+    information_bound: bool = False
 
     def __post_init__(self) -> None:
         sim = self.aircraft.sim_rate_hz
@@ -99,6 +110,9 @@ class ScenarioConfig:
                     "(LinkConfig.ideal()), or payload 'navigation'")
             require(self.nav_filter is None, "nav_filter", self.nav_filter,
                     "None with payload 'increments' (the v0 filter is `filter`)")
+            require(self.information_bound is False, "information_bound",
+                    self.information_bound, "False with payload 'increments' (the bound "
+                    "is the v1 filter's; link 'navigation')")
         else:
             from alignenv.estimation.nav_filter import NavFilterConfig
 
@@ -108,6 +122,21 @@ class ScenarioConfig:
             rate = getattr(nf, "imu_rate_hz", self.imu_rate_hz)
             require(abs(rate - self.imu_rate_hz) < 1e-9, "nav_filter.imu_rate_hz", rate,
                     f"equal to imu_rate_hz={self.imu_rate_hz} Hz")
+            require(isinstance(self.information_bound, bool), "information_bound",
+                    self.information_bound, "True or False")
+
+    def bound_filter(self) -> NavFilterConfig:
+        """The filter of the information bound: :attr:`nav_filter`'s states, consider
+        blocks, priors and process models with the truth's message noise as R: the
+        master's ``velocity_noise_sigma`` (floored at :data:`BOUND_NOISE_FLOOR`) and, the
+        truth's attitude messages having no white noise, the floor for the attitude.  The
+        station's vibration stays in R as in the filter (white, its variance)."""
+        nf = self.nav_filter
+        require(nf is not None, "nav_filter", None, "a NavFilterConfig (the v1 path)")
+        assert nf is not None
+        return replace(nf, velocity_noise=max(self.master.velocity_noise_sigma,
+                                              BOUND_NOISE_FLOOR),
+                       attitude_noise=BOUND_NOISE_FLOOR)
 
     @property
     def is_v1(self) -> bool:
