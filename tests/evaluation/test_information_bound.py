@@ -11,6 +11,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from tests.estimation.test_nav_filter import H0, LAT0, LON0, make_truths
 
 import alignenv.envs  # noqa: F401  (registers the ids)
 from alignenv.baselines import make_baseline
@@ -20,7 +21,6 @@ from alignenv.errors import ConfigError
 from alignenv.estimation.nav_filter import NavFilterBatch, NavFilterConfig
 from alignenv.evaluation.episodes import bound_comparison
 from alignenv.sensors.link import LinkMessages
-from tests.estimation.test_nav_filter import H0, LAT0, LON0, make_truths
 
 V1 = "alignenv/TransferAlign-v1"
 BOUND_KEYS = ("information_bound", "information_bound_case", "information_bound_instrument")

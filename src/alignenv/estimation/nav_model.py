@@ -650,7 +650,8 @@ def velocity_rows(ctx: VelocityContext, blocks: dict[str, slice], n: int) -> Arr
     ``z_v = dv - [v_l x] psi + C_nm ([u x] (C_ms dmu + dth) + [w x] dr) + a_L dL - dv_m``
     with ``u = w x r`` (``v_l`` the lever-arm velocity, ``w``, ``r`` the master rate and
     lever arm) and ``a_L = a_m``, or ``a_m + C_nm (alpha x r)`` when the rate is the
-    message's (``ctx.alpha_em`` the master's angular acceleration), plus, when the master rate is the slave gyro's (``ctx.w_em`` None), its
+    message's (``ctx.alpha_em`` the master's angular acceleration), plus, when the master
+    rate is the slave gyro's (``ctx.w_em`` None), its
     errors ``C_nm ([r x][w' x] (C_ms dmu + dth) + [r x] dth_dot + [r x] C_ms dw_s)`` with
     ``dw_s = db_g + diag(w_s) ds_g + X(w_s) dc_g`` and ``w'`` the rate without the
     flexure rate."""

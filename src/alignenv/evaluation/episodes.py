@@ -699,10 +699,11 @@ def bound_comparison(data: dict[str, Any]) -> dict[str, dict[str, float | int | 
     ``rms_error_to_rms_bound`` (RMS final error over RMS bound, those episodes: 1 for an
     estimator that reaches the bound), ``median_ratio_to_bound`` (of the per-episode final
     error / the bound of its own flight; about 0.89 for an efficient estimator with an
-    isotropic error, the median of ``sqrt(chi2_3 / 3)``) and ``median_bound_to_best_baseline``: per seed, the bound of
-    the policy's flight over the lowest bound of any baseline's flight of that seed
-    (policies of kind ``"baseline"``; below 1: the policy flies a flight that allows more
-    than every baseline's), with ``n_paired`` the seeds that have both.
+    isotropic error, the median of ``sqrt(chi2_3 / 3)``) and
+    ``median_bound_to_best_baseline``: per seed, the bound of the policy's flight over
+    the lowest bound of any baseline's flight of that seed (policies of kind
+    ``"baseline"``; below 1: the policy flies a flight that allows more than every
+    baseline's), with ``n_paired`` the seeds that have both.
     """
     def bounds(entry: dict[str, Any]) -> dict[int, float]:
         return {int(e["seed"]): float(e["information_bound"]) for e in entry["episodes"]
