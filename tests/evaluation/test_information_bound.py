@@ -135,3 +135,22 @@ def test_compare_reports_the_bound(tmp_path: Path):
     md = (out / "report.md").read_text()
     assert "RMS error / RMS bound" in md and "bound.png" in md
     assert (out / "bound.png").stat().st_size > 10_000
+
+
+def test_the_final_bound_reward_is_the_flights_bound_at_the_end():
+    """reward_mode "final_bound": zero before the last step, then -(b_T / error_scale)^2
+    (the S-turn keeps to the envelope: no penalty terms); refused without the bound."""
+    env = gym.make(V1, duration=2.0, information_bound=True, reward_mode="final_bound")
+    policy = make_baseline("s_turn", env)
+    obs, _ = env.reset(seed=4)
+    rewards = []
+    while True:
+        action, _ = policy.predict(obs, deterministic=True)
+        obs, r, terminated, truncated, info = env.step(action)
+        rewards.append(r)
+        if terminated or truncated:
+            break
+    assert all(r == 0.0 for r in rewards[:-1])
+    assert rewards[-1] == pytest.approx(-(info["information_bound"] / 3e-4) ** 2, rel=1e-12)
+    with pytest.raises(ConfigError, match="reward_mode.*final_bound.*information_bound=True"):
+        gym.make(V1, reward_mode="final_bound")

@@ -11,7 +11,7 @@ from typing import Any, TypeVar
 
 from alignenv.errors import ConfigError, require
 
-REWARD_MODES = ("sigma", "error", "log_sigma", "log_error", "final_error")
+REWARD_MODES = ("sigma", "error", "log_sigma", "log_error", "final_error", "final_bound")
 ACTION_MODES = ("autopilot", "stick")
 #: The frames of the alignment error the env can report and reward (keyword argument
 #: ``error_frame``): the slave's case (its mounting, v0) or its instrument frame (the
@@ -150,13 +150,16 @@ class RewardConfig:
         episode to the total reduction.  ``"final_error"``: ``-(e_T / error_scale)^2``
         at the last step of the episode, zero before (the evaluation's statistic;
         meant for training with ``PairedBaselineReward``, which removes the part the
-        episode's sensor errors explain).
+        episode's sensor errors explain).  ``"final_bound"``: ``-(b_T / error_scale)^2``
+        with the information bound ``b_T`` of the flight at the last step (v1 with
+        ``information_bound=True``; docs/estimation.md): the flight's worth without the
+        noise of the error's realisation.
     alignment_weight:
         Scale of the alignment term.
     sigma_ref:
         Reference angle of the ``log_sigma`` and ``log_error`` normalizations [rad].
     error_scale:
-        Angle that scores -1 in mode ``final_error`` [rad].
+        Angle that scores -1 in modes ``final_error`` and ``final_bound`` [rad].
     load_factor_limit, load_factor_weight:
         Penalty ``weight * (|n| - limit)`` per second above the limit [g].
     altitude_band, altitude_weight:

@@ -198,7 +198,8 @@ class EpisodeBatch:
         truncated = ~terminated & (self.steps >= self.max_steps)
         terms = reward_terms_batch(self.options.reward, self.rstate, r.sigma, r.error,
                                    r.load_factor, r.alt, r.airspeed, self.h0, a,
-                                   self.dt_agent, terminated, terminated | truncated)
+                                   self.dt_agent, terminated, terminated | truncated,
+                                   r.bound if self.batch.bound is not None else None)
         reward = np.sum([terms[k] for k in TERM_NAMES], axis=0)
         return StepResult(reward, terms, terminated.astype(bool), truncated.astype(bool),
                           reason, clipped)

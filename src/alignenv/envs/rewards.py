@@ -34,7 +34,7 @@ class RewardState:
 def reward_terms_batch(cfg: RewardConfig, state: RewardState, sigma: Array, error: Array,
                        load_factor: Array, alt: Array, airspeed: Array, h0: Array,
                        action: Array, dt: float, terminated: Array,
-                       last: Array) -> dict[str, Array]:
+                       last: Array, bound: Array | None = None) -> dict[str, Array]:
     """The step's reward terms of N episodes, each an (N,) array (and advance *state*).
 
     *sigma*, *error*, *h0*, *terminated*, *last* are (N,); *load_factor*, *alt*,
@@ -47,7 +47,10 @@ def reward_terms_batch(cfg: RewardConfig, state: RewardState, sigma: Array, erro
     times ``alignment_weight``.  Mode ``"final_error"`` does not telescope: the
     term is zero except at the episode's *last* step (terminated or truncated),
     where it is ``-(e_T / error_scale)^2`` -- the quantity whose mean over
-    episodes is the evaluation's mean-square final misalignment.  Penalties are per second
+    episodes is the evaluation's mean-square final misalignment.  Mode ``"final_bound"``
+    is the same with the information bound *bound* (N,) of the flight in place of the
+    true error: ``-(b_T / error_scale)^2`` (what the flight allows, without the error
+    realisation's noise; studies/v1_reward.py).  Penalties are per second
     of the step spent outside the limits (mean excess over its samples).
     """
     w = cfg.alignment_weight
@@ -57,6 +60,11 @@ def reward_terms_batch(cfg: RewardConfig, state: RewardState, sigma: Array, erro
         align = w * (state.error - error) / state.error0
     elif cfg.mode == "final_error":
         align = np.where(last, -w * (error / cfg.error_scale) ** 2, 0.0)
+    elif cfg.mode == "final_bound":
+        if bound is None:
+            raise ValueError("reward mode 'final_bound' needs the information bound "
+                             "(information_bound=True)")
+        align = np.where(last, -w * (bound / cfg.error_scale) ** 2, 0.0)
     elif cfg.mode == "log_error":
         norm = np.log(state.error0 / cfg.sigma_ref)
         align = w * np.log(np.maximum(state.error, 1e-15) / np.maximum(error, 1e-15)) / norm

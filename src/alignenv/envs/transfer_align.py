@@ -323,6 +323,9 @@ def env_setup(*,
     require(isinstance(information_bound, bool) and (nav or not information_bound),
             "information_bound", information_bound,
             "True or False (True only with estimator='v1': the bound is its filter's)")
+    require(reward_mode != "final_bound" or information_bound, "reward_mode", reward_mode,
+            "'final_bound' only with information_bound=True (estimator 'v1'); or one of "
+            + ", ".join(repr(m) for m in REWARD_MODES if m != "final_bound"))
     ap_rate = 40.0 if sim_rate_hz % 40 == 0 else sim_rate_hz
     scenario = ScenarioConfig(
         aircraft=ac_cfg, autopilot=AutopilotConfig.for_aircraft(aircraft, rate_hz=ap_rate),
