@@ -187,6 +187,7 @@ class NavFilterBatch:
         self._pend_val: dict[str, Array] = {}
         self._pend_n = np.zeros(N, dtype=np.intp)
         self._cov_only = False
+        self._motion_known = True
         # the last applied message's master rate and time tag per slot (the master's
         # angular acceleration, master_motion "message"; NaN tag: none since the reset)
         self._msg_rate = np.zeros((N, 3))
@@ -394,6 +395,10 @@ class NavFilterBatch:
         require(dth_s.shape == (N, K, 3) and dv_s.shape == (N, K, 3), "dth_s/dv_s",
                 (dth_s.shape, dv_s.shape), f"({N}, {K}, 3) each")
         self._cov_only = bool(covariance_only)
+        # covariance-only runs use the master's motion when their messages carry it (the
+        # information bound), else the slave's (the greedy policy's predictions)
+        self._motion_known = not self._cov_only or (messages is not None and all(
+            f in messages.values for f in _MOTION_FIELDS))
         tag, vals, valid = self._merge(messages)
         done = np.zeros_like(valid)
         out: list[NavUpdate] = []
@@ -647,7 +652,7 @@ class NavFilterBatch:
         self._propagate(rows)
         cfg, b, n = self.config, self.blocks, self.n_states
         t_valid = tag - self.latency[rows]
-        motion = cfg.master_motion == "message" and not self._cov_only
+        motion = cfg.master_motion == "message" and self._motion_known
         ctx = self._context(rows, t_valid, vals if motion else None)
         if motion:
             ctx.alpha_em = self._master_angular_acceleration(rows, tag, vals["rate"])

@@ -229,6 +229,7 @@ class AlignmentBatch:
             #: covariance-only mode on the slave's *true* increments, or None.
             self.bound: Any = (NavFilterBatch(cfg.bound_filter(), C_ms_nom, n, np.asarray(
                 cfg.mounting.lever_arm_m, dtype=float)) if cfg.information_bound else None)
+            self._C_sm_nominal = C_ms_nom.T
             self.full_rows = True  # the master's solution at every sample
             # per-slot sample clock of the link and the filter: advances in every call
             # (failed slots too, whose rows repeat: the link's samples stay contiguous)
@@ -477,9 +478,13 @@ class AlignmentBatch:
                                   rate=rate, specific_force=f_m)
         self.updates = self.nav.step(t, dth_s, dv_s, messages)
         if self.bound is not None:
-            # the bound's INS runs on the true increments (no instrument errors): its
-            # linearisation follows the flight, and its messages are the same
-            self.bound.step(t, dth_st, dv_st, messages, covariance_only=True)
+            # the bound's INS runs on the master's true increments in nominal slave axes:
+            # its linearisation follows the aircraft's flight, without instrument errors
+            # and without the station's vibration, whose 0.2 mrad in the INS attitude would
+            # modulate H's mounting columns and take heading information from the noise
+            C_sm = self._C_sm_nominal
+            self.bound.step(t, dth_mt @ C_sm.T, dv_mt @ C_sm.T, messages,
+                            covariance_only=True)
         self._clock += k * self.dt
         if self.reference is not None:
             self._feed_reference(tb, live)
