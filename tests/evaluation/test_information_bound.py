@@ -154,3 +154,19 @@ def test_the_final_bound_reward_is_the_flights_bound_at_the_end():
     assert rewards[-1] == pytest.approx(-(info["information_bound"] / 3e-4) ** 2, rel=1e-12)
     with pytest.raises(ConfigError, match="reward_mode.*final_bound.*information_bound=True"):
         gym.make(V1, reward_mode="final_bound")
+
+
+def test_the_bound_keeps_the_unobservable_heading_in_straight_and_level_flight():
+    """No heading change: the heading stays unobservable, and the bound keeps the 1 deg
+    prior (17.45 mrad; the whole angle is the heading once the tilt is resolved).  With
+    the slave's vibrating increments as its INS, the vibration's angle in H took heading
+    information from the noise (13.0 mrad after 18 s on this seed)."""
+    env = gym.make(V1, duration=8.0, information_bound=True)
+    policy = make_baseline("straight_and_level", env)
+    obs, _ = env.reset(seed=7)
+    while True:
+        action, _ = policy.predict(obs, deterministic=True)
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            break
+    assert 17.2e-3 < info["information_bound_case"] < 17.6e-3
