@@ -46,9 +46,24 @@ alignenv/TransferAlign-v0: &v0
       log_std_init: -1.5   # exploration std 0.22 around the cloned S-turn
 
 # The realistic problem (issue 16/17): v0's pipeline (S-turn cloning, then the policy
-# search) on v1.  Not yet trained or tuned: no committed v1 model (issue 17).
+# search) on v1, with the error in the slave's instrument frame (what it navigates with)
+# and a shorter search (30 iterations at ~2 min each on v1).  models/v1 is this config's
+# run (docs/agents.md).
 alignenv/TransferAlign-v1:
   <<: *v0
+  env_kwargs:
+    reward_mode: final_error
+    error_frame: instrument
+  search:
+    iterations: 30
+    directions: 8
+    top: 8
+    episodes: 4
+    sigma: 0.02
+    step: 0.01
+    workers: 2
+    validate_every: 5
+    validation_episodes: 32
 
 alignenv/TransferAlignFlex-v0:
   algo: PPO
