@@ -124,7 +124,7 @@ def _same_result(a, b, rtol: float = RTOL) -> None:
     assert da.keys() == db.keys()
     for k in da:
         if isinstance(da[k], float):
-            assert np.isclose(da[k], db[k], rtol=rtol, atol=0, equal_nan=True), k
+            assert np.isclose(da[k], db[k], rtol=rtol, atol=0), k
         else:
             assert da[k] == db[k], k
     assert a.series.keys() == b.series.keys()

@@ -92,6 +92,10 @@ def frame_columns(info: Any) -> dict[str, float]:
     return {col: v[key] for col, key in FRAME_COLUMNS.items()}
 
 
+def _finite_or_none(x: float) -> float | None:
+    return x if math.isfinite(x) else None
+
+
 def bound_columns(info: Any, final: float) -> dict[str, float]:
     """``information_bound`` and ``ratio_to_bound`` of one episode from its final info
     (NaN without ``info["information_bound"]``)."""
@@ -159,8 +163,9 @@ class EpisodeResult:
             **{k: getattr(self, k) for k in FRAME_COLUMNS},
             "lipton_reference": self.lipton_reference,
             "ratio_to_reference": self.ratio_to_reference,
-            "information_bound": self.information_bound,
-            "ratio_to_bound": self.ratio_to_bound,
+            # None (JSON null) without the bound, as in the written report
+            "information_bound": _finite_or_none(self.information_bound),
+            "ratio_to_bound": _finite_or_none(self.ratio_to_bound),
             "initial_misalignment": self.initial_misalignment,
             **self.time_to_threshold,
             "return": self.episode_return,
