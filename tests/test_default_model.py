@@ -27,15 +27,19 @@ def test_default_model_record():
     assert meta["pretrain"]["wall_time_s"] + meta["wall_time_s"] < 1800
 
 
-def test_default_model_is_deterministic_through_the_evaluation_loader():
+@pytest.mark.parametrize("model, env_id, kwargs", [
+    (MODEL, "alignenv/TransferAlign-v0", {}),
+    (ROOT / "models" / "v1", "alignenv/TransferAlign-v1", {"error_frame": "instrument"})],
+    ids=["default", "v1"])
+def test_committed_models_are_deterministic_through_the_evaluation_loader(model, env_id, kwargs):
     import gymnasium as gym
 
     import alignenv  # noqa: F401
     from alignenv.evaluation.policies import build_policy, parse_policy
 
-    env = gym.make("alignenv/TransferAlign-v0", duration=2.0)
-    a = build_policy(parse_policy(str(MODEL)), env)
-    b = build_policy(parse_policy(str(MODEL)), env)
+    env = gym.make(env_id, duration=2.0, **kwargs)
+    a = build_policy(parse_policy(str(model)), env)
+    b = build_policy(parse_policy(str(model)), env)
     obs, _ = env.reset(seed=100_000)
     for _ in range(10):
         act_a = a.predict(obs, deterministic=True)[0]

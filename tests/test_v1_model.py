@@ -1,13 +1,12 @@
 """The committed v1 model (models/v1, issue 17): its run record says how it was made, it
-loads and is deterministic on TransferAlign-v1, and (slow) it beats the S-turn there on
-held-out seeds."""
+beats the S-turn on TransferAlign-v1's held-out seeds (slow; its determinism is tested
+with the default model's in test_default_model.py)."""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 pytest.importorskip("stable_baselines3")
@@ -28,23 +27,6 @@ def test_v1_model_record():
     # it was better than the S-turn on the validation seeds it was selected on
     assert (s["selected_validation"]["rms_final_misalignment"]
             < s["baseline_validation"]["rms_final_misalignment"])
-
-
-def test_v1_model_is_deterministic_through_the_evaluation_loader():
-    import gymnasium as gym
-
-    import alignenv  # noqa: F401
-    from alignenv.evaluation.policies import build_policy, parse_policy
-
-    env = gym.make(V1, duration=2.0, error_frame="instrument")
-    a = build_policy(parse_policy(str(MODEL)), env)
-    b = build_policy(parse_policy(str(MODEL)), env)
-    obs, _ = env.reset(seed=100_000)
-    for _ in range(10):
-        act_a = a.predict(obs, deterministic=True)[0]
-        assert np.array_equal(act_a, b.predict(obs, deterministic=True)[0])
-        assert act_a.shape == (3,) and np.all(np.abs(act_a) <= 1.0)
-        obs, *_ = env.step(act_a)
 
 
 @pytest.mark.slow
