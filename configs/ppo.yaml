@@ -46,23 +46,26 @@ alignenv/TransferAlign-v0: &v0
       log_std_init: -1.5   # exploration std 0.22 around the cloned S-turn
 
 # The realistic problem (issue 16/17): v0's pipeline (S-turn cloning, then the policy
-# search) on v1, with the error in the slave's instrument frame (what it navigates with)
-# and a shorter search (30 iterations at ~2 min each on v1).  models/v1 is this config's
-# run (docs/agents.md).
+# search) on v1, with the error in the slave's instrument frame (what it navigates with),
+# the search maximising the flight's information bound (reward_mode final_bound: the
+# reward study, docs/agents.md) and a short search (12 iterations at ~3 min each on v1).
+# models/v1 is this config's run; models/v1_final_error the same pipeline with
+# reward_mode final_error, no bound, 30 iterations validated every 5.
 alignenv/TransferAlign-v1:
   <<: *v0
   env_kwargs:
-    reward_mode: final_error
+    reward_mode: final_bound
     error_frame: instrument
+    information_bound: true
   search:
-    iterations: 30
+    iterations: 12
     directions: 8
     top: 8
     episodes: 4
     sigma: 0.02
     step: 0.01
     workers: 2
-    validate_every: 5
+    validate_every: 4
     validation_episodes: 32
 
 alignenv/TransferAlignFlex-v0:

@@ -18,15 +18,19 @@ V1 = "alignenv/TransferAlign-v1"
 def test_v1_model_record():
     meta = json.loads((MODEL / "run.json").read_text())
     assert meta["env_id"] == V1 and meta["normalize"] is True
-    assert meta["env_kwargs"] == {"reward_mode": "final_error", "error_frame": "instrument"}
+    # the reward study's choice: the flight's information bound (docs/agents.md)
+    assert meta["env_kwargs"] == {"reward_mode": "final_bound", "error_frame": "instrument",
+                                  "information_bound": True}
     assert meta["pretrain"]["baseline"] == "s_turn"
     s = meta["search"]
     assert s["selected_iteration"] == max(
         s["validation"], key=lambda v: v["validation"]["mean_return"])["iteration"]
     assert s["selected_validation"]["terminated"] == 0
-    # it was better than the S-turn on the validation seeds it was selected on
-    assert (s["selected_validation"]["rms_final_misalignment"]
-            < s["baseline_validation"]["rms_final_misalignment"])
+    # better than the S-turn on the validation seeds it was selected on: its bound (the
+    # return) and its true error
+    for key in ("mean_return", "rms_final_misalignment"):
+        sign = 1 if key == "mean_return" else -1
+        assert sign * (s["selected_validation"][key] - s["baseline_validation"][key]) > 0, key
 
 
 @pytest.mark.slow

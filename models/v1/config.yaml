@@ -4,8 +4,9 @@ n_timesteps: 0
 n_envs: 2
 normalize: true
 env_kwargs:
-  reward_mode: final_error
+  reward_mode: final_bound
   error_frame: instrument
+  information_bound: true
 paired_baseline: s_turn
 pretrain:
   baseline: s_turn
@@ -13,14 +14,14 @@ pretrain:
   epochs: 300
   noise: 0.3
 search:
-  iterations: 30
+  iterations: 12
   directions: 8
   top: 8
   episodes: 4
   sigma: 0.02
   step: 0.01
   workers: 2
-  validate_every: 5
+  validate_every: 4
   validation_episodes: 32
 eval_freq: 20000
 eval_episodes: 4
