@@ -188,7 +188,9 @@ def test_observation_sigmas_follow_the_frame(estimator):
 
 
 # ----------------------------------------------------------------- reward
-@pytest.mark.parametrize("mode", REWARD_MODES)
+# "final_bound" needs the v1 filter's information bound
+# (tests/evaluation/test_information_bound.py)
+@pytest.mark.parametrize("mode", [m for m in REWARD_MODES if m != "final_bound"])
 @pytest.mark.parametrize("estimator", ESTIMATORS)
 def test_every_reward_mode_uses_the_chosen_frame(mode, estimator):
     """Summed over the episode, the alignment term is the mode's telescoped reduction of
