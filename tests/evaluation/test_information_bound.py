@@ -97,7 +97,8 @@ def test_bad_information_bound_values_name_the_field():
 
 def _entry(name: str, kind: str, rows: list[tuple[int, float, float]]) -> dict:
     return {"name": name, "kind": kind, "episodes": [
-        {"seed": s, "final_misalignment": e, "information_bound": b} for s, e, b in rows]}
+        {"seed": s, "final_misalignment": e, "information_bound": b,
+         "ratio_to_bound": e / b if b > 0 else None} for s, e, b in rows]}
 
 
 def test_bound_comparison_arithmetic():

@@ -729,8 +729,7 @@ def bound_comparison(data: dict[str, Any]) -> dict[str, dict[str, float | int | 
         ok = [e for e in entry["episodes"] if int(e["seed"]) in b
               and e.get("final_misalignment") is not None
               and math.isfinite(e["final_misalignment"])]
-        ratio = [float(e["final_misalignment"]) / b[int(e["seed"])] for e in ok
-                 if b[int(e["seed"])] > 0]
+        ratio = [float(e["ratio_to_bound"]) for e in ok if e.get("ratio_to_bound") is not None]
         err = np.asarray([e["final_misalignment"] for e in ok], dtype=float)
         rel = [b[s] / best[s] for s in b if s in best and best[s] > 0]
         v = np.asarray(list(b.values()), dtype=float)
