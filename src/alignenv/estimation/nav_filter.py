@@ -318,7 +318,7 @@ class NavFilterBatch:
             return self.mounting_estimate
         return self.x[:, self.blocks[block]].copy()
 
-    def _frame_J(self, frame: str) -> Array:
+    def frame_jacobian(self, frame: str) -> Array:
         """``de / dx`` (N, 3, n) of the frame's error rotation vector (frame axes):
         case ``e = C_sn psi``; instrument ``e = C_sn psi + phi(dE_a)`` (first order)."""
         require(frame in FRAMES, "frame", frame, f"one of {FRAMES}")
@@ -341,7 +341,7 @@ class NavFilterBatch:
     def error_covariance(self, frame: str = "case") -> Array:
         """Covariance (N, 3, 3) of the frame's error rotation vector in the frame's axes,
         ``C_est^T C_true = exp([e x])``: case ``C_sn P_psi C_ns``; instrument ``J P J^T``."""
-        J = self._frame_J(frame)
+        J = self.frame_jacobian(frame)
         return symmetrize(J @ self.P @ np.swapaxes(J, 1, 2))
 
     @property
