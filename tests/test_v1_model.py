@@ -1,6 +1,7 @@
-"""The committed v1 model (models/v1, issue 17): its run record says how it was made, it
-beats the S-turn on TransferAlign-v1's held-out seeds (slow; its determinism is tested
-with the default model's in test_default_model.py)."""
+"""The committed v1 models (issue 17): models/v1 and its second training seed
+models/v1_seed1. Their run records say how they were made and that the two runs share no
+seed. Each beats the S-turn on its own set of held-out seeds of TransferAlign-v1 (slow).
+models/v1's determinism is tested with the default model's in test_default_model.py."""
 
 from __future__ import annotations
 
@@ -12,11 +13,13 @@ import pytest
 pytest.importorskip("stable_baselines3")
 ROOT = Path(__file__).resolve().parent.parent
 MODEL = ROOT / "models" / "v1"
+SEED1 = ROOT / "models" / "v1_seed1"
 V1 = "alignenv/TransferAlign-v1"
 
 
-def test_v1_model_record():
-    meta = json.loads((MODEL / "run.json").read_text())
+@pytest.mark.parametrize("model", [MODEL, SEED1], ids=["v1", "v1_seed1"])
+def test_v1_model_record(model):
+    meta = json.loads((model / "run.json").read_text())
     assert meta["env_id"] == V1 and meta["normalize"] is True
     # the reward study's choice: the flight's information bound (docs/agents.md)
     assert meta["env_kwargs"] == {"reward_mode": "final_bound", "error_frame": "instrument",
@@ -33,17 +36,35 @@ def test_v1_model_record():
         assert sign * (s["selected_validation"][key] - s["baseline_validation"][key]) > 0, key
 
 
+def test_the_second_training_seed_shares_no_seed_with_the_first():
+    """models/v1_seed1 is the same configuration with other seeds: its demonstrations,
+    search and validation seeds are disjoint from models/v1's (and both from the
+    evaluation seeds, 100000..). Its torch seed is 1 instead of 0. (The "training" range is SB3's
+    env seeding at model creation; the search pipeline never trains on those envs.)"""
+    a = json.loads((MODEL / "run.json").read_text())
+    b = json.loads((SEED1 / "run.json").read_text())
+    assert (a["seed"], b["seed"]) == (0, 1)
+    assert a["env_kwargs"] == b["env_kwargs"]
+    for key in ("pretrain", "search", "validation"):
+        (a0, a1), (b0, b1) = a["seed_ranges"][key], b["seed_ranges"][key]
+        assert a1 < b0 or b1 < a0, key
+        assert max(a1, b1) < 100_000, key
+
+
 @pytest.mark.slow
-def test_v1_model_beats_the_s_turn_on_held_out_seeds():
-    """Issue 17's criterion on the README's evaluation seeds 100000-100099 (instrument
-    frame): the mean of e_sturn^2 - e_model^2 above two of its standard errors (the README's
-    run measured 2.6).  About 12 min."""
+@pytest.mark.parametrize(("model", "seed0"), [(MODEL, 100_000), (SEED1, 100_100)],
+                         ids=["v1", "v1_seed1"])
+def test_v1_model_beats_the_s_turn_on_held_out_seeds(model, seed0):
+    """Issue 17's criterion (instrument frame): the mean of e_sturn^2 - e_model^2 above
+    two of its standard errors. models/v1 on the README's evaluation seeds 100000-100099
+    (the README's run measured 2.7), models/v1_seed1 on the next hundred, 100100-100199.
+    About 12 min each."""
     from alignenv.evaluation.episodes import paired_differences
     from alignenv.evaluation.runner import run_policies
 
-    data, _ = run_policies([str(MODEL), "baseline:s_turn"], V1,
+    data, _ = run_policies([str(model), "baseline:s_turn"], V1,
                            env_kwargs={"error_frame": "instrument"}, episodes=100,
-                           seed=100_000, progress=False, chunk_size=100)
+                           seed=seed0, progress=False, chunk_size=100)
     p = paired_differences(data)["s_turn"]
     assert p["n"] == 100
     assert p["d_ms"] > 2.0 * p["d_ms_se"]
