@@ -17,6 +17,9 @@ information bound of the flight at the end, docs/estimation.md):
     time_weighted   -mean_t e_t / s              (the error over the whole episode)
     time_to_1mrad   -t_1 / T                     (t_1: reaches and stays <= 1 mrad; T if never)
     final_bound     -(b_T / s)^2                 (what the flight allows, not what it got)
+    final_sigma     -(sigma_T / s)^2             (the estimator's own final 1-sigma; the
+                                                  env's reward_mode "sigma" is the affine
+                                                  1 - sigma_T / sigma_0 of it per seed)
 
 Per reward: the policies' ranking against the target's (Kendall tau), and over every pair
 of policies the paired z = mean(d) / SE(d) of the per-seed differences: how many pairs it
@@ -41,7 +44,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 POLICIES = ("s_turn", "coordinated_turn", "wing_rock_then_turn", "wing_rock", "speed_change",
             "pull_up_push_over")
-REWARDS = ("final_error", "log_final", "time_weighted", "time_to_1mrad", "final_bound")
+REWARDS = ("final_error", "log_final", "time_weighted", "time_to_1mrad", "final_bound",
+           "final_sigma")
 #: the env's RewardConfig.error_scale [rad]
 SCALE = 0.3e-3
 VALIDATION_SEED = 80_000
@@ -58,7 +62,8 @@ def episode_rewards(res: Any, scale: float = SCALE) -> dict[str, float]:
             "log_final": -math.log(e[-1] / scale),
             "time_weighted": -float(np.mean(e[1:])) / scale,
             "time_to_1mrad": -(T if t1 is None else float(t1)) / T,
-            "final_bound": -(res.information_bound / scale) ** 2}
+            "final_bound": -(res.information_bound / scale) ** 2,
+            "final_sigma": -(res.final_sigma / scale) ** 2}
 
 
 def analyse(scores: dict[str, dict[str, np.ndarray]], target: str = "final_error"
