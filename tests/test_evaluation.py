@@ -373,3 +373,23 @@ def test_missing_and_corrupt_files(run_dir: Path, tmp_path: Path,
 
     with pytest.raises(PolicyLoadError, match="unknown baseline"):
         parse_policy("baseline:barrel_roll")
+
+
+def test_paired_differences_of_another_key_and_missing_values() -> None:
+    """``key`` pairs any per-episode value (here the final 1-sigma); an episode whose
+    value is missing (None or NaN) on either side is left out of both."""
+    from alignenv.evaluation.episodes import paired_differences
+
+    def policy(name, sigma, err):
+        return {"name": name, "episodes": [{"final_sigma": s, "final_misalignment": e}
+                                           for s, e in zip(sigma, err, strict=True)]}
+
+    data = {"policies": [policy("a", [2.0, 3.0, 4.0, 1.0], [1.0, 1.0, 1.0, 1.0]),
+                         policy("b", [1.0, 1.0, None, 2.0], [2.0, 0.0, 1.0, float("nan")])]}
+    p = paired_differences(data, key="final_sigma")["b"]
+    d = np.array([1 - 4, 1 - 9, 4 - 1], dtype=float)  # the third seed is left out
+    assert p["n"] == 3 and p["wins"] == 2
+    assert p["d_ms"] == pytest.approx(d.mean())
+    assert p["d_ms_se"] == pytest.approx(d.std(ddof=1) / np.sqrt(3))
+    q = paired_differences(data)["b"]  # the default: the true final error
+    assert q["n"] == 3 and q["d_ms"] == pytest.approx((3 - 1 - 0) / 3) and q["wins"] == 1

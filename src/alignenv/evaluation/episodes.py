@@ -669,7 +669,8 @@ def rms_series(results: Sequence[EpisodeResult]) -> dict[str, list[float]]:
     return out
 
 
-def paired_differences(data: dict[str, Any]) -> dict[str, dict[str, float | int | None]]:
+def paired_differences(data: dict[str, Any], key: str = "final_misalignment"
+                       ) -> dict[str, dict[str, float | int | None]]:
     """Paired comparison of every policy with the first one on the same seeds.
 
     Per policy: ``d_ms`` = mean over seeds of ``e_policy^2 - e_first^2`` [rad^2] (the
@@ -678,13 +679,22 @@ def paired_differences(data: dict[str, Any]) -> dict[str, dict[str, float | int 
     and ``wins``, the seeds where the policy ends below the first one.  Common random
     numbers make this far tighter than comparing two RMS values: the same seed is the
     same misalignment and the same sensor errors for every policy.  Episodes without a
-    final value (NaN) are left out of both sides.
+    final value (NaN or None) are left out of both sides.
+
+    *key* is the per-episode value compared, ``e`` above: the true final error by
+    default; ``"final_sigma"`` or ``"information_bound"`` give the difference that a
+    consistent estimator's (or the bound's) mean squares predict for the same seeds
+    (docs/agents.md uses this to ask what a 100-seed comparison can detect).
     """
+    def values(entry: dict[str, Any]) -> np.ndarray:
+        return np.array([np.nan if x.get(key) is None else x[key]
+                         for x in entry["episodes"]], dtype=float)
+
     first = data["policies"][0]
-    ref = np.array([e["final_misalignment"] for e in first["episodes"]], dtype=float)
+    ref = values(first)
     out: dict[str, dict[str, float | int | None]] = {}
     for entry in data["policies"]:
-        e = np.array([x["final_misalignment"] for x in entry["episodes"]], dtype=float)
+        e = values(entry)
         ok = np.isfinite(e) & np.isfinite(ref)
         d = e[ok] ** 2 - ref[ok] ** 2
         n = int(d.size)
