@@ -6,7 +6,7 @@ where it did then.
 Tolerance: rtol 1e-9 and atol 1e-12, the one ``benchmarks/semantics_check.py`` states for
 the batched pipeline's refactors (floating-point reassociation only; the largest
 difference measured there is 4.4e-10 absolute).  Observations are float32, compared at
-float32 resolution.
+float32 resolution; the model's finals at the float32 policy's (``MODEL_RTOL``).
 """
 
 from __future__ import annotations
@@ -47,6 +47,15 @@ def test_random_action_episodes_are_the_recorded_ones(ref, i, explicit):
             np.testing.assert_allclose(v, want, rtol=1e-9, atol=1e-12, err_msg=k)
 
 
+#: The model's policy is a float32 torch MLP, and its matrix products take a code path
+#: that depends on the CPU (MKL's dispatch): on an AMD EPYC (AVX2) the finals differ from
+#: the reference, recorded on another machine, by 6.0e-7 relative, and by 7.6e-7 with
+#: ``MKL_CBWR=COMPATIBLE`` (2026-12-17).  A few float32 roundings of the actions, carried
+#: through 300 closed-loop steps; the env's own arithmetic is held to 1e-9 above.
+MODEL_RTOL = 1e-5
+
+
 def test_the_default_model_ends_where_it_did(ref):
     pytest.importorskip("stable_baselines3")
-    np.testing.assert_allclose(rec.model_finals(), ref["model/final"], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(rec.model_finals(), ref["model/final"], rtol=MODEL_RTOL,
+                               atol=1e-12)
